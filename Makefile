@@ -1,0 +1,34 @@
+# blimp_learning: everything installs into .venv from the pinned requirements files.
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+# In-process tests keep DDS discovery on this host; see test/conftest.py.
+export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
+
+.PHONY: venv demo test bench lint clean
+
+venv: $(STAMP)
+
+$(STAMP): requirements.txt requirements-ros.txt requirements-dev.txt setup.py package.xml
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -r requirements-dev.txt
+	$(BIN)/python -m pip install --quiet --no-deps -e .
+	$(BIN)/python -c "import rclpy, control, rosbags, mcap"
+	touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/blimp demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest test
+
+bench: $(STAMP)
+	@set -e; for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b; done
+
+lint: $(STAMP)
+	$(BIN)/python -m ruff check .
+
+clean:
+	rm -rf $(VENV) build *.egg-info

@@ -1,0 +1,1 @@
+"""Recording, replaying and evaluating rosbag2 MCAP runs."""

@@ -1,0 +1,1 @@
+"""The paper's offline experiments (Fig. 2 and Fig. 3)."""

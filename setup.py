@@ -1,0 +1,35 @@
+"""ament_python package blimp_learning: the Python packages blimp_learning and blimp_sim."""
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'blimp_learning'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.yaml')),
+    ],
+    # ROS (rclpy, messages) comes from apt on a robot or requirements-ros.txt here;
+    # the pure-Python pins live in requirements.txt.
+    install_requires=['setuptools', 'numpy', 'scipy', 'control', 'matplotlib',
+                      'mcap', 'mcap-ros2-support', 'rosbags', 'PyYAML'],
+    extras_require={'test': ['pytest']},
+    zip_safe=True,
+    maintainer='blimp_learning developers',
+    maintainer_email='dev@blimp-learning.invalid',
+    description='Online multi-task GP learning of a blimp\'s vertical dynamics: '
+                'sim, learner, LQR controller, recorder.',
+    license='Apache-2.0',
+    entry_points={'console_scripts': [
+        'blimp_sim_node = blimp_sim.sim_node:main',
+        'blimp_learner_node = blimp_learning.nodes.learner:main',
+        'blimp_controller_node = blimp_learning.nodes.controller:main',
+        'blimp_recorder_node = blimp_learning.nodes.recorder:main',
+        'blimp = blimp_learning.cli:main',
+    ]},
+)
