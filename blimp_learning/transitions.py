@@ -1,0 +1,103 @@
+"""Pairing consecutive states with the command applied between them (zero-order hold).
+
+A transition is (t, s, a, s'): state s at time t, the command a held until the next state s'
+one period later. The pairer rejects and counts what cannot be a clean transition; a clock
+going backwards (a sim restart, a replayed bag) or a gap resets the pairing so that no
+transition spans it.
+"""
+from collections import Counter
+from dataclasses import dataclass
+from typing import Optional
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Transition:
+    """One observed step: x = [s, a] → s_next."""
+
+    t: float
+    s: np.ndarray
+    a: np.ndarray
+    s_next: np.ndarray
+
+    @property
+    def x(self) -> np.ndarray:
+        """The state-action input [s, a]."""
+        return np.concatenate([self.s, self.a])
+
+
+class TransitionPairer:
+    """Turns a stream of states and commands into transitions.
+
+    Parameters
+    ----------
+    dt : the nominal state period [s].
+    dt_tolerance : relative tolerance on the period; a pair further off is rejected.
+    x_lo, x_hi : (n + m,) box of accepted state-actions [s, a]; a transition whose x or s'
+        leaves it is rejected.
+    n_actions : size of the command vector.
+
+    ``rejected`` counts rejections by reason: ``non_finite``, ``outside_box``, ``period``,
+    ``time_backwards``, ``no_command``, ``bad_command``.
+
+    """
+
+    def __init__(self, dt: float, dt_tolerance: float, x_lo, x_hi, n_actions: int = 1):
+        if not dt > 0:
+            raise ValueError(f'dt must be positive, got {dt}')
+        if not dt_tolerance > 0:
+            raise ValueError(f'dt_tolerance must be positive, got {dt_tolerance}')
+        self.dt, self.dt_tolerance = float(dt), float(dt_tolerance)
+        self.x_lo, self.x_hi = np.asarray(x_lo, dtype=float), np.asarray(x_hi, dtype=float)
+        if self.x_lo.shape != self.x_hi.shape or np.any(self.x_lo >= self.x_hi):
+            raise ValueError('box: every lower bound must be below its upper bound')
+        self.n_actions = n_actions
+        self.n_states = self.x_lo.size - n_actions
+        self.rejected: Counter = Counter()
+        self.accepted = 0
+        self._last: Optional[tuple] = None   # (t, s) of the previous state
+        self._a: Optional[np.ndarray] = None  # the command currently held
+
+    def reset(self) -> None:
+        """Forget the previous state (the held command stays: the actuator still holds it)."""
+        self._last = None
+
+    def on_command(self, a) -> bool:
+        """Hold command a from now on; False (counted) if it has the wrong size or is non-finite."""
+        a = np.ravel(np.asarray(a, dtype=float))
+        if a.size != self.n_actions or not np.all(np.isfinite(a)):
+            self.rejected['bad_command'] += 1
+            return False
+        self._a = a
+        return True
+
+    def on_state(self, t: float, s) -> Optional[Transition]:
+        """Take the state at time t; return the transition it closes, or None."""
+        s = np.ravel(np.asarray(s, dtype=float))
+        if s.size != self.n_states or not np.all(np.isfinite(s)) or not np.isfinite(t):
+            self.rejected['non_finite'] += 1
+            self.reset()
+            return None
+        last, self._last = self._last, (float(t), s)
+        if last is None:
+            return None
+        t0, s0 = last
+        period = t - t0
+        if period <= 0:
+            self.rejected['time_backwards'] += 1
+            self._last = (float(t), s)
+            return None
+        if abs(period - self.dt) > self.dt_tolerance * self.dt:
+            self.rejected['period'] += 1
+            return None
+        if self._a is None:
+            self.rejected['no_command'] += 1
+            return None
+        x = np.concatenate([s0, self._a])
+        if np.any(x < self.x_lo) or np.any(x > self.x_hi) or np.any(s < self.x_lo[:self.n_states]) \
+                or np.any(s > self.x_hi[:self.n_states]):
+            self.rejected['outside_box'] += 1
+            return None
+        self.accepted += 1
+        return Transition(t=t0, s=s0, a=self._a.copy(), s_next=s)
