@@ -1,0 +1,220 @@
+"""blimp_controller_node: LQR tracking of the learner's target, one command per state.
+
+Subscribes /blimp/state, /blimp/learner/target and /blimp/learner/jacobians; pairs target and
+Jacobians by model_seq, computes the law with ``control.lqr.LQRTracker`` and publishes
+/blimp/motor_cmd on every state message. A missing, stale, non-finite or uncontrollable model
+gives the safe command and a WARN on /diagnostics; so does a stalled state stream (watched on
+the steady clock, since under sim time a stalled sim also stops the clock).
+"""
+from collections import Counter, OrderedDict
+from dataclasses import dataclass
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray
+
+from blimp_learning import msgs
+from blimp_learning.control.lqr import LQRTracker, ModelRejected, validate_weights
+from blimp_learning.nodes.common import RateLimitedLog, declare_config, diagnostic_array, run, status
+
+N_STATES, N_ACTIONS = 2, 1
+STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def _square(values, n: int, name: str) -> np.ndarray:
+    """A weight matrix from a parameter: n values (diagonal) or n*n (row-major)."""
+    v = np.asarray(values, dtype=float)
+    if v.size == n:
+        return np.diag(v)
+    if v.size == n * n:
+        return v.reshape(n, n)
+    raise ValueError(f'parameter {name}: expected {n} (diagonal) or {n * n} values, got {v.size}')
+
+
+@dataclass
+class ControllerConfig:
+    """Parameters of the controller node (SI units)."""
+
+    Q: tuple = (10.0, 1.0)
+    R: tuple = (1.0,)
+    tolerance: tuple = (0.05, 0.05)
+    x_lo: tuple = (-1.0, -0.6, -1.0)
+    x_hi: tuple = (1.0, 0.6, 1.0)
+    safe_command: float = 0.0
+    model_timeout: float = 10.0
+    state_timeout: float = 1.0
+    diagnostics_period: float = 1.0
+
+    def validate(self) -> 'ControllerConfig':
+        """Raise ValueError naming the first bad parameter; return self."""
+        Qm, Rm = _square(self.Q, N_STATES, 'Q'), _square(self.R, N_ACTIONS, 'R')
+        try:
+            validate_weights(Qm, Rm, N_STATES, N_ACTIONS)
+        except ValueError as exc:
+            raise ValueError(f'parameter {exc}') from exc
+        lo, hi = np.asarray(self.x_lo), np.asarray(self.x_hi)
+        checks = [
+            ('tolerance', len(self.tolerance) == N_STATES and min(self.tolerance) > 0,
+             f'must be {N_STATES} positive values'),
+            ('x_lo', lo.size == N_STATES + N_ACTIONS, f'must have {N_STATES + N_ACTIONS} values'),
+            ('x_hi', hi.size == lo.size and bool(np.all(hi > lo)), 'must exceed x_lo in every entry'),
+            ('safe_command', -1.0 <= self.safe_command <= 1.0, 'must be in [-1, 1]'),
+            ('model_timeout', self.model_timeout > 0, 'must be positive'),
+            ('state_timeout', self.state_timeout > 0, 'must be positive'),
+            ('diagnostics_period', self.diagnostics_period > 0, 'must be positive'),
+        ]
+        for name, ok, why in checks:
+            if not ok:
+                raise ValueError(f'parameter {name}: {why}')
+        return self
+
+
+class ControllerNode(Node):
+    """Tracks the learner's target with LQR; falls back to the safe command."""
+
+    def __init__(self, **kwargs):
+        super().__init__('blimp_controller_node', **kwargs)
+        self.config = declare_config(self, ControllerConfig, on_change=self._apply)
+        self.counts: Counter = Counter()
+        self.log = RateLimitedLog(self.get_logger())
+        self._targets: OrderedDict = OrderedDict()     # model_seq -> (s*, a*)
+        self._jacobians: OrderedDict = OrderedDict()   # model_seq -> (t, A, B, f)
+        self.model_seq = None
+        self.model_stamp = None
+        self.fallback = 'no_model'
+        self.was_reached = False
+        self._last_state_wall = None
+        self._stalled = False
+        self._apply(self.config)
+        self.cmd_pub = self.create_publisher(Float64MultiArray, '/blimp/motor_cmd', STATE_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Odometry, '/blimp/state', self.on_state, STATE_QOS)
+        self.create_subscription(Float64MultiArray, '/blimp/learner/target', self.on_target, LATCHED_QOS)
+        self.create_subscription(Float64MultiArray, '/blimp/learner/jacobians', self.on_jacobians,
+                                 LATCHED_QOS)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(0.1, self.watch_state, clock=steady)
+        self.create_timer(self.config.diagnostics_period, self.publish_diagnostics, clock=steady)
+
+    def _apply(self, config: ControllerConfig) -> None:
+        self.config = config
+        self.tracker = LQRTracker(_square(config.Q, N_STATES, 'Q'), _square(config.R, N_ACTIONS, 'R'),
+                                  config.tolerance)
+        self.lo, self.hi = np.asarray(config.x_lo), np.asarray(config.x_hi)
+        if self.model_seq is not None:
+            self._try_pair(self.model_seq)
+
+    def _reject(self, kind: str, exc) -> None:
+        self.counts[f'rejected_{kind}'] += 1
+        self.log.warn(kind, str(exc))
+
+    # --- callbacks ---------------------------------------------------------------------------
+
+    def on_target(self, msg: Float64MultiArray) -> None:
+        """Keep the target under its model_seq and try to pair it with Jacobians."""
+        try:
+            _, seq, s_star, a_star = msgs.target_from_msg(msg, N_STATES, N_ACTIONS)
+            x = np.concatenate([s_star, a_star])
+            if np.any(x < self.lo) or np.any(x > self.hi):
+                raise ValueError(f'target {x.round(3).tolist()} outside the box')
+        except ValueError as exc:
+            self._reject('target', exc)
+            return
+        self._remember(self._targets, seq, (s_star, a_star))
+        self._try_pair(seq)
+
+    def on_jacobians(self, msg: Float64MultiArray) -> None:
+        """Keep the Jacobians under their model_seq and try to pair them with a target."""
+        try:
+            t, seq, _, A, B, f = msgs.jacobians_from_msg(msg, N_STATES, N_ACTIONS)
+        except ValueError as exc:
+            self._reject('jacobians', exc)
+            return
+        self._remember(self._jacobians, seq, (t, A, B, f))
+        self._try_pair(seq)
+
+    @staticmethod
+    def _remember(store: OrderedDict, seq: int, value) -> None:
+        store[seq] = value
+        store.move_to_end(seq)
+        while len(store) > 8:
+            store.popitem(last=False)
+
+    def _try_pair(self, seq: int) -> None:
+        if seq not in self._targets or seq not in self._jacobians:
+            return
+        s_star, a_star = self._targets[seq]
+        t, A, B, f = self._jacobians[seq]
+        try:
+            self.tracker.set_model(A, B, f, s_star, a_star)
+        except ModelRejected as exc:
+            self._reject('model', exc)
+            self.model_seq, self.fallback = None, 'rejected_model'
+            return
+        self.model_seq, self.model_stamp = seq, t
+        self.was_reached = False
+
+    def on_state(self, msg: Odometry) -> None:
+        """Publish one command for this state: the LQR action, or the safe command."""
+        try:
+            t, s = msgs.state_from_msg(msg)
+        except ValueError as exc:
+            self._reject('state', exc)
+            return
+        self._last_state_wall, self._stalled = Clock(clock_type=ClockType.STEADY_TIME).now(), False
+        a = self.command_for(s)
+        self.cmd_pub.publish(msgs.command_to_msg(a))
+        self.counts['commands'] += 1
+
+    def command_for(self, s: np.ndarray) -> np.ndarray:
+        """The action for state s under the current model, or the safe command with its reason."""
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if self.tracker.law is None or self.model_seq is None:
+            self.fallback = self.fallback if self.fallback == 'rejected_model' else 'no_model'
+        elif now - self.model_stamp > self.config.model_timeout:
+            self.fallback = 'stale_model'
+        else:
+            self.fallback = ''
+            a, reached = self.tracker.command(s)
+            if reached and not self.was_reached:
+                self.counts['targets_reached'] += 1
+            self.was_reached = self.was_reached or reached
+            return a
+        self.counts[f'fallback_{self.fallback}'] += 1
+        self.log.warn(self.fallback, f'publishing the safe command {self.config.safe_command}')
+        return np.array([self.config.safe_command])
+
+    def watch_state(self) -> None:
+        """Once the state stream stalls, command the safe action (and say so)."""
+        if self._last_state_wall is None or self._stalled:
+            return
+        age = (Clock(clock_type=ClockType.STEADY_TIME).now() - self._last_state_wall).nanoseconds * 1e-9
+        if age > self.config.state_timeout:
+            self._stalled = True
+            self.counts['state_stalls'] += 1
+            self.log.warn('state_stalled', f'no state for {age:.1f} s: safe command')
+            self.cmd_pub.publish(msgs.command_to_msg(self.config.safe_command))
+
+    def publish_diagnostics(self) -> None:
+        """Controller health on /diagnostics."""
+        problem = 'state_stalled' if self._stalled else self.fallback
+        level = 'WARN' if problem else 'OK'
+        values = {'model_seq': self.model_seq, 'fallback': problem or 'none', **self.counts}
+        self.diag_pub.publish(diagnostic_array(
+            self, status('blimp_learning/controller', level, problem or 'tracking', values)))
+
+
+def main(args=None) -> int:
+    """Entry point: blimp_controller_node --ros-args --params-file config/controller.yaml."""
+    return run(ControllerNode, args, prog='blimp_controller_node')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

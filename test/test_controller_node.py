@@ -1,0 +1,128 @@
+"""The controller node over real DDS: tracking, model_seq pairing and every fallback."""
+import numpy as np
+import pytest
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+
+from blimp_learning import msgs
+from blimp_learning.nodes.common import ConfigError
+from blimp_learning.nodes.controller import LATCHED_QOS, STATE_QOS, ControllerNode
+
+DT = 0.25
+A = np.array([[1.0, DT], [0.0, 1.0]])
+B = np.array([[0.0], [0.04]])
+
+
+class Peer:
+    """Stands in for the sim and the learner: publishes state, target, Jacobians; hears commands."""
+
+    def __init__(self, graph):
+        self.node = graph.add(Node('peer', context=graph.context))
+        self.state = self.node.create_publisher(Odometry, '/blimp/state', STATE_QOS)
+        self.target = self.node.create_publisher(Float64MultiArray, '/blimp/learner/target', LATCHED_QOS)
+        self.jac = self.node.create_publisher(Float64MultiArray, '/blimp/learner/jacobians', LATCHED_QOS)
+        self.commands = []
+        self.node.create_subscription(Float64MultiArray, '/blimp/motor_cmd',
+                                      lambda m: self.commands.append(list(m.data)), STATE_QOS)
+
+    def send_model(self, seq, s_star, a_star, A=A, B=B, f=None, t=None):
+        f = A @ s_star + B @ a_star if f is None else f
+        t = self.node.get_clock().now().nanoseconds * 1e-9 if t is None else t
+        self.target.publish(msgs.target_to_msg(t, seq, s_star, a_star))
+        self.jac.publish(msgs.jacobians_to_msg(t, seq, DT, A, B, f))
+
+
+def start(graph, **params):
+    overrides = [Parameter(k, value=v) for k, v in params.items()]
+    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=overrides))
+    peer = Peer(graph)
+    assert graph.spin_until(lambda: peer.state.get_subscription_count() > 0
+                            and peer.jac.get_subscription_count() > 0, 10)
+    return ctrl, peer
+
+
+def step(graph, peer, s, t=0.0):
+    n = len(peer.commands)
+    peer.state.publish(msgs.state_to_msg(t, s))
+    assert graph.spin_until(lambda: len(peer.commands) > n, 10)
+    return peer.commands[-1][0]
+
+
+def test_without_a_model_the_safe_command_is_published(graph):
+    ctrl, peer = start(graph, safe_command=0.2)
+    assert step(graph, peer, [0.0, 0.0]) == 0.2
+    assert ctrl.fallback == 'no_model'
+
+
+def test_tracks_target_and_applies_a_star_inside_tolerance(graph):
+    ctrl, peer = start(graph)
+    peer.send_model(1, np.array([0.5, 0.0]), np.array([0.3]))
+    assert graph.spin_until(lambda: ctrl.model_seq == 1, 10)
+    a_far = step(graph, peer, [-0.5, 0.0])
+    assert 0 < a_far <= 1.0            # below the target: push up
+    assert step(graph, peer, [0.5, 0.01]) == pytest.approx(0.3)
+    assert ctrl.counts['targets_reached'] == 1
+
+
+def test_jacobians_of_another_sequence_are_not_used(graph):
+    ctrl, peer = start(graph)
+    peer.target.publish(msgs.target_to_msg(0.0, 5, [0.5, 0.0], [0.0]))
+    peer.jac.publish(msgs.jacobians_to_msg(0.0, 6, DT, A, B, np.zeros(2)))
+    graph.spin_until(lambda: False, 0.5)
+    assert ctrl.model_seq is None
+    assert step(graph, peer, [0.0, 0.0]) == 0.0
+
+
+def test_uncontrollable_model_is_rejected_with_safe_command(graph):
+    ctrl, peer = start(graph, safe_command=-0.1)
+    peer.send_model(2, np.array([0.0, 0.0]), np.array([0.0]), B=np.zeros((2, 1)))
+    assert graph.spin_until(lambda: ctrl.counts['rejected_model'] == 1, 10)
+    assert step(graph, peer, [0.0, 0.0]) == -0.1
+    assert ctrl.fallback == 'rejected_model'
+
+
+def test_stale_model_falls_back(graph):
+    ctrl, peer = start(graph, model_timeout=1.0)
+    peer.send_model(3, np.array([0.5, 0.0]), np.array([0.0]), t=0.0)
+    assert graph.spin_until(lambda: ctrl.model_seq == 3, 10)
+    # wall-clock node: "now" is far past the Jacobians' stamp 0.0
+    assert step(graph, peer, [0.0, 0.0]) == 0.0
+    assert ctrl.fallback == 'stale_model'
+
+
+def test_bad_state_and_target_outside_box_are_counted(graph):
+    ctrl, peer = start(graph)
+    peer.state.publish(msgs.state_to_msg(0.0, [np.nan, 0.0]))
+    peer.target.publish(msgs.target_to_msg(0.0, 9, [5.0, 0.0], [0.0]))
+    assert graph.spin_until(lambda: ctrl.counts['rejected_state'] == 1
+                            and ctrl.counts['rejected_target'] == 1, 10)
+    assert peer.commands == []
+
+
+def test_stalled_state_stream_gets_one_safe_command(graph):
+    ctrl, peer = start(graph, state_timeout=0.3, safe_command=0.05)
+    step(graph, peer, [0.0, 0.0])
+    n = len(peer.commands)
+    assert graph.spin_until(lambda: ctrl.counts['state_stalls'] == 1, 10)
+    assert graph.spin_until(lambda: len(peer.commands) == n + 1, 5)
+    assert peer.commands[-1] == [0.05]
+
+
+@pytest.mark.parametrize('name,value,match', [
+    ('Q', [1.0, -1.0], 'Q must be symmetric positive semi-definite'),
+    ('R', [0.0], 'R must be symmetric positive definite'),
+    ('x_hi', [-2.0, 0.6, 1.0], 'x_hi'),
+    ('model_timeout', -1.0, 'model_timeout'),
+])
+def test_bad_parameters_fail_fast_and_are_rejected_at_run_time(graph, name, value, match):
+    with pytest.raises(ConfigError, match=match):
+        ControllerNode(context=graph.context, parameter_overrides=[Parameter(name, value=value)])
+    ctrl = graph.add(ControllerNode(context=graph.context))
+    before = ctrl.config
+    result = ctrl.set_parameters([Parameter(name, value=value)])[0]
+    assert not result.successful and match.split()[0] in result.reason
+    assert ctrl.config == before
+    ok = ctrl.set_parameters([Parameter('safe_command', value=0.1)])[0]
+    assert ok.successful and ctrl.config.safe_command == 0.1
