@@ -1,0 +1,326 @@
+"""blimp_sim_node: the simulated blimp standing in for the hardware driver (DESIGN.md 3, 5).
+
+Publishes ``/blimp/state`` (nav_msgs/Odometry) once per period and applies the latest
+``/blimp/motor_cmd`` with a zero-order hold. Physics lives in blimp_sim.simulation/heave;
+this file is rclpy glue only.
+
+Time. The node steps on a *steady* (wall) timer, never on ROS time, so it can own ``/clock``:
+with ``publish_clock`` it publishes the clock at t_k, then the state stamped t_k, and other
+nodes run with ``use_sim_time``. ``real_time_factor`` paces it (sim seconds per wall second;
+0 or inf: as fast as possible). Without ``publish_clock`` the stamps are the node's clock at
+start plus k·dt.
+
+Lockstep. With ``lockstep`` the step from s_k waits for the first valid command received after
+s_k was published (or ``lockstep_timeout`` wall seconds; 0 waits forever) and is taken as soon
+as it arrives, so a controller that answers each state makes the run reproducible for a seed.
+
+In-process use (the ``blimp demo``): ``BlimpSimNode(context=ctx, parameter_overrides=[...])``
+added to the same SingleThreadedExecutor as the other nodes; ``start_timer=False`` leaves the
+stepping to the caller through ``step_once()``.
+"""
+import math
+import sys
+import time
+from typing import Any, Dict, List, Optional
+
+import numpy as np
+import rclpy
+import yaml
+from builtin_interfaces.msg import Time
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock as ClockMsg
+from std_msgs.msg import Float64MultiArray
+
+from blimp_learning import msgs
+from blimp_sim.heave import BlimpHeave
+from blimp_sim.model import ModelError
+from blimp_sim.simulation import CommandHold, Simulation
+
+STATE_TOPIC = '/blimp/state'
+COMMAND_TOPIC = '/blimp/motor_cmd'
+CONTRACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+#: BlimpHeave parameters the node exposes (the box is the learner's business, not the sim's).
+PHYSICS = ('m', 'm_a', 'L0', 'k_T', 'reverse_thrust_ratio', 'c1', 'c2', 'tau_m', 'L0_rate', 'L0_walk',
+           'dt', 'substeps', 'process_noise_std', 'sensor_noise_std')
+#: Node parameters and defaults; the physics defaults come from the ``preset``.
+NODE_DEFAULTS: Dict[str, Any] = {
+    'initial_state': [0.0, 0.0],   # [h, ḣ]; the motor state (lag) starts at the safe action's thrust
+    'seed': 0,                     # -1: fresh OS entropy each run
+    'publish_clock': False,
+    'start_time': 0.0,             # sim time of the first state when publish_clock [s]
+    'real_time_factor': 1.0,       # sim s per wall s; 0 or inf: as fast as possible
+    'lockstep': False,
+    'lockstep_timeout': 2.0,       # wall s to wait for the command of a step; 0: forever
+    'command_timeout': 1.0,        # sim s after which the held command is stale; 0: never
+    'safe_action': [0.0],          # applied with no command or a stale one
+    'wait_for_subscribers': 0,     # hold the first state until this many state subscribers match
+    'warn_period': 5.0,            # wall s between repeated warnings of one kind
+}
+READ_ONLY = ('preset', 'seed', 'initial_state', 'publish_clock', 'start_time')
+
+
+class SimConfigError(ValueError):
+    """A parameter the sim cannot run with; the message names it."""
+
+
+def _number(name: str, value, integer: bool = False):
+    try:
+        if isinstance(value, bool) or isinstance(value, str):
+            raise TypeError
+        if integer:
+            if float(value) != int(value):
+                raise TypeError
+            return int(value)
+        return float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise SimConfigError(f"parameter '{name}': expected a number, got {value!r}") from None
+
+
+def _numbers(name: str, value, size: int):
+    try:
+        arr = [float(v) for v in value]
+    except (TypeError, ValueError):
+        raise SimConfigError(f"parameter '{name}': expected {size} numbers, got {value!r}") from None
+    if len(arr) != size or not all(math.isfinite(v) for v in arr):
+        raise SimConfigError(f"parameter '{name}': expected {size} finite numbers, got {value!r}")
+    return arr
+
+
+def build_config(values: Dict[str, Any]) -> Dict[str, Any]:
+    """Validated node settings and model from raw parameter values; SimConfigError names the culprit."""
+    cfg: Dict[str, Any] = {'preset': values['preset']}
+    physics = {k: values[k] for k in PHYSICS}
+    physics['substeps'] = _number('substeps', physics['substeps'], integer=True)
+    try:
+        cfg['model'] = BlimpHeave.from_params({'preset': values['preset'], **physics})
+    except ModelError as exc:
+        raise SimConfigError(str(exc)) from None
+    cfg['initial_state'] = _numbers('initial_state', values['initial_state'], 2)
+    cfg['seed'] = _number('seed', values['seed'], integer=True)
+    if cfg['seed'] < -1:
+        raise SimConfigError(f"parameter 'seed': must be -1 or >= 0, got {cfg['seed']}")
+    for name in ('publish_clock', 'lockstep'):
+        if not isinstance(values[name], bool):
+            raise SimConfigError(f"parameter '{name}': expected true or false, got {values[name]!r}")
+        cfg[name] = values[name]
+    for name in ('start_time', 'real_time_factor', 'lockstep_timeout', 'command_timeout', 'warn_period'):
+        cfg[name] = _number(name, values[name])
+        if math.isnan(cfg[name]) or cfg[name] < 0 or (math.isinf(cfg[name]) and name != 'real_time_factor'):
+            raise SimConfigError(f"parameter '{name}': must be finite and >= 0, got {values[name]!r}")
+    cfg['safe_action'] = _numbers('safe_action', values['safe_action'], 1)
+    if abs(cfg['safe_action'][0]) > 1:
+        raise SimConfigError(f"parameter 'safe_action': must lie in [-1, 1], got {values['safe_action']!r}")
+    n = cfg['wait_for_subscribers'] = _number('wait_for_subscribers', values['wait_for_subscribers'], True)
+    if n < 0:
+        raise SimConfigError(f"parameter 'wait_for_subscribers': must be >= 0, got {n}")
+    return cfg
+
+
+def parameter_overrides_from_yaml(path: str, node_name: str = 'blimp_sim_node') -> List[Parameter]:
+    """Parameters for ``node_name`` from a ROS params file (``/**``, then the node's own keys).
+
+    For in-process use, where ``--params-file`` would apply to every node of the context.
+    """
+    with open(path, encoding='utf-8') as f:
+        doc = yaml.safe_load(f) or {}
+    values: Dict[str, Any] = {}
+    for key in ('/**', node_name, '/' + node_name):
+        values.update((doc.get(key) or {}).get('ros__parameters', {}))
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+class BlimpSimNode(Node):
+    """The sim node; see the module docstring for time, lockstep and in-process use."""
+
+    def __init__(self, node_name: str = 'blimp_sim_node', *, start_timer: bool = True, **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.declare_parameter('preset', 'realistic', ParameterDescriptor(read_only=True))
+        preset = self.get_parameter('preset').value
+        if preset not in BlimpHeave.PRESETS:
+            raise SimConfigError(f"parameter 'preset': must be one of {sorted(BlimpHeave.PRESETS)}, "
+                                 f'got {preset!r}')
+        defaults = {**{k: BlimpHeave.PRESETS[preset][k] for k in PHYSICS}, **NODE_DEFAULTS}
+        for name, default in defaults.items():
+            self.declare_parameter(name, default,
+                                   ParameterDescriptor(dynamic_typing=True, read_only=name in READ_ONLY))
+        self._names = ['preset', *defaults]
+        self.cfg = build_config(self._values())
+
+        start_ns = (int(round(self.cfg['start_time'] * 1e9)) if self.cfg['publish_clock']
+                    else self.get_clock().now().nanoseconds)
+        seed = None if self.cfg['seed'] < 0 else self.cfg['seed']
+        self.sim = Simulation(self.cfg['model'], self.cfg['initial_state'], seed,
+                              CommandHold(self.cfg['safe_action'], self.cfg['command_timeout']), start_ns)
+        self.lockstep_timeouts = 0
+        self._last_warn: Dict[str, float] = {}
+        self._published_first = False
+        self._command_since_publish = False
+        self._published_wall = time.monotonic()
+        self._next_due = time.monotonic()
+
+        self.state_pub = self.create_publisher(Odometry, STATE_TOPIC, CONTRACT_QOS)
+        self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
+                          if self.cfg['publish_clock'] else None)
+        self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command, CONTRACT_QOS)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.timer = None
+        if start_timer:
+            self._make_timer()
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.get_logger().info(
+            f"preset {preset}, dt {self.sim.model.dt} s, real_time_factor {self.cfg['real_time_factor']}, "
+            f"lockstep {self.cfg['lockstep']}, publish_clock {self.cfg['publish_clock']}")
+
+    # --- parameters ---------------------------------------------------------------------------
+
+    def _values(self, changed=()) -> Dict[str, Any]:
+        values = {n: self.get_parameter(n).value for n in self._names}
+        values.update({p.name: p.value for p in changed if p.name in values})
+        return values
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        try:
+            cfg = build_config(self._values(params))
+        except SimConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        names = {p.name for p in params}
+        if names & set(PHYSICS):
+            self.sim.replace_model(cfg['model'], keep_lift='L0' not in names)
+        self.sim.hold.safe_action = np.asarray(cfg['safe_action'], dtype=float)
+        self.sim.hold.timeout = cfg['command_timeout']
+        self.cfg = cfg
+        if self.timer is not None and names & {'dt', 'real_time_factor', 'lockstep', 'lockstep_timeout'}:
+            self.destroy_timer(self.timer)
+            self._make_timer()
+        return SetParametersResult(successful=True)
+
+    # --- pacing ---------------------------------------------------------------------------------
+
+    def _period(self) -> float:
+        """Wall seconds per step, 0 for as fast as possible."""
+        rtf = self.cfg['real_time_factor']
+        return 0.0 if rtf == 0 or math.isinf(rtf) else self.sim.model.dt / rtf
+
+    def _make_timer(self) -> None:
+        period = self._period()
+        if period == 0 and self.cfg['lockstep']:
+            # Steps happen on command arrival; the timer only watches the timeout.
+            timeout = self.cfg['lockstep_timeout']
+            period = min(timeout / 4, 0.05) if timeout > 0 else 0.05
+        self.timer = self.create_timer(max(period, 1e-6), self._on_timer, clock=self._steady)
+
+    def _on_timer(self) -> None:
+        if not self._published_first:
+            if self._ready_to_start():
+                self._publish()
+                self._next_due = time.monotonic() + self._period()
+            return
+        self._maybe_step(time.monotonic())
+
+    def _ready_to_start(self) -> bool:
+        n = self.cfg['wait_for_subscribers']
+        if n == 0:
+            return True
+        cmd_ok = not self.cfg['lockstep'] or self.count_publishers(COMMAND_TOPIC) > 0
+        return self.state_pub.get_subscription_count() >= n and cmd_ok
+
+    def _maybe_step(self, now: float) -> None:
+        if not self._published_first or now < self._next_due:
+            return
+        if self.cfg['lockstep'] and not self._command_since_publish:
+            timeout = self.cfg['lockstep_timeout']
+            if timeout == 0 or now - self._published_wall < timeout:
+                return
+            self.lockstep_timeouts += 1
+            self._warn('lockstep', f'no command within {timeout} s of the state at t={self.sim.t:.3f}; '
+                       'stepping with the held or safe action')
+        self.step_once()
+        period = self._period()
+        # No catch-up burst after a stall: a late step moves the schedule.
+        self._next_due = max(self._next_due + period, now) if period > 0 else now
+
+    # --- stepping and publishing ------------------------------------------------------------
+
+    def step_once(self, action=None) -> np.ndarray:
+        """Advance one period (``action`` or the held command), publish clock and state; return s."""
+        if not self._published_first:
+            self._publish()
+        stale_before = self.sim.stale_steps
+        self.sim.step(action)
+        if self.sim.stale_steps > stale_before and self.sim.hold.action_ is not None:
+            self._warn('stale', f"command older than {self.cfg['command_timeout']} s; "
+                       f'applying the safe action {self.sim.hold.safe_action.tolist()}')
+        self._publish()
+        return self.sim.observed.copy()
+
+    def _publish(self) -> None:
+        stamp = Time(sec=self.sim.t_ns // 1_000_000_000, nanosec=self.sim.t_ns % 1_000_000_000)
+        if self.clock_pub is not None:
+            self.clock_pub.publish(ClockMsg(clock=stamp))
+        sigma = self.sim.model.sensor_noise_std
+        msg = msgs.state_to_msg(0.0, self.sim.observed, sigma[0] ** 2, sigma[1] ** 2)
+        msg.header.stamp = stamp    # exact integer ns; a float of wall seconds would round
+        self.state_pub.publish(msg)
+        self._published_first = True
+        self._command_since_publish = False
+        self._published_wall = time.monotonic()
+
+    def _on_command(self, msg: Float64MultiArray) -> None:
+        try:
+            a = msgs.command_from_msg(msg, n_actions=1)
+        except ValueError as exc:
+            self.sim.hold.reject()
+            self._warn('rejected', f'{exc} (rejected so far: {self.sim.hold.rejected}); '
+                       'keeping the held command')
+            return
+        self.sim.hold.accept(a, self.sim.t)
+        if self.cfg['lockstep'] and self._published_first:
+            self._command_since_publish = True
+            self._maybe_step(time.monotonic())
+
+    def _warn(self, kind: str, text: str) -> None:
+        now = time.monotonic()
+        if now - self._last_warn.get(kind, -math.inf) >= self.cfg['warn_period']:
+            self._last_warn[kind] = now
+            self.get_logger().warning(text)
+
+    # --- introspection --------------------------------------------------------------------
+
+    @property
+    def stats(self) -> Dict[str, int]:
+        """Counters: steps, commands accepted/rejected, stale steps, lockstep timeouts."""
+        return {'steps': self.sim.k, 'commands_accepted': self.sim.hold.accepted,
+                'commands_rejected': self.sim.hold.rejected, 'stale_steps': self.sim.stale_steps,
+                'lockstep_timeouts': self.lockstep_timeouts}
+
+
+def main(args: Optional[list] = None) -> int:
+    """Entry point: ``blimp_sim_node --ros-args --params-file config/sim.yaml``."""
+    # rclpy 7.1.6 (these wheels) returns None from init(), so no ``with rclpy.init():`` here.
+    rclpy.init(args=args)
+    try:
+        try:
+            node = BlimpSimNode()
+        except SimConfigError as exc:
+            print(f'blimp_sim_node: {exc}', file=sys.stderr)
+            return 1
+        try:
+            rclpy.spin(node)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

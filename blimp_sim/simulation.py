@@ -1,0 +1,107 @@
+"""The simulated blimp over time, without ROS: state, sim clock, held command, noise source.
+
+``Simulation`` is what the sim node steps: it owns the model, the full internal state, the
+integer-nanosecond sim time and the random generator, so every random draw happens in one
+fixed order per step (process noise, lift drift, sensor noise) and a seed fixes a run.
+``CommandHold`` is the zero-order hold of the motor command with its staleness rule.
+"""
+from typing import Optional, Sequence
+
+import numpy as np
+
+from blimp_sim.heave import BlimpHeave
+
+
+class CommandHold:
+    """Latest accepted command, held until replaced; the safe action when none is fresh.
+
+    A command is stale when it is older than ``timeout`` sim seconds (0: never stale) or
+    when none has been accepted yet. Accepted commands are saturated to [−1, 1].
+    """
+
+    def __init__(self, safe_action: Sequence[float], timeout: float):
+        self.safe_action = np.asarray(safe_action, dtype=float)
+        self.timeout = float(timeout)
+        self.action_: Optional[np.ndarray] = None
+        self.t_: Optional[float] = None
+        self.accepted = 0
+        self.rejected = 0
+
+    def accept(self, a, t: float) -> None:
+        """Hold command ``a`` received at sim time ``t``."""
+        self.action_ = np.clip(np.asarray(a, dtype=float), -1.0, 1.0)
+        self.t_ = float(t)
+        self.accepted += 1
+
+    def reject(self) -> None:
+        """Count a command that broke the contract; the held one stays."""
+        self.rejected += 1
+
+    def stale(self, t: float) -> bool:
+        """True when no command is fresh at sim time ``t``."""
+        if self.action_ is None:
+            return True
+        return self.timeout > 0 and t - self.t_ > self.timeout + 1e-9
+
+    def action(self, t: float) -> np.ndarray:
+        """The action to apply from sim time ``t``: the held command, or the safe one if stale."""
+        return self.safe_action.copy() if self.stale(t) else self.action_.copy()
+
+
+class Simulation:
+    """A BlimpHeave run: step k takes state s_k at t_k to s_{k+1} at t_k + dt.
+
+    ``observed`` is the sensor reading of the current state (drawn once per state), the
+    thing to publish. Noise comes from ``seed`` (None: OS entropy); zero noise parameters
+    make the run deterministic whatever the seed.
+    """
+
+    def __init__(self, model: BlimpHeave, initial_state: Sequence[float], seed: Optional[int],
+                 hold: CommandHold, start_ns: int = 0):
+        self.model = model
+        self.rng = np.random.default_rng(seed)
+        self.hold = hold
+        self.state = model.full_state(np.asarray(initial_state, dtype=float), hold.safe_action)
+        self.t_ns = int(start_ns)
+        self.k = 0
+        self.stale_steps = 0
+        self.last_action = hold.safe_action.copy()
+        self.observed = model.observe(self.state, rng=self.rng)
+
+    @property
+    def t(self) -> float:
+        """Sim time of the current state [s]."""
+        return self.t_ns * 1e-9
+
+    @property
+    def dt_ns(self) -> int:
+        """The period in integer nanoseconds (sim time advances exactly by it)."""
+        return int(round(self.model.dt * 1e9))
+
+    def step(self, action: Optional[Sequence[float]] = None) -> np.ndarray:
+        """Advance one period with ``action`` (else the held command or the safe action).
+
+        Returns the new observed state.
+        """
+        if action is None:
+            if self.hold.stale(self.t):
+                self.stale_steps += 1
+            a = self.hold.action(self.t)
+        else:
+            a = np.clip(np.asarray(action, dtype=float).ravel(), -1.0, 1.0)
+        self.last_action = a
+        self.state = self.model.step(self.state, a, rng=self.rng)
+        self.model.advance_drift(self.rng)
+        self.t_ns += self.dt_ns
+        self.k += 1
+        self.observed = self.model.observe(self.state, rng=self.rng)
+        return self.observed
+
+    def replace_model(self, model: BlimpHeave, keep_lift: bool = True) -> None:
+        """Swap in new parameters mid-run; the state carries over (motor state added or dropped)."""
+        if keep_lift:
+            model.L0 = self.model.L0
+            model._params['L0'] = model.L0
+        s = self.state[:2]
+        self.state = model.full_state(s, self.last_action) if model.n_states != 2 else s.copy()
+        self.model = model
