@@ -1,0 +1,121 @@
+"""The normalised process-convolution covariance for m outputs (DESIGN.md section 4).
+
+A set of observations is a list of (input, output index) pairs: inputs ``X`` (P, D) and
+output indices ``t`` (P,). Parameters are a dict of arrays (one "params dict"):
+``v`` (m,) shared amplitudes, ``L`` (m, D) shared length scales, ``w`` (m,) independent
+amplitudes, ``M`` (m, D) independent length scales, ``noise`` (m,) the noise std σ.
+
+    C^U_ij(d) = v_i v_j Π_k sqrt(2 L_ik L_jk / S_ijk) exp(−Σ_k d_k² / S_ijk),  S_ijk = L_ik² + L_jk²
+    C^V_ii(d) = w_i² exp(−½ Σ_k d_k² / M_ik²)
+    K_ij(x, x') = C^U_ij(x − x') + δ_ij [C^V_ii(x − x') + σ_i² δ_xx']
+
+Functions here compute the noise-free part; the noise is added where the model knows which
+pairs are the same observation.
+"""
+import numpy as np
+from scipy.spatial.distance import cdist
+
+PARAM_KEYS = ('v', 'L', 'w', 'M', 'noise')
+
+
+def check_params(params, m: int, D: int) -> dict:
+    """Validated float copies of a params dict for m outputs and D inputs.
+
+    Raises ValueError naming the key when one is missing, has the wrong shape, is not finite
+    or is negative (v may be zero: no shared source; L, M, noise must be positive).
+    """
+    if not isinstance(params, dict):
+        raise ValueError(f'params must be a dict with keys {PARAM_KEYS}, got {type(params).__name__}')
+    missing = [k for k in PARAM_KEYS if k not in params]
+    if missing:
+        raise ValueError(f'params is missing {missing}; expected keys {PARAM_KEYS}')
+    shapes = {'v': (m,), 'L': (m, D), 'w': (m,), 'M': (m, D), 'noise': (m,)}
+    out = {}
+    for k in PARAM_KEYS:
+        a = np.array(params[k], dtype=float)
+        if a.shape != shapes[k]:
+            raise ValueError(f'params[{k!r}] must have shape {shapes[k]}, got {a.shape}')
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f'params[{k!r}] has non-finite values')
+        if k in ('L', 'M', 'noise') and np.any(a <= 0):
+            raise ValueError(f'params[{k!r}] must be positive')
+        if k in ('v', 'w') and np.any(a < 0):
+            raise ValueError(f'params[{k!r}] must be non-negative')
+        out[k] = a
+    return out
+
+
+def shared_scale(L_i: np.ndarray, L_j: np.ndarray):
+    """S = L_i² + L_j² (D,) and the normalising prefactor Π_k sqrt(2 L_ik L_jk / S_k) (scalar)."""
+    S = L_i ** 2 + L_j ** 2
+    return S, float(np.prod(np.sqrt(2.0 * L_i * L_j / S)))
+
+
+def cov_block(p: dict, i: int, j: int, Xa: np.ndarray, Xb: np.ndarray) -> np.ndarray:
+    """Noise-free K_ij(Xa, Xb): (n_a, n_b) for inputs Xa (n_a, D), Xb (n_b, D)."""
+    K = np.zeros((Xa.shape[0], Xb.shape[0]))
+    if p['v'][i] != 0.0 and p['v'][j] != 0.0:
+        S, pref = shared_scale(p['L'][i], p['L'][j])
+        r = np.sqrt(S)
+        K += p['v'][i] * p['v'][j] * pref * np.exp(-cdist(Xa / r, Xb / r, 'sqeuclidean'))
+    if i == j and p['w'][i] != 0.0:
+        Mi = p['M'][i]
+        K += p['w'][i] ** 2 * np.exp(-0.5 * cdist(Xa / Mi, Xb / Mi, 'sqeuclidean'))
+    return K
+
+
+def cross_cov(p: dict, Xa: np.ndarray, ta: np.ndarray, Xb: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    """Noise-free covariance between pairs (Xa (P_a, D), ta (P_a,)) and (Xb, tb): (P_a, P_b)."""
+    K = np.zeros((Xa.shape[0], Xb.shape[0]))
+    m = p['v'].shape[0]
+    rows = [np.flatnonzero(ta == i) for i in range(m)]
+    cols = [np.flatnonzero(tb == j) for j in range(m)]
+    for i in range(m):
+        if rows[i].size == 0:
+            continue
+        for j in range(m):
+            if cols[j].size == 0 or (i != j and (p['v'][i] == 0.0 or p['v'][j] == 0.0)):
+                continue
+            K[np.ix_(rows[i], cols[j])] = cov_block(p, i, j, Xa[rows[i]], Xb[cols[j]])
+    return K
+
+
+def prior_cov(p: dict) -> np.ndarray:
+    """Noise-free prior cross-covariance of the m outputs at one input, K(x, x): (m, m)."""
+    m = p['v'].shape[0]
+    C = np.diag(p['w'] ** 2)
+    for i in range(m):
+        for j in range(m):
+            C[i, j] += p['v'][i] * p['v'][j] * shared_scale(p['L'][i], p['L'][j])[1]
+    return C
+
+
+def mean_gradient(p: dict, i: int, Z: np.ndarray, X: np.ndarray, t: np.ndarray,
+                  alpha: np.ndarray) -> np.ndarray:
+    """d/dz of Σ_p K_i,t_p(z, x_p) α_p at each row of Z (n, D): (n, D).
+
+    ∂C^U_ib/∂z_k = −2 (z_k − x_k)/S_ibk · C^U_ib,  ∂C^V_ii/∂z_k = −(z_k − x_k)/M_ik² · C^V_ii.
+    Written as matrix products (Σ_p c_np α_p (z_n − x_p) = z_n Σ_p a_np − Σ_p a_np x_p), so no
+    (n, P, D) array is formed.
+    """
+    m = p['v'].shape[0]
+    J = np.zeros_like(Z, dtype=float)
+    for b in range(m):
+        idx = np.flatnonzero(t == b)
+        if idx.size == 0:
+            continue
+        Xb, ab = X[idx], alpha[idx]
+        terms = []
+        if p['v'][i] != 0.0 and p['v'][b] != 0.0:
+            S, pref = shared_scale(p['L'][i], p['L'][b])
+            r = np.sqrt(S)
+            C = p['v'][i] * p['v'][b] * pref * np.exp(-cdist(Z / r, Xb / r, 'sqeuclidean'))
+            terms.append((C, 2.0 / S))
+        if b == i and p['w'][i] != 0.0:
+            Mi = p['M'][i]
+            C = p['w'][i] ** 2 * np.exp(-0.5 * cdist(Z / Mi, Xb / Mi, 'sqeuclidean'))
+            terms.append((C, 1.0 / Mi ** 2))
+        for C, scale in terms:
+            A = C * ab
+            J -= scale * (Z * A.sum(axis=1)[:, None] - A @ Xb)
+    return J

@@ -1,0 +1,467 @@
+"""Multi-output GP regressor with the process-convolution covariance (DESIGN.md sections 4, 7).
+
+Settings live in the constructor; everything learned ends in ``_`` (sklearn style).
+
+Posterior state, for code that scores or conditions on candidates (e.g. greedy batches):
+    ``Xt_`` (P, D)   training inputs of the observed (input, output) pairs, standardised
+    ``t_``  (P,)     output index of each pair (``train_inputs(i)`` gives output i's inputs)
+    ``yt_`` (P,)     standardised targets;  ``L_`` (P, P) lower Cholesky factor of K + σ²I
+    ``alpha_`` (P,)  K⁻¹ yt_;  ``params_`` the params dict in standardised units
+    standardisation z = (x − x_mean_)/x_scale_, y_i = y_mean_i + y_scale_i · f_i
+Pairs from ``fit`` are ordered by output; pairs from ``add`` follow in arrival order.
+"""
+import time
+import warnings
+import zipfile
+
+import numpy as np
+from scipy.linalg import LinAlgError, cho_solve, solve_triangular
+from scipy.optimize import minimize
+
+from .kernel import PARAM_KEYS, check_params, cross_cov, mean_gradient, prior_cov
+from .likelihood import LOG_2PI, Layout, MarginalLikelihood
+from .linalg import cholesky, cholesky_append
+from .validation import check_inputs, check_outputs, check_training_data
+
+FILE_FORMAT = 'blimp_learning.gp.MOGP/1'
+# Search box and starts, in standardised units (inputs and outputs of unit spread).
+LENGTH_BOUNDS = (1e-2, 1e3)
+AMPLITUDE_BOUNDS = (1e-5, 1e2)
+NOISE_MAX = 10.0
+NOISE_FLOOR_DEFAULT = 1e-3   # × the output's std, when noise_floor is None
+RANDOM_LENGTH = (0.2, 5.0)   # log-uniform box of the random starts
+RANDOM_AMPLITUDE = (0.2, 1.5)
+NESTED_V = 0.1               # shared amplitude, × w, of the start nested at the independent fit
+
+
+class MOGP:
+    """Process-convolution multi-output GP: one shared source, one own source per output.
+
+    n_outputs: m.  normalize: standardise inputs and outputs inside (params still reported in
+    data units).  coupled=False: independent GPs (v fixed at 0).  restarts: seeded random
+    starts besides the warm, default and (coupled) nested-independent starts.
+    noise_floor: lower bound of the noise std σ in data units, scalar or (m,); None means
+    1e-3 × each output's std. Set it to the sensor noise: fitted noise runs to its bound.
+    max_iter: L-BFGS-B iterations per start.
+    """
+
+    def __init__(self, n_outputs: int = 2, normalize: bool = True, coupled: bool = True,
+                 restarts: int = 2, seed: int = 0, noise_floor=None, max_iter: int = 500):
+        if int(n_outputs) < 1:
+            raise ValueError(f'n_outputs must be at least 1, got {n_outputs}')
+        if int(restarts) < 0:
+            raise ValueError(f'restarts must be non-negative, got {restarts}')
+        self.n_outputs = int(n_outputs)
+        self.normalize = bool(normalize)
+        self.coupled = bool(coupled)
+        self.restarts = int(restarts)
+        self.seed = int(seed)
+        self.noise_floor = noise_floor
+        self.max_iter = int(max_iter)
+
+    # ------------------------------------------------------------------ state helpers
+    @property
+    def is_fitted(self) -> bool:
+        """True once fit has run."""
+        return hasattr(self, 'L_')
+
+    def _require_fitted(self):
+        if not self.is_fitted:
+            raise ValueError('this MOGP is not fitted yet: call fit(X, Y) first')
+
+    @property
+    def n_inputs(self) -> int:
+        """D, the input dimension of the fitted data."""
+        self._require_fitted()
+        return self.Xt_.shape[1]
+
+    @property
+    def params(self) -> dict:
+        """Params dict in data units: v (m,), L (m, D), w (m,), M (m, D), noise (m,) (σ, a std)."""
+        self._require_fitted()
+        return self._to_data(self.params_)
+
+    @property
+    def noise_var(self) -> np.ndarray:
+        """σ_i² per output in data units, (m,): the Δ_i(x) = ½ log(1 + var_i/σ_i²) denominator."""
+        return self.params['noise'] ** 2
+
+    def train_inputs(self, i: int) -> np.ndarray:
+        """Inputs (n_i, D), in data units, at which output i is observed."""
+        self._require_fitted()
+        return self.Xt_[self.t_ == i] * self.x_scale_ + self.x_mean_
+
+    def _to_data(self, p: dict) -> dict:
+        ys, xs = self.y_scale_, self.x_scale_
+        return {'v': p['v'] * ys, 'L': p['L'] * xs, 'w': p['w'] * ys, 'M': p['M'] * xs,
+                'noise': p['noise'] * ys}
+
+    def _to_internal(self, p: dict) -> dict:
+        ys, xs = self.y_scale_, self.x_scale_
+        return {'v': p['v'] / ys, 'L': p['L'] / xs, 'w': p['w'] / ys, 'M': p['M'] / xs,
+                'noise': p['noise'] / ys}
+
+    def _set_transform(self, X: np.ndarray, Y: np.ndarray):
+        """Standardisation (normalize) and the data's own spread (for bounds and starts)."""
+        x_std = X.std(axis=0)
+        y_mean = np.array([np.mean(Y[np.isfinite(Y[:, i]), i]) for i in range(self.n_outputs)])
+        y_std = np.array([np.std(Y[np.isfinite(Y[:, i]), i]) for i in range(self.n_outputs)])
+        y_std = np.where(y_std > 0, y_std, np.maximum(np.abs(y_mean), 1.0))
+        if self.normalize:
+            self.x_mean_, self.x_scale_ = X.mean(axis=0), x_std
+            self.y_mean_, self.y_scale_ = y_mean, y_std
+        else:
+            self.x_mean_, self.x_scale_ = np.zeros(X.shape[1]), np.ones(X.shape[1])
+            self.y_mean_, self.y_scale_ = np.zeros(self.n_outputs), np.ones(self.n_outputs)
+        # One "unit" of input and output spread, in internal units.
+        self._unit_x = x_std / self.x_scale_
+        self._unit_y = y_std / self.y_scale_
+        floor = (NOISE_FLOOR_DEFAULT * y_std if self.noise_floor is None
+                 else np.broadcast_to(np.asarray(self.noise_floor, dtype=float), (self.n_outputs,)))
+        if not np.all(np.isfinite(floor)) or np.any(floor <= 0):
+            raise ValueError(f'noise_floor must be positive and finite, got {self.noise_floor}')
+        self.noise_floor_ = np.array(floor, dtype=float)
+
+    def _pairs(self, X: np.ndarray, Y: np.ndarray):
+        """Observed (input, output) pairs ordered by output: Z (P, D), t (P,), y (P,), standardised."""
+        Z = (X - self.x_mean_) / self.x_scale_
+        rows, outs = np.nonzero(np.isfinite(Y).T)   # output-major order
+        y = (Y[outs, rows] - self.y_mean_[rows]) / self.y_scale_[rows]
+        return Z[outs], rows.astype(np.int64), y
+
+    # ------------------------------------------------------------------ fitting
+    def fit(self, X, Y, params: dict = None, optimize: bool = True) -> 'MOGP':
+        """Fit to X (N, D), Y (N, m) (NaN = not observed) and return self.
+
+        optimize=True maximises the log marginal likelihood from the warm start (``params``
+        if given, else the current params), a default start, the independent fit with a small
+        v (coupled only: the result is never below the independent model's likelihood) and
+        ``restarts`` seeded random starts; the best likelihood wins. If every start fails, the
+        previous params are kept and ``last_fit_ok_`` is False (with a RuntimeWarning).
+        optimize=False conditions on the data with ``params`` (default: the current params);
+        on a fitted model it keeps the current standardisation, so it equals ``add`` of the
+        same rows.
+        """
+        m = self.n_outputs
+        X, Y = check_training_data(X, Y, m)
+        D = X.shape[1]
+        if self.is_fitted and self.Xt_.shape[1] != D:
+            raise ValueError(f'X has {D} columns but this model was fit with {self.Xt_.shape[1]}; '
+                             'use a new MOGP for a different input dimension')
+        given = None if params is None else check_params(params, m, D)
+        if given is not None and not self.coupled and np.any(given['v'] != 0):
+            raise ValueError("coupled=False is the independent model: params['v'] must be zero")
+        previous = self.params if self.is_fitted else None
+        t0 = time.perf_counter()
+        if optimize or not self.is_fitted:
+            self._set_transform(X, Y)
+        self.X_, self.Y_ = X.copy(), Y.copy()
+        Z, t, y = self._pairs(X, Y)
+        self.n_evals_ = 0
+        self.jitter_ = 0.0
+        if optimize:
+            warm = given if given is not None else previous
+            p, ok, message = self._optimise(Z, t, y, None if warm is None else self._to_internal(warm))
+            if not ok:
+                warnings.warn(f'MOGP fit failed ({message}); keeping the last good params',
+                              RuntimeWarning, stacklevel=2)
+                p = self._to_internal(previous) if previous is not None else self._default(D)
+        else:
+            start = given if given is not None else previous
+            p = self._to_internal(start) if start is not None else self._default(D)
+            ok, message = True, 'fixed params'
+        self.params_ = p
+        self.last_fit_ok_, self.fit_message_ = ok, message
+        self._condition(Z, t, y)
+        self.fit_time_ = time.perf_counter() - t0
+        return self
+
+    def _bounds(self, layout: Layout, floor: np.ndarray, uy: np.ndarray) -> list:
+        """L-BFGS-B bounds on θ (log space): floor, the noise lower bounds; uy, output units."""
+        ux = np.tile(self._unit_x, layout.m)
+        lo = {'v': AMPLITUDE_BOUNDS[0] * uy, 'w': AMPLITUDE_BOUNDS[0] * uy,
+              'L': LENGTH_BOUNDS[0] * ux, 'M': LENGTH_BOUNDS[0] * ux, 'noise': floor}
+        hi = {'v': AMPLITUDE_BOUNDS[1] * uy, 'w': AMPLITUDE_BOUNDS[1] * uy,
+              'L': LENGTH_BOUNDS[1] * ux, 'M': LENGTH_BOUNDS[1] * ux,
+              'noise': np.maximum(NOISE_MAX * uy, 10.0 * floor)}
+        return list(zip(np.log(layout.pack_grad(lo)), np.log(layout.pack_grad(hi)), strict=True))
+
+    def _units(self, outputs):
+        """(output units, noise floors) in internal units for the listed outputs."""
+        return self._unit_y[outputs], self.noise_floor_[outputs] / self.y_scale_[outputs]
+
+    def _default(self, D: int, outputs=None) -> dict:
+        """Default start (internal units): all outputs (coupled if the model is), or the listed ones."""
+        idx = np.arange(self.n_outputs) if outputs is None else np.asarray(outputs)
+        uy, floor = self._units(idx)
+        shared = self.coupled and outputs is None
+        amp = (np.sqrt(0.5) if shared else 1.0) * uy
+        return {'v': amp.copy() if shared else np.zeros(idx.size),
+                'L': np.tile(self._unit_x, (idx.size, 1)), 'w': amp,
+                'M': np.tile(self._unit_x, (idx.size, 1)), 'noise': np.maximum(0.1 * uy, 2.0 * floor)}
+
+    def _random(self, rng, D: int, outputs=None) -> dict:
+        """A seeded random start (internal units), log-uniform over a plausible box."""
+        idx = np.arange(self.n_outputs) if outputs is None else np.asarray(outputs)
+        k, ux = idx.size, self._unit_x
+        uy, floor = self._units(idx)
+
+        def logu(lo, hi, shape):
+            return np.exp(rng.uniform(np.log(lo), np.log(hi), shape))
+        return {'v': logu(*RANDOM_AMPLITUDE, k) * uy, 'L': logu(*RANDOM_LENGTH, (k, D)) * ux,
+                'w': logu(*RANDOM_AMPLITUDE, k) * uy, 'M': logu(*RANDOM_LENGTH, (k, D)) * ux,
+                'noise': logu(floor, np.maximum(0.3 * uy, 3.0 * floor), k)}
+
+    def _run_starts(self, ml: MarginalLikelihood, starts: list, bounds: list):
+        """Maximise ml from each start θ; returns (best θ, best value) or (None, -inf)."""
+        lo, hi = np.array(bounds).T
+
+        def neg(theta):
+            self.n_evals_ += 1
+            try:
+                f, g = ml(theta, eval_gradient=True)
+            except (LinAlgError, ValueError, FloatingPointError):
+                return 1e25, np.zeros_like(theta)
+            if not (np.isfinite(f) and np.all(np.isfinite(g))):
+                return 1e25, np.zeros_like(theta)
+            return -f, -g
+
+        best, best_f = None, -np.inf
+        for theta0 in starts:
+            theta0 = np.clip(theta0, lo, hi)
+            try:
+                res = minimize(neg, theta0, jac=True, method='L-BFGS-B', bounds=bounds,
+                               options={'maxiter': self.max_iter})
+                cand = [(res.x, -res.fun)]
+            except (ValueError, LinAlgError, FloatingPointError):
+                cand = []
+            f0, _ = neg(theta0)
+            cand.append((theta0, -f0))
+            for theta, f in cand:
+                if np.all(np.isfinite(theta)) and np.isfinite(f) and f > -1e24 and f > best_f:
+                    best, best_f = theta, f
+        return best, best_f
+
+    def _optimise(self, Z, t, y, warm):
+        """Best params (internal units) over the starts; (params, ok, message)."""
+        m, D = self.n_outputs, Z.shape[1]
+        seeds = np.random.SeedSequence(self.seed).spawn(m + 1)
+        indep = {'v': np.zeros(m), 'L': np.ones((m, D)), 'w': np.ones(m), 'M': np.ones((m, D)),
+                 'noise': np.ones(m)}
+        # Independent GPs: the likelihood separates, so each output is its own small problem.
+        for i in range(m):
+            mask = t == i
+            ml = MarginalLikelihood(Z[mask], np.zeros(mask.sum(), np.int64), y[mask], 1, False)
+            starts = [self._default(D, [i])]
+            if warm is not None:
+                starts.insert(0, {'v': np.zeros(1), 'L': warm['M'][i:i + 1],
+                                  'w': np.hypot(warm['v'][i:i + 1], warm['w'][i:i + 1]),
+                                  'M': warm['M'][i:i + 1], 'noise': warm['noise'][i:i + 1]})
+            rng = np.random.default_rng(seeds[i])
+            starts += [self._random(rng, D, [i]) for _ in range(self.restarts)]
+            uy_i, floor_i = self._units([i])
+            theta, _ = self._run_starts(ml, [ml.layout.pack(s) for s in starts],
+                                        self._bounds(ml.layout, floor_i, uy_i))
+            if theta is None:
+                return None, False, f'no start gave a finite likelihood for output {i}'
+            q = ml.layout.unpack(theta)
+            for k in ('w', 'M', 'noise'):
+                indep[k][i] = q[k][0]
+        indep['L'] = indep['M'].copy()
+        if not self.coupled:
+            return indep, True, 'independent fit'
+        ml = MarginalLikelihood(Z, t, y, m, True)
+        layout = ml.layout
+        uy, floor = self._units(np.arange(m))
+        bounds = self._bounds(layout, floor, uy)
+        lo_v = np.exp(np.array(bounds)[layout.slices['v'], 0])
+        nested = dict(indep, v=NESTED_V * indep['w'])
+        at_indep = dict(indep, v=lo_v)   # the independent model itself, up to v's lower bound
+        starts = [nested, self._default(D)]
+        if warm is not None:
+            starts.insert(0, dict(warm, v=np.maximum(warm['v'], lo_v)))
+        rng = np.random.default_rng(seeds[m])
+        starts += [self._random(rng, D) for _ in range(self.restarts)]
+        theta, f = self._run_starts(ml, [layout.pack(s) for s in starts], bounds)
+        f_indep = ml(layout.pack(at_indep))
+        if theta is None or f_indep > f:
+            theta, f = layout.pack(at_indep), f_indep
+        return layout.unpack(theta), True, 'coupled fit'
+
+    # ------------------------------------------------------------------ posterior
+    def _noise_diag(self, t: np.ndarray) -> np.ndarray:
+        return self.params_['noise'][t] ** 2 + self.jitter_
+
+    def _condition(self, Z, t, y):
+        """Cholesky factor and α for pairs (Z, t, y) under params_."""
+        K = cross_cov(self.params_, Z, t, Z, t)
+        K[np.diag_indices_from(K)] += self._noise_diag(t)
+        c, extra = cholesky(K)
+        self.jitter_ += extra
+        self.Xt_, self.t_, self.yt_ = Z, t, y
+        self.L_ = np.tril(c)
+        self._update_alpha()
+
+    def _update_alpha(self):
+        self.alpha_ = cho_solve((self.L_, True), self.yt_, check_finite=False)
+        self.lml_ = (-0.5 * float(self.yt_ @ self.alpha_) - float(np.sum(np.log(np.diag(self.L_))))
+                     - 0.5 * self.yt_.size * LOG_2PI - float(np.sum(np.log(self.y_scale_[self.t_]))))
+
+    def add(self, X, Y) -> 'MOGP':
+        """Condition on more rows X (k, D), Y (k, m) without refitting hyperparameters.
+
+        Extends the Cholesky factor by a block (O(P² k)), so the result equals a fit with
+        optimize=False on all rows; the rows are also kept for the next fit.
+        """
+        self._require_fitted()
+        X = check_inputs(X, self.n_inputs)
+        Y = check_outputs(Y, X.shape[0], self.n_outputs)
+        self.X_, self.Y_ = np.vstack([self.X_, X]), np.vstack([self.Y_, Y])
+        Z, t, y = self._pairs(X, Y)
+        if t.size == 0:
+            return self
+        K21 = cross_cov(self.params_, Z, t, self.Xt_, self.t_)
+        K22 = cross_cov(self.params_, Z, t, Z, t)
+        K22[np.diag_indices_from(K22)] += self._noise_diag(t)
+        self.L_, extra = cholesky_append(self.L_, K21, K22)
+        if extra:
+            warnings.warn(f'add needed extra jitter {extra:.3g} on the new rows', RuntimeWarning,
+                          stacklevel=2)
+        self.Xt_ = np.vstack([self.Xt_, Z])
+        self.t_ = np.concatenate([self.t_, t])
+        self.yt_ = np.concatenate([self.yt_, y])
+        self._update_alpha()
+        return self
+
+    def log_marginal_likelihood(self, theta=None, eval_gradient: bool = False):
+        """Log marginal likelihood in data units (normalize: of the centred data, scaling included).
+
+        theta None: the current params' value (float). Otherwise theta is the log-parameter
+        vector in standardised units in the :class:`Layout` order (see ``theta_``); returns
+        the value, or (value, gradient w.r.t. theta) with eval_gradient.
+        """
+        self._require_fitted()
+        if theta is None:
+            if eval_gradient:
+                theta = self.theta_
+            else:
+                return self.lml_
+        ml = MarginalLikelihood(self.Xt_, self.t_, self.yt_, self.n_outputs, self.coupled, self.jitter_)
+        shift = float(np.sum(np.log(self.y_scale_[self.t_])))
+        out = ml(np.asarray(theta, dtype=float), eval_gradient)
+        if eval_gradient:
+            return out[0] - shift, out[1]
+        return out - shift
+
+    @property
+    def theta_(self) -> np.ndarray:
+        """Current log-parameters (standardised units), Layout(m, D, coupled) order."""
+        self._require_fitted()
+        return Layout(self.n_outputs, self.n_inputs, self.coupled).pack(self.params_)
+
+    def _standardise(self, Xs) -> np.ndarray:
+        return (check_inputs(Xs, self.n_inputs, 'Xs') - self.x_mean_) / self.x_scale_
+
+    def _cross_train(self, Z: np.ndarray) -> np.ndarray:
+        """k(candidates, training pairs) for every output: (m·n, P), output-major rows."""
+        m, n = self.n_outputs, Z.shape[0]
+        return cross_cov(self.params_, np.tile(Z, (m, 1)), np.repeat(np.arange(m), n), self.Xt_, self.t_)
+
+    def predict(self, Xs, full_cov: bool = False, include_noise: bool = False):
+        """Predictive mean (n, m) and variance (n, m) of the latent outputs at Xs (n, D).
+
+        full_cov=True gives the cross-covariance of the m outputs at each point, (n, m, m).
+        include_noise adds σ_i² (the variance of a new observation). Vectorised over Xs.
+        """
+        self._require_fitted()
+        Z = self._standardise(Xs)
+        m, n = self.n_outputs, Z.shape[0]
+        Ks = self._cross_train(Z)
+        mean = (Ks @ self.alpha_).reshape(m, n).T * self.y_scale_ + self.y_mean_
+        V = solve_triangular(self.L_, Ks.T, lower=True, check_finite=False).reshape(-1, m, n)
+        C0 = prior_cov(self.params_)
+        if include_noise:
+            C0 = C0 + np.diag(self.params_['noise'] ** 2)
+        if full_cov:
+            Vn = V.transpose(2, 1, 0)                       # (n, m, P)
+            cov = C0[None] - Vn @ Vn.transpose(0, 2, 1)
+            idx = np.arange(m)
+            cov[:, idx, idx] = np.maximum(cov[:, idx, idx], 0.0)
+            return mean, cov * np.outer(self.y_scale_, self.y_scale_)
+        var = np.maximum(np.diag(C0)[None] - np.einsum('pin,pin->ni', V, V), 0.0)
+        return mean, var * self.y_scale_ ** 2
+
+    def posterior_cov(self, Xa, Xb=None) -> np.ndarray:
+        """Latent posterior covariance between all outputs at Xa (n_a, D) and Xb (n_b, D).
+
+        Returns (n_a, m, n_b, m) in data units (Xb defaults to Xa): what greedy batch
+        selection needs to condition candidates on points already picked.
+        """
+        self._require_fitted()
+        m = self.n_outputs
+        Za = self._standardise(Xa)
+        Zb = Za if Xb is None else self._standardise(Xb)
+        Ka, Kb = self._cross_train(Za), (None if Xb is None else self._cross_train(Zb))
+        Va = solve_triangular(self.L_, Ka.T, lower=True, check_finite=False)
+        Vb = Va if Kb is None else solve_triangular(self.L_, Kb.T, lower=True, check_finite=False)
+        ta, tb = np.repeat(np.arange(m), Za.shape[0]), np.repeat(np.arange(m), Zb.shape[0])
+        prior = cross_cov(self.params_, np.tile(Za, (m, 1)), ta, np.tile(Zb, (m, 1)), tb)
+        cov = (prior - Va.T @ Vb).reshape(m, Za.shape[0], m, Zb.shape[0]).transpose(1, 0, 3, 2)
+        return cov * np.outer(self.y_scale_, self.y_scale_)[None, :, None, :]
+
+    def jacobian(self, x) -> np.ndarray:
+        """Jacobian d mean / d x: (m, D) at one point x (D,), or (n, m, D) for x (n, D). Analytic."""
+        self._require_fitted()
+        x = np.asarray(x, dtype=float)
+        single = x.ndim == 1
+        Z = self._standardise(x[None] if single else x)
+        J = np.stack([mean_gradient(self.params_, i, Z, self.Xt_, self.t_, self.alpha_)
+                      for i in range(self.n_outputs)], axis=1)
+        J *= self.y_scale_[None, :, None] / self.x_scale_[None, None, :]
+        return J[0] if single else J
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, path) -> None:
+        """Write settings, data, standardisation and params to ``path`` (.npz, no pickle)."""
+        self._require_fitted()
+        arrays = {'format': np.array(FILE_FORMAT),
+                  'settings': np.array([self.n_outputs, self.normalize, self.coupled, self.restarts,
+                                        self.seed, self.max_iter], dtype=np.int64),
+                  'noise_floor': np.array([] if self.noise_floor is None else
+                                          np.broadcast_to(self.noise_floor, (self.n_outputs,)), float),
+                  'jitter': np.array(self.jitter_), 'last_fit_ok': np.array(self.last_fit_ok_)}
+        for k in ('X_', 'Y_', 'Xt_', 't_', 'yt_', 'x_mean_', 'x_scale_', 'y_mean_', 'y_scale_',
+                  'noise_floor_', '_unit_x', '_unit_y'):
+            arrays['state' + k] = getattr(self, k)
+        for k in PARAM_KEYS:
+            arrays['param_' + k] = self.params_[k]
+        with open(path, 'wb') as f:
+            np.savez(f, **arrays)
+
+    @classmethod
+    def load(cls, path) -> 'MOGP':
+        """A model written by :meth:`save`; ValueError for a corrupt or foreign file."""
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                data = {k: f[k] for k in f.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
+            raise ValueError(f'{path} is not a readable MOGP file: {e}') from e
+        if not isinstance(data, dict) or str(data.get('format', '')) != FILE_FORMAT:
+            raise ValueError(f'{path} is not a MOGP file (expected format {FILE_FORMAT!r})')
+        try:
+            n_out, normalize, coupled, restarts, seed, max_iter = (int(s) for s in data['settings'])
+            floor = data['noise_floor']
+            model = cls(n_out, bool(normalize), bool(coupled), restarts, seed,
+                        None if floor.size == 0 else floor, max_iter)
+            for k in ('X_', 'Y_', 'Xt_', 't_', 'yt_', 'x_mean_', 'x_scale_', 'y_mean_', 'y_scale_',
+                      'noise_floor_', '_unit_x', '_unit_y'):
+                setattr(model, k, data['state' + k])
+            D = model.Xt_.shape[1]
+            model.params_ = check_params({k: data['param_' + k] for k in PARAM_KEYS}, n_out, D)
+            model.jitter_ = float(data['jitter'])
+            model.last_fit_ok_ = bool(data['last_fit_ok'])
+            model.n_evals_, model.fit_time_, model.fit_message_ = 0, 0.0, f'loaded from {path}'
+            model._condition(model.Xt_, model.t_.astype(np.int64), model.yt_)
+        except (KeyError, ValueError, IndexError, TypeError, LinAlgError) as e:
+            raise ValueError(f'{path} is a damaged MOGP file: {e}') from e
+        return model
