@@ -130,7 +130,7 @@ class MOGP:
         return Z[outs], rows.astype(np.int64), y
 
     # ------------------------------------------------------------------ fitting
-    def fit(self, X, Y, params: dict = None, optimize: bool = True) -> 'MOGP':
+    def fit(self, X, Y, params: dict = None, optimize: bool = True, warm_only: bool = False) -> 'MOGP':
         """Fit to X (N, D), Y (N, m) (NaN = not observed) and return self.
 
         optimize=True maximises the log marginal likelihood from the warm start (``params``
@@ -140,7 +140,8 @@ class MOGP:
         previous params are kept and ``last_fit_ok_`` is False (with a RuntimeWarning).
         optimize=False conditions on the data with ``params`` (default: the current params);
         on a fitted model it keeps the current standardisation, so it equals ``add`` of the
-        same rows.
+        same rows. warm_only=True (a fast refit between full ones) optimises from the warm
+        start alone; a full fit is the robust one (warm-only refits can collapse to noise).
         """
         m = self.n_outputs
         X, Y = check_training_data(X, Y, m)
@@ -161,7 +162,8 @@ class MOGP:
         self.jitter_ = 0.0
         if optimize:
             warm = given if given is not None else previous
-            p, ok, message = self._optimise(Z, t, y, None if warm is None else self._to_internal(warm))
+            p, ok, message = self._optimise(Z, t, y, None if warm is None else self._to_internal(warm),
+                                            warm_only)
             if not ok:
                 warnings.warn(f'MOGP fit failed ({message}); keeping the last good params',
                               RuntimeWarning, stacklevel=2)
@@ -242,9 +244,12 @@ class MOGP:
                     best, best_f = theta, f
         return best, best_f
 
-    def _optimise(self, Z, t, y, warm):
+    def _optimise(self, Z, t, y, warm, warm_only=False):
         """Best params (internal units) over the starts; (params, ok, message)."""
         m, D = self.n_outputs, Z.shape[1]
+        warm_only = warm_only and warm is not None
+        if warm_only and self.coupled:
+            return self._optimise_coupled(Z, t, y, [warm], None)
         seeds = np.random.SeedSequence(self.seed).spawn(m + 1)
         indep = {'v': np.zeros(m), 'L': np.ones((m, D)), 'w': np.ones(m), 'M': np.ones((m, D)),
                  'noise': np.ones(m)}
@@ -252,13 +257,13 @@ class MOGP:
         for i in range(m):
             mask = t == i
             ml = MarginalLikelihood(Z[mask], np.zeros(mask.sum(), np.int64), y[mask], 1, False)
-            starts = [self._default(D, [i])]
+            starts = [] if warm_only else [self._default(D, [i])]
             if warm is not None:
                 starts.insert(0, {'v': np.zeros(1), 'L': warm['M'][i:i + 1],
                                   'w': np.hypot(warm['v'][i:i + 1], warm['w'][i:i + 1]),
                                   'M': warm['M'][i:i + 1], 'noise': warm['noise'][i:i + 1]})
             rng = np.random.default_rng(seeds[i])
-            starts += [self._random(rng, D, [i]) for _ in range(self.restarts)]
+            starts += [] if warm_only else [self._random(rng, D, [i]) for _ in range(self.restarts)]
             uy_i, floor_i = self._units([i])
             theta, _ = self._run_starts(ml, [ml.layout.pack(s) for s in starts],
                                         self._bounds(ml.layout, floor_i, uy_i))
@@ -270,22 +275,29 @@ class MOGP:
         indep['L'] = indep['M'].copy()
         if not self.coupled:
             return indep, True, 'independent fit'
-        ml = MarginalLikelihood(Z, t, y, m, True)
+        rng = np.random.default_rng(seeds[m])
+        starts = [dict(indep, v=NESTED_V * indep['w']), self._default(D)]
+        starts += [self._random(rng, D) for _ in range(self.restarts)]
+        if warm is not None:
+            starts.insert(0, warm)
+        return self._optimise_coupled(Z, t, y, starts, indep)
+
+    def _optimise_coupled(self, Z, t, y, starts, indep):
+        """Coupled fit from the starts; never below ``indep`` (the independent fit) if given."""
+        ml = MarginalLikelihood(Z, t, y, self.n_outputs, True)
         layout = ml.layout
-        uy, floor = self._units(np.arange(m))
+        uy, floor = self._units(np.arange(self.n_outputs))
         bounds = self._bounds(layout, floor, uy)
         lo_v = np.exp(np.array(bounds)[layout.slices['v'], 0])
-        nested = dict(indep, v=NESTED_V * indep['w'])
-        at_indep = dict(indep, v=lo_v)   # the independent model itself, up to v's lower bound
-        starts = [nested, self._default(D)]
-        if warm is not None:
-            starts.insert(0, dict(warm, v=np.maximum(warm['v'], lo_v)))
-        rng = np.random.default_rng(seeds[m])
-        starts += [self._random(rng, D) for _ in range(self.restarts)]
+        starts = [dict(s, v=np.maximum(s['v'], lo_v)) for s in starts]
         theta, f = self._run_starts(ml, [layout.pack(s) for s in starts], bounds)
-        f_indep = ml(layout.pack(at_indep))
-        if theta is None or f_indep > f:
-            theta, f = layout.pack(at_indep), f_indep
+        if indep is not None:
+            at_indep = layout.pack(dict(indep, v=lo_v))   # the independent model, up to v's bound
+            f_indep = ml(at_indep)
+            if theta is None or f_indep > f:
+                theta, f = at_indep, f_indep
+        if theta is None:
+            return None, False, 'no start gave a finite likelihood'
         return layout.unpack(theta), True, 'coupled fit'
 
     # ------------------------------------------------------------------ posterior

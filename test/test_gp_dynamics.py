@@ -1,0 +1,94 @@
+"""DynamicsModel on a paper-preset heave step written here (not blimp_sim, built concurrently)."""
+import warnings
+
+import numpy as np
+import pytest
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.gaussian_process import GaussianProcessRegressor
+from sklearn.gaussian_process.kernels import RBF, WhiteKernel
+from sklearn.gaussian_process.kernels import ConstantKernel as C
+
+from blimp_learning.gp import DynamicsModel
+
+DT = 0.2
+
+
+def heave_rhs(s, a):
+    """m = 1 kg: ḧ = F/m, F = 10 a − 0.5 |ḣ| ḣ − 0.05 ḣ (no lift)."""
+    hd = s[..., 1]
+    return np.stack([hd, 10.0 * a - 0.5 * np.abs(hd) * hd - 0.05 * hd], axis=-1)
+
+
+def heave_step(s, a):
+    k1 = heave_rhs(s, a)
+    k2 = heave_rhs(s + 0.5 * DT * k1, a)
+    k3 = heave_rhs(s + 0.5 * DT * k2, a)
+    k4 = heave_rhs(s + DT * k3, a)
+    return s + DT / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+
+
+def box(rng, n):
+    S = np.column_stack([rng.uniform(-5, 5, n), rng.uniform(-1, 1, n)])
+    return S, rng.uniform(-1, 1, n)
+
+
+def test_rmse_within_ten_percent_of_independent_sklearn_gps():
+    rng = np.random.default_rng(0)
+    S, A = box(rng, 100)
+    S_next = heave_step(S, A) + 0.01 * rng.normal(size=S.shape)
+    St, At = box(rng, 500)
+    truth = heave_step(St, At)
+    model = DynamicsModel(noise_floor=0.005).fit(S, A, S_next)
+    rmse = np.sqrt(np.mean((model.predict(St, At)[0] - truth) ** 2, axis=0))
+    X, Xt = np.column_stack([S, A]), np.column_stack([St, At])
+    offset = S if model.target == 'delta' else 0.0
+    sk = []
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore', ConvergenceWarning)
+        for i in range(2):
+            gp = GaussianProcessRegressor(C() * RBF(np.ones(3)) + WhiteKernel(), normalize_y=True,
+                                          n_restarts_optimizer=2, random_state=0)
+            sk.append(gp.fit(X, (S_next - offset)[:, i]).predict(Xt))
+    sk_pred = np.column_stack(sk) + (St if model.target == 'delta' else 0.0)
+    sk_rmse = np.sqrt(np.mean((sk_pred - truth) ** 2, axis=0))
+    assert np.all(rmse <= 1.1 * sk_rmse), (rmse, sk_rmse)
+
+
+@pytest.mark.parametrize('target', ['next', 'delta'])
+def test_linearize_matches_finite_differences(target):
+    rng = np.random.default_rng(1)
+    S, A = box(rng, 60)
+    model = DynamicsModel(target=target, restarts=0, noise_floor=0.005).fit(S, A, heave_step(S, A))
+    s, a = np.array([0.5, -0.2]), np.array([0.3])
+    Jac_A, Jac_B, f = model.linearize(s, a)
+    np.testing.assert_allclose(f, model.predict(s, a)[0], atol=1e-12)
+    h = 1e-5
+    fd_A = np.column_stack([(model.predict(s + h * e, a)[0] - model.predict(s - h * e, a)[0]) / (2 * h)
+                            for e in np.eye(2)])
+    fd_B = (model.predict(s, a + h)[0] - model.predict(s, a - h)[0]) / (2 * h)
+    np.testing.assert_allclose(Jac_A, fd_A, atol=1e-6)
+    np.testing.assert_allclose(Jac_B[:, 0], fd_B, atol=1e-6)
+    # The true heave step: ∂h'/∂h = 1 and ∂h'/∂a ≈ 10·dt²/2.
+    assert abs(Jac_A[0, 0] - 1.0) < 0.05 and abs(Jac_B[0, 0] - 0.2) < 0.05
+
+
+def test_add_and_shapes():
+    rng = np.random.default_rng(2)
+    S, A = box(rng, 40)
+    S_next = heave_step(S, A)
+    model = DynamicsModel(restarts=0).fit(S[:30], A[:30], S_next[:30])
+    model.add(S[30:], A[30:], S_next[30:])
+    ref = DynamicsModel(restarts=0).fit(S[:30], A[:30], S_next[:30])
+    ref.fit(S, A, S_next, params=model.gp.params, optimize=False)
+    mean, var = model.predict(S[:5], A[:5])
+    assert mean.shape == (5, 2) and var.shape == (5, 2)
+    np.testing.assert_allclose(mean, ref.predict(S[:5], A[:5])[0], atol=1e-8)
+    m1, v1 = model.predict(S[0], A[:1])
+    assert m1.shape == (2,) and v1.shape == (2,)
+    assert model.predict(S[:3], A[:3], full_cov=True)[1].shape == (3, 2, 2)
+    with pytest.raises(ValueError, match='target'):
+        DynamicsModel(target='velocity')
+    with pytest.raises(ValueError, match='S_next'):
+        model.add(S[:2], A[:2], S_next[:3])
+    with pytest.raises(ValueError, match='A must have shape'):
+        model.predict(S[:2], A[:3])
