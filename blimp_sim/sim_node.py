@@ -31,6 +31,7 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -315,6 +316,11 @@ def main(args: Optional[list] = None) -> int:
             rclpy.spin(node)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except _rclpy.RCLError:
+            # SIGTERM can shut the context down between two waits (rclpy 7.1.6): that is a
+            # clean exit too; anything else is a real error.
+            if rclpy.ok():
+                raise
         finally:
             node.destroy_node()
     finally:
