@@ -136,7 +136,7 @@ def test_bad_commands_are_counted_and_the_held_command_kept(graph):
     pub.publish(msgs.command_to_msg([0.5]))
     assert graph.spin_until(lambda: sim.stats['commands_accepted'] == 1)
     for bad in (_command([0.1, 0.2]), _command([math.nan]), _command([math.inf]), _command([]),
-                _command([0.3, 0.4], offset=0)):
+                _command([0.3], offset=5)):
         pub.publish(bad)
     assert graph.spin_until(lambda: sim.stats['commands_rejected'] == 5)
     ages = []
