@@ -24,14 +24,11 @@ import time
 from typing import Any, Dict, List, Optional
 
 import numpy as np
-import rclpy
 import yaml
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -39,6 +36,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
+from blimp_learning.node_main import run_node
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.model import ModelError
 from blimp_sim.simulation import CommandHold, Simulation
@@ -304,28 +302,7 @@ class BlimpSimNode(Node):
 
 def main(args: Optional[list] = None) -> int:
     """Entry point: ``blimp_sim_node --ros-args --params-file config/sim.yaml``."""
-    # rclpy 7.1.6 (these wheels) returns None from init(), so no ``with rclpy.init():`` here.
-    rclpy.init(args=args)
-    try:
-        try:
-            node = BlimpSimNode()
-        except SimConfigError as exc:
-            print(f'blimp_sim_node: {exc}', file=sys.stderr)
-            return 1
-        try:
-            rclpy.spin(node)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except _rclpy.RCLError:
-            # SIGTERM can shut the context down between two waits (rclpy 7.1.6): that is a
-            # clean exit too; anything else is a real error.
-            if rclpy.ok():
-                raise
-        finally:
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
-    return 0
+    return run_node(BlimpSimNode, args, prog='blimp_sim_node', config_errors=(SimConfigError,))
 
 
 if __name__ == '__main__':

@@ -6,15 +6,14 @@ the whole new configuration validates, otherwise it is rejected with the reason 
 value kept (STYLE.md, ros2/demos).
 """
 import dataclasses
-import sys
 import time
 from typing import Callable, Dict, Iterable, Type
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+
+from blimp_learning.node_main import run_node
 
 LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
           'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
@@ -130,19 +129,4 @@ class RateLimitedLog:
 
 def run(node_factory: Callable, args=None, prog: str = '') -> int:
     """Create the node and spin it; Ctrl-C and SIGTERM exit quietly, bad parameters exit 1."""
-    with rclpy.init(args=args):
-        try:
-            node = node_factory()
-        except ConfigError as exc:
-            print(f'{prog}: {exc}', file=sys.stderr)
-            return 1
-        try:
-            rclpy.spin(node)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        finally:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-            node.destroy_node()
-    return 0
+    return run_node(node_factory, args, prog, config_errors=(ConfigError,))
