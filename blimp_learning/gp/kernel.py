@@ -95,8 +95,8 @@ def mean_gradient(p: dict, i: int, Z: np.ndarray, X: np.ndarray, t: np.ndarray,
     """d/dz of Σ_p K_i,t_p(z, x_p) α_p at each row of Z (n, D): (n, D).
 
     ∂C^U_ib/∂z_k = −2 (z_k − x_k)/S_ibk · C^U_ib,  ∂C^V_ii/∂z_k = −(z_k − x_k)/M_ik² · C^V_ii.
-    Written as matrix products (Σ_p c_np α_p (z_n − x_p) = z_n Σ_p a_np − Σ_p a_np x_p), so no
-    (n, P, D) array is formed.
+    The sum is taken over the differences z_n − x_p directly: the shortcut
+    z_n Σ_p a_np − Σ_p a_np x_p cancels catastrophically when α is large (long length scales).
     """
     m = p['v'].shape[0]
     J = np.zeros_like(Z, dtype=float)
@@ -115,7 +115,8 @@ def mean_gradient(p: dict, i: int, Z: np.ndarray, X: np.ndarray, t: np.ndarray,
             Mi = p['M'][i]
             C = p['w'][i] ** 2 * np.exp(-0.5 * cdist(Z / Mi, Xb / Mi, 'sqeuclidean'))
             terms.append((C, 1.0 / Mi ** 2))
+        if terms:
+            diff = Z[:, None, :] - Xb[None, :, :]
         for C, scale in terms:
-            A = C * ab
-            J -= scale * (Z * A.sum(axis=1)[:, None] - A @ Xb)
+            J -= scale * np.einsum('np,npd->nd', C * ab, diff)
     return J
