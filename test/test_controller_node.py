@@ -7,8 +7,8 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
-from blimp_learning.nodes.common import ConfigError
-from blimp_learning.nodes.controller import LATCHED_QOS, STATE_QOS, ControllerNode
+from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS, ConfigError
+from blimp_learning.nodes.controller import ControllerNode
 
 DT = 0.25
 A = np.array([[1.0, DT], [0.0, 1.0]])

@@ -14,18 +14,21 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
 from blimp_learning.control.lqr import LQRTracker, ModelRejected, validate_weights
-from blimp_learning.nodes.common import RateLimitedLog, declare_config, diagnostic_array, run, status
+from blimp_learning.nodes.common import (
+    LATCHED_QOS,
+    STATE_QOS,
+    RateLimitedLog,
+    declare_config,
+    diagnostic_array,
+    run,
+    status,
+)
 
 N_STATES, N_ACTIONS = 2, 1
-STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _square(values, n: int, name: str) -> np.ndarray:

@@ -1,0 +1,317 @@
+"""The online learner's cycle (paper Algorithm 1 run online; DESIGN.md §5), without ROS.
+
+Between cycles the learner sees transitions (from ``transitions.TransitionPairer``); every
+retrain period the node calls ``cycle(t)``, which
+
+1. adds to the active set the transition that reached the current target (within a tolerance
+   scaled by the box), or, when the target timed out, the transition that came closest;
+2. refits the model (a full hyperparameter fit every ``refit_every`` points, otherwise the
+   new rows are conditioned on with fixed hyperparameters);
+3. scores a candidate set over the box and picks the next target(s) by the configured rule;
+4. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there.
+
+Until ``n_initial`` points are in the active set there is no GP: targets are drawn at random
+from the box (seeded, so every method starts from the same points) and the Jacobians come from
+the nominal linear model ``prior_A``, ``prior_B`` of the configuration. With ``target='prior'``
+(the default) that model is also the GP's prior mean: measured in the closed loop, a zero-mean
+GP's Jacobians at 4-10 points drove the blimp out of its box (344 of 800 transitions), the
+prior-mean model's kept it flying (docs/results/online.md).
+"""
+import os
+import time
+import zipfile
+from collections import Counter, deque
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+
+from blimp_learning.active import select
+from blimp_learning.gp import DynamicsModel
+from blimp_learning.prior_model import PriorMeanModel
+from blimp_learning.transitions import Transition
+
+FILE_FORMAT = 'blimp_learning.OnlineLearner/1'
+TARGETS = ('prior', 'delta', 'next')
+RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid', 'default')
+
+
+@dataclass
+class LearnerConfig:
+    """Settings of the online learner (the learner node's parameters, in SI units).
+
+    ``x_lo``/``x_hi`` bound the state-action box [s, a] that candidates come from;
+    ``reach_tolerance`` is the fraction of each box side within which a transition counts as
+    having reached the target; ``prior_A``/``prior_B`` the bootstrap linear model.
+    """
+
+    dt: float = 0.25
+    x_lo: tuple = (-1.0, -0.6, -1.0)
+    x_hi: tuple = (1.0, 0.6, 1.0)
+    n_actions: int = 1
+    rule: str = 'default'
+    targets_per_cycle: int = 1
+    n_candidates: int = 2000
+    n_initial: int = 4
+    refit_every: int = 4
+    gain_threshold: float = 0.0
+    reach_tolerance: float = 0.1
+    target_timeout: float = 15.0
+    max_active: int = 200
+    buffer_size: int = 20000
+    target: str = 'prior'
+    noise_floor: float = 1e-3
+    restarts: int = 2
+    seed: int = 0
+    prior_A: tuple = (1.0, 0.25, 0.0, 1.0)   # row-major n×n
+    prior_B: tuple = (0.0, 0.04)             # row-major n×m
+
+    def validate(self) -> 'LearnerConfig':
+        """Raise ValueError naming the first bad setting; return self."""
+        lo, hi = np.asarray(self.x_lo, float), np.asarray(self.x_hi, float)
+        n = lo.size - self.n_actions
+        checks = [
+            ('dt', self.dt > 0, 'must be positive'),
+            ('x_lo', lo.shape == hi.shape and n > 0, 'x_lo and x_hi must have the same size > n_actions'),
+            ('x_hi', bool(np.all(hi > lo)), 'every bound of x_hi must exceed x_lo'),
+            ('rule', self.rule in RULES, f'must be one of {", ".join(RULES)}'),
+            ('targets_per_cycle', self.targets_per_cycle >= 1, 'must be at least 1'),
+            ('n_candidates', self.n_candidates >= 1, 'must be at least 1'),
+            ('n_initial', self.n_initial >= 2, 'must be at least 2'),
+            ('refit_every', self.refit_every >= 1, 'must be at least 1'),
+            ('gain_threshold', self.gain_threshold >= 0, 'must be non-negative'),
+            ('reach_tolerance', 0 < self.reach_tolerance <= 1, 'must be in (0, 1]'),
+            ('target_timeout', self.target_timeout > 0, 'must be positive'),
+            ('max_active', self.max_active > self.n_initial, 'must exceed n_initial'),
+            ('buffer_size', self.buffer_size >= 1, 'must be at least 1'),
+            ('target', self.target in TARGETS, f'must be one of {", ".join(TARGETS)}'),
+            ('noise_floor', self.noise_floor > 0, 'must be positive'),
+            ('prior_A', np.size(self.prior_A) == n * n, f'must have {n * n} values (row-major {n}x{n})'),
+            ('prior_B', np.size(self.prior_B) == n * self.n_actions,
+             f'must have {n * self.n_actions} values (row-major {n}x{self.n_actions})'),
+        ]
+        for name, ok, why in checks:
+            if not ok:
+                raise ValueError(f'parameter {name}: {why}')
+        return self
+
+    def prior(self) -> tuple:
+        """(A0 (n, n), B0 (n, m)) of the nominal linear model."""
+        n = len(self.x_lo) - self.n_actions
+        return (np.reshape(np.asarray(self.prior_A, float), (n, n)),
+                np.reshape(np.asarray(self.prior_B, float), (n, self.n_actions)))
+
+
+@dataclass
+class Publication:
+    """What one cycle publishes: the target and the model's linearisation at it."""
+
+    model_seq: int
+    s_star: np.ndarray
+    a_star: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    f: np.ndarray
+
+
+@dataclass
+class CycleReport:
+    """Health of one cycle, for /diagnostics and logs."""
+
+    t: float
+    active_set_size: int
+    fit_seconds: float = 0.0
+    nll: float = float('nan')
+    best_gain: float = float('nan')
+    refit: bool = False
+    converged: bool = False
+    reason: str = ''
+    model_ok: bool = True
+    counts: Counter = field(default_factory=Counter)
+
+
+class OnlineLearner:
+    """Active set, model and target queue of the online loop (thread-safe use: one caller)."""
+
+    def __init__(self, config: LearnerConfig, model: Optional[DynamicsModel] = None):
+        self.config = config.validate()
+        self.lo = np.asarray(config.x_lo, dtype=float)
+        self.hi = np.asarray(config.x_hi, dtype=float)
+        self.n_states = self.lo.size - config.n_actions
+        self.rng = np.random.default_rng(config.seed)
+        self.buffer: deque = deque(maxlen=config.buffer_size)
+        self.active: List[Transition] = []
+        self.model = model
+        self.fitted = model is not None and model.gp.is_fitted
+        self.model_seq = 0
+        self.queue: List[np.ndarray] = []      # pending targets x* = [s*, a*]
+        self.target: Optional[np.ndarray] = None
+        self.target_since = 0.0
+        self.best: Optional[Transition] = None  # closest transition to the target so far
+        self.best_dist = np.inf
+        self.reached_best = False
+        self.converged = False
+        self.counts: Counter = Counter()
+        self._since_refit = 0
+        self._grid_used = 0
+
+    # --- data --------------------------------------------------------------------------------
+
+    def _distance(self, x: np.ndarray) -> float:
+        """Largest per-dimension distance to the target in units of the box sides."""
+        return float(np.max(np.abs(x - self.target) / (self.hi - self.lo)))
+
+    def observe(self, tr: Transition) -> None:
+        """Buffer a transition and track how close it came to the current target."""
+        self.buffer.append(tr)
+        self.counts['transitions'] += 1
+        if self.target is None:
+            return
+        d = self._distance(tr.x)
+        if d < self.best_dist:
+            self.best, self.best_dist = tr, d
+            self.reached_best = d <= self.config.reach_tolerance
+
+    # --- the cycle ---------------------------------------------------------------------------
+
+    def cycle(self, t: float) -> tuple:
+        """One retrain cycle at time t: (Publication or None, CycleReport)."""
+        report = CycleReport(t=t, active_set_size=len(self.active))
+        added = self._collect(t)
+        if added and len(self.active) >= self.config.n_initial:
+            self._update_model(report)
+        report.active_set_size = len(self.active)
+        if self.target is None and not self.converged:
+            self._next_target(t, report)
+        report.converged = self.converged
+        report.counts = self.counts.copy()
+        if self.target is None:
+            return None, report
+        return self._publication(), report
+
+    def _collect(self, t: float) -> bool:
+        """Move the transition that reached (or came closest to) the target into the active set."""
+        if self.target is None:
+            return False
+        timed_out = t - self.target_since >= self.config.target_timeout
+        if not (self.reached_best or timed_out):
+            return False
+        self.counts['reached' if self.reached_best else 'abandoned'] += 1
+        tr = self.best
+        self.target, self.best, self.best_dist, self.reached_best = None, None, np.inf, False
+        if tr is None:
+            return False
+        self.active.append(tr)
+        self._since_refit += 1
+        return True
+
+    def _update_model(self, report: CycleReport) -> None:
+        S = np.array([tr.s for tr in self.active])
+        A = np.array([tr.a for tr in self.active])
+        S1 = np.array([tr.s_next for tr in self.active])
+        t0 = time.perf_counter()
+        try:
+            if not self.fitted or self._since_refit >= self.config.refit_every:
+                if self.model is None:
+                    self.model = self._new_model()
+                self.model.fit(S, A, S1)
+                self._since_refit = 0
+                report.refit = True
+            else:
+                self.model.add(S[-1:], A[-1:], S1[-1:])
+            self.fitted = True
+            report.nll = -float(self.model.gp.log_marginal_likelihood())
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            # The model keeps its last good state; the point stays in the active set.
+            report.model_ok = False
+            report.reason = f'fit failed: {exc}'
+            self.counts['fit_failed'] += 1
+        self.model_seq += 1
+        report.fit_seconds = time.perf_counter() - t0
+
+    def _new_model(self):
+        c = self.config
+        gp_kwargs = dict(restarts=c.restarts, seed=c.seed, noise_floor=c.noise_floor)
+        if c.target == 'prior':
+            return PriorMeanModel(*c.prior(), **gp_kwargs)
+        return DynamicsModel(n_state=self.n_states, n_action=c.n_actions, target=c.target, **gp_kwargs)
+
+    def _candidates(self) -> np.ndarray:
+        u = self.rng.random((self.config.n_candidates, self.lo.size))
+        return self.lo + u * (self.hi - self.lo)
+
+    def _next_target(self, t: float, report: CycleReport) -> None:
+        if not self.queue:
+            if len(self.active) >= self.config.max_active:
+                self.converged, report.reason = True, 'active set at max_active'
+                return
+            self.queue = self._select(report)
+        if self.queue:
+            self.target, self.target_since = self.queue.pop(0), t
+            self.model_seq += 1
+
+    def _select(self, report: CycleReport) -> List[np.ndarray]:
+        if not self.fitted:
+            u = self.rng.random(self.lo.size)
+            return [self.lo + u * (self.hi - self.lo)]
+        cand = self._candidates()
+        rule = None if self.config.rule == 'default' else self.config.rule
+        k = self.config.targets_per_cycle
+        if rule == 'paper':   # the paper asks for the argmax of every output each round
+            k *= self.n_states
+        idx, gains = select(self.model.gp, cand, k, rule=rule, rng=self.rng, return_gains=True)
+        report.best_gain = float(np.max(gains)) if np.size(gains) else float('nan')
+        if self.config.gain_threshold > 0 and report.best_gain < self.config.gain_threshold:
+            self.converged, report.reason = True, 'best information gain below threshold'
+            return []
+        return [cand[i] for i in idx]
+
+    def _publication(self) -> Publication:
+        s_star, a_star = self.target[:self.n_states], self.target[self.n_states:]
+        if self.fitted:
+            A, B, f = self.model.linearize(s_star, a_star)
+        else:
+            A, B = self.config.prior()
+            f = A @ s_star + B @ a_star
+        return Publication(self.model_seq, s_star.copy(), a_star.copy(),
+                           np.asarray(A), np.asarray(B), np.ravel(f))
+
+    # --- persistence -------------------------------------------------------------------------
+
+    def save(self, path) -> None:
+        """Write the active set and the model's params to ``path`` (.npz, no pickle; atomic)."""
+        arrays = {'format': np.array(FILE_FORMAT), 'model_seq': np.array(self.model_seq),
+                  'target': np.array(self.config.target)}
+        for key, rows in (('t', [[tr.t] for tr in self.active]), ('S', [tr.s for tr in self.active]),
+                          ('A', [tr.a for tr in self.active]), ('S1', [tr.s_next for tr in self.active])):
+            arrays[key] = np.array(rows, dtype=float).reshape(len(self.active), -1)
+        if self.fitted:
+            for k, v in self.model.gp.params.items():
+                arrays['param_' + k] = v
+        tmp = f'{path}.tmp'
+        with open(tmp, 'wb') as f:
+            np.savez(f, **arrays)
+        os.replace(tmp, path)
+
+    def restore(self, path) -> None:
+        """Resume from a file written by :meth:`save`; ValueError if it is corrupt or foreign."""
+        try:
+            with np.load(path, allow_pickle=False) as f:
+                data = {k: f[k] for k in f.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise ValueError(f'{path}: not a readable learner state ({exc})') from exc
+        if str(data.get('format', '')) != FILE_FORMAT:
+            raise ValueError(f'{path}: not a learner state file (expected {FILE_FORMAT})')
+        if str(data['target']) != self.config.target:
+            raise ValueError(f'{path}: saved with target {data["target"]}, configured {self.config.target}')
+        S, A, S1, t = data['S'], data['A'], data['S1'], data['t']
+        if S.shape[1:] != (self.n_states,) and len(S):
+            raise ValueError(f'{path}: states have {S.shape[1]} entries, expected {self.n_states}')
+        self.active = [Transition(float(t[i, 0]), S[i], A[i], S1[i]) for i in range(len(S))]
+        self.model_seq = int(data['model_seq'])
+        if 'param_v' in data and len(S) >= self.config.n_initial:
+            params = {k[6:]: v for k, v in data.items() if k.startswith('param_')}
+            self.model = self._new_model()
+            self.model.fit(S, A, S1, params=params, optimize=False)
+            self.fitted = True
+        self.target, self.queue = None, []

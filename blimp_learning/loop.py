@@ -1,0 +1,101 @@
+"""The online loop without ROS: simulator, pairing, learner and LQR tracker in one process.
+
+The same core objects the nodes wrap, stepped in the order the lockstep ROS graph runs them:
+state → (pairing, learner, controller) → command → next state, with the learner's cycle every
+``retrain_period`` of sim time. Used for fast online experiments (Fig. 4), tests of the
+learner's cycle and the soak; ``blimp demo`` runs the real nodes instead.
+"""
+from dataclasses import dataclass, field
+from typing import List
+
+import numpy as np
+
+from blimp_learning.control.lqr import LQRTracker, ModelRejected
+from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner
+from blimp_learning.transitions import TransitionPairer
+
+
+def test_set(sim_model, n: int, seed: int):
+    """Held-out test set: n uniform state-actions of the sim's box and their noise-free s'."""
+    rng = np.random.default_rng(seed)
+    X = sim_model.box.sample(n, rng)
+    ns = sim_model.n_observed
+    S1 = sim_model.step(X[:, :ns], X[:, ns:], noise_free=True)
+    return X, np.asarray(S1)[:, :ns]
+
+
+def rmse(model, X: np.ndarray, S1: np.ndarray) -> np.ndarray:
+    """Per-output RMSE of a DynamicsModel's predicted s' on a test set: (n_state,)."""
+    ns = S1.shape[1]
+    mean, _ = model.predict(X[:, :ns], X[:, ns:])
+    return np.sqrt(np.mean((mean - S1) ** 2, axis=0))
+
+
+@dataclass
+class LoopRecord:
+    """Per-cycle history of a closed-loop run."""
+
+    t: List[float] = field(default_factory=list)
+    active: List[int] = field(default_factory=list)
+    rmse: List[np.ndarray] = field(default_factory=list)
+    best_gain: List[float] = field(default_factory=list)
+    fit_seconds: List[float] = field(default_factory=list)
+    commands: List[float] = field(default_factory=list)
+    reports: List[CycleReport] = field(default_factory=list)
+
+
+class ClosedLoop:
+    """Sim + learner + LQR tracker, stepped once per sim period."""
+
+    def __init__(self, simulation, config: LearnerConfig, Q, R, tolerance, retrain_period: float = 2.5,
+                 safe_command: float = 0.0, test=None):
+        self.sim = simulation
+        self.learner = OnlineLearner(config)
+        self.pairer = TransitionPairer(config.dt, 0.2, config.x_lo, config.x_hi, config.n_actions)
+        self.tracker = LQRTracker(Q, R, tolerance)
+        self.retrain_period = retrain_period
+        self.safe = np.array([safe_command])
+        self.test = test
+        self.next_cycle = retrain_period
+        self.record = LoopRecord()
+
+    def _cycle(self, t: float) -> None:
+        pub, report = self.learner.cycle(t)
+        if pub is not None:
+            try:
+                self.tracker.set_model(pub.A, pub.B, pub.f, pub.s_star, pub.a_star)
+            except ModelRejected:
+                self.learner.counts['model_rejected'] += 1
+        else:
+            self.tracker.law = None
+        r = self.record
+        r.t.append(t)
+        r.active.append(report.active_set_size)
+        r.best_gain.append(report.best_gain)
+        r.fit_seconds.append(report.fit_seconds)
+        r.reports.append(report)
+        if self.test is not None and self.learner.fitted:
+            r.rmse.append(rmse(self.learner.model, *self.test))
+        else:
+            r.rmse.append(np.full(self.learner.n_states, np.nan))
+
+    def step(self) -> None:
+        """One sim period: observe, maybe run the learner's cycle, command, advance the sim."""
+        t, s = self.sim.t, self.sim.observed[:self.learner.n_states]
+        tr = self.pairer.on_state(t, s)
+        if tr is not None:
+            self.learner.observe(tr)
+        if t + 1e-9 >= self.next_cycle:
+            self._cycle(t)
+            self.next_cycle += self.retrain_period
+        a = self.tracker.command(s)[0] if self.tracker.law is not None else self.safe
+        self.pairer.on_command(a)
+        self.record.commands.append(float(a[0]))
+        self.sim.step(a)
+
+    def run(self, duration: float) -> LoopRecord:
+        """Step for ``duration`` sim seconds; return the record."""
+        end = self.sim.t + duration
+        while self.sim.t < end - 1e-9:
+            self.step()
+        return self.record

@@ -1,0 +1,212 @@
+"""blimp_learner_node: pairs transitions, refits the MOGP every retrain_period, publishes targets.
+
+Subscribes /blimp/state and /blimp/motor_cmd; every ``retrain_period`` (node clock: sim time
+with use_sim_time) runs ``learner.OnlineLearner.cycle`` and publishes /blimp/learner/target and
+/blimp/learner/jacobians (same model_seq, transient_local) and /diagnostics. On the robot the
+cycle runs on a worker thread so state callbacks keep flowing during a fit; with
+``inline_cycle`` (lockstep runs, tests) it runs in the timer callback, which makes runs
+reproducible. The learner state (active set and params) is saved to ``model_path`` on shutdown
+and every ``save_period``; ``load_path`` resumes from such a file.
+"""
+import threading
+import time
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+
+from diagnostic_msgs.msg import DiagnosticArray
+from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from blimp_learning import msgs
+from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner, Publication
+from blimp_learning.nodes.common import (
+    LATCHED_QOS,
+    STATE_QOS,
+    ConfigError,
+    RateLimitedLog,
+    declare_config,
+    diagnostic_array,
+    run,
+    status,
+)
+from blimp_learning.transitions import TransitionPairer
+
+
+@dataclass
+class LearnerNodeConfig(LearnerConfig):
+    """LearnerConfig plus what only the node needs (periods in the node's clock, paths)."""
+
+    retrain_period: float = 2.5
+    dt_tolerance: float = 0.2
+    inline_cycle: bool = False
+    model_path: str = ''
+    save_period: float = 60.0
+    load_path: str = ''
+
+    def validate(self) -> 'LearnerNodeConfig':
+        """Raise ValueError naming the first bad parameter; return self."""
+        super().validate()
+        for name in ('retrain_period', 'dt_tolerance', 'save_period'):
+            if not getattr(self, name) > 0:
+                raise ValueError(f'parameter {name}: must be positive')
+        return self
+
+
+class LearnerNode(Node):
+    """The online learner: a thin shell over TransitionPairer and OnlineLearner."""
+
+    def __init__(self, **kwargs):
+        super().__init__('blimp_learner_node', **kwargs)
+        self.config = declare_config(self, LearnerNodeConfig, on_change=self._on_change)
+        c = self.config
+        self.log = RateLimitedLog(self.get_logger())
+        self.pairer = TransitionPairer(c.dt, c.dt_tolerance, c.x_lo, c.x_hi, c.n_actions)
+        self.learner = OnlineLearner(LearnerConfig(**{k: getattr(c, k) for k in
+                                                      LearnerConfig.__dataclass_fields__}))
+        if c.load_path:
+            try:
+                self.learner.restore(c.load_path)
+            except ValueError as exc:
+                raise ConfigError(f'parameter load_path: {exc}') from exc
+            self.get_logger().info(f'resumed from {c.load_path}: {len(self.learner.active)} points')
+        self.pending: deque = deque()          # transitions waiting for the next cycle
+        self.last_report = CycleReport(t=0.0, active_set_size=len(self.learner.active))
+        self.last_publication = None
+        self.cycles = 0
+        self._lock = threading.Lock()          # one cycle (or save) at a time
+        self._pool = None if c.inline_cycle else ThreadPoolExecutor(max_workers=1)
+        self._future = None
+        self._last_save = time.monotonic()
+        self.target_pub = self.create_publisher(Float64MultiArray, '/blimp/learner/target', LATCHED_QOS)
+        self.jac_pub = self.create_publisher(Float64MultiArray, '/blimp/learner/jacobians', LATCHED_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(Odometry, '/blimp/state', self.on_state, STATE_QOS)
+        self.create_subscription(Float64MultiArray, '/blimp/motor_cmd', self.on_command, STATE_QOS)
+        self.create_timer(c.retrain_period, self.on_timer)
+        self.create_timer(1.0, self.maybe_save, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _on_change(self, config: LearnerNodeConfig) -> None:
+        # Settings read at each use (rule, thresholds, tolerances) apply from the next cycle;
+        # the box, dt and periods are fixed at start-up (the timers and buffers depend on them).
+        self.config = config
+        for k in ('rule', 'targets_per_cycle', 'gain_threshold', 'reach_tolerance', 'target_timeout',
+                  'refit_every', 'n_candidates'):
+            setattr(self.learner.config, k, getattr(config, k))
+
+    # --- callbacks ---------------------------------------------------------------------------
+
+    def on_command(self, msg: Float64MultiArray) -> None:
+        """Hold the command applied from now on (zero-order hold)."""
+        try:
+            a = msgs.command_from_msg(msg, self.config.n_actions)
+        except ValueError as exc:
+            self.pairer.rejected['bad_command'] += 1
+            self.log.warn('bad_command', str(exc))
+            return
+        self.pairer.on_command(a)
+
+    def on_state(self, msg: Odometry) -> None:
+        """Pair the state with the previous one; queue the transition for the next cycle."""
+        try:
+            t, s = msgs.state_from_msg(msg)
+        except ValueError as exc:
+            self.pairer.rejected['non_finite'] += 1
+            self.pairer.reset()
+            self.log.warn('bad_state', str(exc))
+            return
+        before = sum(self.pairer.rejected.values())
+        tr = self.pairer.on_state(t, s)
+        if tr is not None:
+            self.pending.append(tr)
+        elif sum(self.pairer.rejected.values()) > before:
+            reason = max(self.pairer.rejected, key=self.pairer.rejected.get)
+            self.log.warn('rejected_transition', f'rejected so far: {dict(self.pairer.rejected)} '
+                          f'(most: {reason})')
+
+    def on_timer(self) -> None:
+        """Run one learner cycle, inline or on the worker thread (skipped if one is running)."""
+        t = self.get_clock().now().nanoseconds * 1e-9
+        if self._pool is None:
+            self._publish(*self._cycle(t))
+            return
+        if self._future is not None and not self._future.done():
+            self.learner.counts['cycles_skipped_busy'] += 1
+            return
+        self._future = self._pool.submit(self._cycle_and_publish, t)
+
+    def _cycle(self, t: float):
+        with self._lock:
+            while self.pending:
+                self.learner.observe(self.pending.popleft())
+            return self.learner.cycle(t)
+
+    def _cycle_and_publish(self, t: float) -> None:
+        try:
+            self._publish(*self._cycle(t))
+        except Exception as exc:  # a worker's exception would vanish silently in its future
+            self.get_logger().error(f'learner cycle failed: {exc!r}')
+
+    def _publish(self, pub: Publication, report: CycleReport) -> None:
+        self.cycles += 1
+        self.last_report = report
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if pub is not None:
+            self.last_publication = pub
+            self.target_pub.publish(msgs.target_to_msg(now, pub.model_seq, pub.s_star, pub.a_star))
+            self.jac_pub.publish(msgs.jacobians_to_msg(now, pub.model_seq, self.config.dt,
+                                                       pub.A, pub.B, pub.f))
+        if report.refit or not report.model_ok or report.converged:
+            self.get_logger().info(
+                f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
+                f'NLL {report.nll:.2f}, best gain {report.best_gain:.3f}'
+                + (f', {report.reason}' if report.reason else ''))
+        self.diag_pub.publish(diagnostic_array(self, self._status(report)))
+
+    def _status(self, report: CycleReport):
+        level = 'OK'
+        if not report.model_ok:
+            level = 'ERROR' if not self.learner.fitted else 'WARN'
+        values = {
+            'model_seq': self.learner.model_seq, 'active_set_size': report.active_set_size,
+            'fit_ms': round(report.fit_seconds * 1e3, 1), 'nll': report.nll,
+            'best_gain': report.best_gain, 'converged': report.converged,
+            'transitions_accepted': self.pairer.accepted, 'buffer_size': len(self.learner.buffer),
+            **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},
+            **report.counts,
+        }
+        message = report.reason or ('converged' if report.converged else 'learning')
+        return status('blimp_learning/learner', level, message, values)
+
+    def maybe_save(self) -> None:
+        """Save the learner state every save_period wall seconds (when a path is set)."""
+        if self.config.model_path and time.monotonic() - self._last_save >= self.config.save_period:
+            self.save()
+
+    def save(self) -> None:
+        """Write the learner state to model_path; a failure is logged, never raised."""
+        if not self.config.model_path:
+            return
+        self._last_save = time.monotonic()
+        try:
+            with self._lock:
+                self.learner.save(self.config.model_path)
+        except OSError as exc:
+            self.log.warn('save_failed', f'{self.config.model_path}: {exc}')
+
+    def close(self) -> None:
+        """Finish a running cycle, save, and stop the worker."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+        self.save()
+
+
+def main(args=None) -> int:
+    """Entry point: blimp_learner_node --ros-args --params-file config/learner.yaml."""
+    return run(LearnerNode, args, prog='blimp_learner_node')
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

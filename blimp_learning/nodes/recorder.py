@@ -1,0 +1,162 @@
+"""blimp_recorder_node: subscribe raw to the contract topics and write a rosbag2 MCAP bag.
+
+Thin shell over ``blimp_learning.bag.writer``: each callback hands the serialized bytes and
+the node's clock (sim time under ``use_sim_time``) to the BagWriter. SIGINT and SIGTERM stop
+spinning, drain what DDS already delivered, and close the bag (summary and metadata.yaml).
+"""
+import importlib
+import signal
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+from blimp_learning.bag.contract import CONTRACT, TopicSpec, topic_spec
+from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, BagWriteError, BagWriter
+
+
+def message_class(msgtype: str):
+    """The rclpy message class of ``pkg/msg/Type``."""
+    pkg, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def subscription_qos(spec: TopicSpec, depth: int) -> QoSProfile:
+    """QoS compatible with the offered one: same reliability and durability, a deeper queue."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=max(depth, spec.qos.depth),
+        reliability=ReliabilityPolicy.RELIABLE if spec.reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if spec.transient_local
+                    else DurabilityPolicy.VOLATILE))
+
+
+def default_output_dir() -> str:
+    """bags/blimp_YYYY_MM_DD-HH_MM_SS under the current directory."""
+    return str(Path('bags') / time.strftime('blimp_%Y_%m_%d-%H_%M_%S'))
+
+
+class RecorderNode(Node):
+    """Records every topic of ``topics`` into the bag at ``output_dir``.
+
+    Parameters: ``output_dir`` ('' = timestamped folder under bags/), ``topics`` (contract
+    names or ``name:pkg/msg/Type``), ``chunk_size`` [bytes], ``flush_period`` [s of wall time,
+    0 = only at chunk_size], ``fsync``, ``queue_depth``.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__('blimp_recorder_node', **kwargs)
+        self.declare_parameter('output_dir', '')
+        self.declare_parameter('topics', list(CONTRACT))
+        self.declare_parameter('chunk_size', DEFAULT_CHUNK_SIZE)
+        self.declare_parameter('flush_period', 1.0)
+        self.declare_parameter('fsync', False)
+        self.declare_parameter('queue_depth', 100)
+        output = self.get_parameter('output_dir').value or default_output_dir()
+        try:
+            specs = [topic_spec(entry) for entry in self.get_parameter('topics').value]
+        except ValueError as exc:
+            raise BagWriteError(f'parameter topics: {exc}') from None
+        self.writer = BagWriter(output, specs, chunk_size=self.get_parameter('chunk_size').value,
+                                fsync=self.get_parameter('fsync').value).open()
+        self.failed = False
+        self.received = {spec.name: 0 for spec in specs}
+        depth = self.get_parameter('queue_depth').value
+        for spec in specs:
+            self.create_subscription(
+                message_class(spec.msgtype), spec.name,
+                lambda data, topic=spec.name: self._on_message(topic, data),
+                subscription_qos(spec, depth), raw=True)
+        period = self.get_parameter('flush_period').value
+        if period > 0:
+            # Wall time: under sim time a paused /clock must not stop the crash-safety flush.
+            self.create_timer(period, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f'recording {len(specs)} topics to {self.writer.path}')
+
+    def _on_message(self, topic: str, data: bytes) -> None:
+        self.received[topic] += 1
+        if self.writer.is_open:
+            self._guard(self.writer.write, topic, self.get_clock().now().nanoseconds, data)
+
+    def _flush(self) -> None:
+        if self.writer.is_open:
+            self._guard(self.writer.flush)
+
+    def _guard(self, action, *args) -> None:
+        try:
+            action(*args)
+        except BagWriteError as exc:
+            self.failed = True
+            self.get_logger().warning(str(exc))
+
+    def close_bag(self) -> None:
+        """Close the bag and log what it holds."""
+        was_open = self.writer.is_open
+        try:
+            self.writer.close()
+        except BagWriteError as exc:
+            self.failed = True
+            self.get_logger().error(str(exc))
+            return
+        if was_open:
+            counts = ', '.join(f'{k} {v}' for k, v in self.writer.counts.items() if v)
+            self.get_logger().info(f'closed {self.writer.path}: {self.writer.message_count} messages'
+                                   f'{" (" + counts + ")" if counts else ""}')
+
+
+def _drain(executor, limit: int = 100000) -> None:
+    """Run the callbacks of messages DDS already delivered, then return."""
+    for _ in range(limit):
+        try:
+            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except (TimeoutException, ExternalShutdownException):
+            return
+        handler()
+
+
+def main(args=None) -> int:
+    """Run the recorder until SIGINT/SIGTERM or a write failure; return the exit code."""
+    stop = []
+
+    def request_stop(signum, frame):
+        stop.append(signum)
+
+    # Our own handlers (not rclpy's): the context must stay alive to drain and close the bag.
+    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    node = None
+    executor = SingleThreadedExecutor()
+    try:
+        try:
+            node = RecorderNode()
+        except BagWriteError as exc:
+            print(f'blimp_recorder_node: {exc}', file=sys.stderr)
+            return 1
+        executor.add_node(node)
+        while not stop and not node.failed:
+            executor.spin_once(timeout_sec=0.1)
+        if not node.failed:
+            _drain(executor)
+        node.close_bag()
+        return 1 if node.failed else 0
+    except (KeyboardInterrupt, ExternalShutdownException):
+        if node is not None:
+            node.close_bag()
+        return 0
+    finally:
+        executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,30 @@
+# blimp_learner_node: online MOGP learning with information-gain targets (SI units).
+# Box defaults: the paper's real blimp, h in [-1, 1] m, hdot in [-0.6, 0.6] m/s, a in [-1, 1].
+blimp_learner_node:
+  ros__parameters:
+    dt: 0.25                     # s, state period of the sim or driver
+    dt_tolerance: 0.2            # a state pair whose period is off by more than 20 % is rejected
+    x_lo: [-1.0, -0.6, -1.0]     # state-action box [h, hdot, a]: candidates and accepted data
+    x_hi: [1.0, 0.6, 1.0]
+    n_actions: 1
+    retrain_period: 2.5          # s (node clock: sim time with use_sim_time)
+    inline_cycle: false          # true: run the cycle in the timer callback (lockstep, tests)
+    rule: default                # default (measured best), paper, joint, alc, mi, random, grid
+    targets_per_cycle: 1         # targets asked per round (the paper rule asks one per output)
+    n_candidates: 2000           # uniform candidates scored per selection
+    n_initial: 4                 # points before the first GP fit (random targets, prior model)
+    refit_every: 4               # full hyperparameter fit every k new points (paper: 4)
+    gain_threshold: 0.0          # stop asking for targets below this best gain (0: never)
+    reach_tolerance: 0.1         # a transition within 10 % of each box side reached the target
+    target_timeout: 15.0         # s; then the closest transition seen is taken instead
+    max_active: 200              # active-set cap: at it the learner stops asking for targets
+    buffer_size: 20000           # transitions kept (a ring buffer: the oldest go first)
+    target: prior                # prior (GP on the residual of the model below), delta or next
+    prior_A: [1.0, 0.25, 0.0, 1.0]   # nominal discrete model s' = A0 s + B0 a (row-major)
+    prior_B: [0.0, 0.04]             # dt * k_T / m_eff = 0.25 * 0.3 / 1.9
+    noise_floor: 0.01            # lower bound of the fitted noise std: the sensor's noise
+    restarts: 2                  # seeded optimiser restarts besides warm, default and nested
+    seed: 0
+    model_path: ''               # learner state (.npz) written here on shutdown and every save_period
+    save_period: 60.0            # s (wall)
+    load_path: ''                # resume from a saved learner state
