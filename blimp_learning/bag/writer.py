@@ -48,25 +48,22 @@ class _StagedFile:
 
     def commit(self) -> None:
         """Write the staged bytes; on failure cut the file back to the last commit and raise."""
-        view = memoryview(self.buf)
+        data = bytes(self.buf)
+        self.buf.clear()
         done = 0
         try:
-            while done < len(view):
-                done += os.write(self.fd, view[done:])
+            while done < len(data):
+                done += os.write(self.fd, data[done:])
             if self.fsync:
                 os.fsync(self.fd)
         except OSError:
-            self.buf.clear()
             try:
                 os.ftruncate(self.fd, self.base)
                 os.lseek(self.fd, self.base, os.SEEK_SET)
             except OSError:
                 pass  # the reader still recovers up to the last complete chunk
             raise
-        finally:
-            view.release()
-        self.base += len(self.buf)
-        self.buf.clear()
+        self.base += len(data)
 
     def close(self) -> None:
         if self.fd < 0:
@@ -256,6 +253,9 @@ class BagWriter:
                 writer.close()
             except OSError:
                 writer.abort()
+                self.error = (f'write to {self.path} failed ({exc.strerror or exc}) and the bag '
+                              f'could not be finished; its MCAP file is readable up to the last '
+                              f'complete chunk ({self.message_count} messages)')
             raise BagWriteError(self.error) from None
         if len(storage.chunks) != nchunks:
             self._commit_counts()

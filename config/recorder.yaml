@@ -1,0 +1,15 @@
+# blimp_recorder_node: --ros-args --params-file config/recorder.yaml
+blimp_recorder_node:
+  ros__parameters:
+    output_dir: ''           # '' = bags/blimp_YYYY_MM_DD-HH_MM_SS under the working directory
+    topics:                  # contract topics, or name:pkg/msg/Type for others
+      - /blimp/state
+      - /blimp/motor_cmd
+      - /blimp/learner/target
+      - /blimp/learner/jacobians
+      - /diagnostics
+      - /clock
+    chunk_size: 262144       # bytes; a chunk is committed to disk when it grows past this
+    flush_period: 1.0        # s of wall time between commits (bounds the loss at kill -9); 0 = off
+    fsync: false             # also fsync each commit (only power loss needs it)
+    queue_depth: 100         # subscription depth for volatile topics
