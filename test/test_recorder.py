@@ -95,6 +95,8 @@ def record_run(graph, output_dir, n_states=N_STATES):
             spin_until_idle(graph.executor)
             sent.setdefault(topic, []).append((t, msg))
     rec.close_bag()
+    for pub in pubs.values():  # their latched messages must not reach later subscribers
+        talker.destroy_publisher(pub)
     return sent
 
 
