@@ -15,7 +15,7 @@ from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner
 from blimp_learning.transitions import TransitionPairer
 
 
-def test_set(sim_model, n: int, seed: int):
+def held_out_set(sim_model, n: int, seed: int):
     """Held-out test set: n uniform state-actions of the sim's box and their noise-free s'."""
     rng = np.random.default_rng(seed)
     X = sim_model.box.sample(n, rng)

@@ -14,6 +14,7 @@ from collections import deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
@@ -75,6 +76,7 @@ class LearnerNode(Node):
         self.pending: deque = deque()          # transitions waiting for the next cycle
         self.last_report = CycleReport(t=0.0, active_set_size=len(self.learner.active))
         self.last_publication = None
+        self.best_gain = float('nan')          # of the last selection
         self.cycles = 0
         self._lock = threading.Lock()          # one cycle (or save) at a time
         self._pool = None if c.inline_cycle else ThreadPoolExecutor(max_workers=1)
@@ -152,6 +154,8 @@ class LearnerNode(Node):
     def _publish(self, pub: Publication, report: CycleReport) -> None:
         self.cycles += 1
         self.last_report = report
+        if np.isfinite(report.best_gain):
+            self.best_gain = report.best_gain
         now = self.get_clock().now().nanoseconds * 1e-9
         if pub is not None:
             self.last_publication = pub

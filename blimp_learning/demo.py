@@ -1,0 +1,160 @@
+"""`blimp demo`: the simulated closed loop — sim, learner, controller, recorder in one process.
+
+All four real nodes on one SingleThreadedExecutor, the sim in lockstep publishing /clock as
+fast as the loop answers, the others on sim time with the learner's cycle inline: a run is
+reproducible from its seed. Prints progress (active-set size, RMSE on a held-out simulated
+test set, best information gain) every few simulated seconds, then a summary, the bag's path
+and a PNG learning curve.
+"""
+import argparse
+import os
+import sys
+import time
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+
+STALL_SECONDS = 120.0
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of `blimp demo`."""
+    parser.add_argument('--duration', type=float, default=300.0,
+                        help='simulated seconds to run (default 300: the height error settles)')
+    parser.add_argument('--rule', default=None, help='selection rule (default: config/learner.yaml)')
+    parser.add_argument('--seed', type=int, default=0, help='seed of the sim noise and the learner')
+    parser.add_argument('--config-dir', default=str(CONFIG), help='folder with the node YAML files')
+    parser.add_argument('--output', default=None,
+                        help='bag directory (default bags/demo_<time>); the PNG goes beside it')
+    parser.add_argument('--progress', type=float, default=20.0, help='simulated seconds between lines')
+    parser.add_argument('--no-record', action='store_true', help='run without the recorder')
+
+
+def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None):
+    """The four nodes of the demo, configured from ``config_dir`` for a lockstep sim-time run."""
+    from rclpy.parameter import Parameter
+
+    from blimp_learning.nodes.controller import ControllerNode
+    from blimp_learning.nodes.learner import LearnerNode
+    from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
+
+    def params(name, file, **extra):
+        base = parameter_overrides_from_yaml(str(config_dir / file), name)
+        return base + [Parameter(k, value=v) for k, v in extra.items()]
+
+    sim_time = {'use_sim_time': True}
+    sim = BlimpSimNode(context=context, parameter_overrides=params(
+        'blimp_sim_node', 'sim.yaml', publish_clock=True, lockstep=True, lockstep_timeout=0.0,
+        real_time_factor=0.0, seed=seed, wait_for_subscribers=2))
+    learner_extra = dict(sim_time, inline_cycle=True, seed=seed)
+    if rule is not None:
+        learner_extra['rule'] = rule
+    learner = LearnerNode(context=context, parameter_overrides=params(
+        'blimp_learner_node', 'learner.yaml', **learner_extra))
+    # In lockstep a wall-clock pause is the learner's inline fit, not a stalled sim: no watchdog.
+    controller = ControllerNode(context=context, parameter_overrides=params(
+        'blimp_controller_node', 'controller.yaml', state_timeout=1e9, **sim_time))
+    nodes = [sim, learner, controller]
+    if bag_dir is not None:
+        from blimp_learning.nodes.recorder import RecorderNode
+        nodes.append(RecorderNode(context=context, parameter_overrides=params(
+            'blimp_recorder_node', 'recorder.yaml', output_dir=str(bag_dir), **sim_time)))
+    return nodes
+
+
+def plot_curve(path: Path, t, active, err, title: str) -> None:
+    """Height and speed RMSE against active-set size (the paper's Fig. 4 layout)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    err = np.asarray(err)
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    for ax, j, name in zip(axes, range(2), ('height h [m]', 'speed ḣ [m/s]'), strict=True):
+        ax.plot(active, err[:, j], 'o-')
+        ax.set_xlabel('active-set size')
+        ax.set_ylabel(f'RMSE of next {name}')
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def run(args) -> int:
+    """Run the demo; 0 on success."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    from blimp_learning.loop import rmse, held_out_set
+    from blimp_learning.nodes.common import ConfigError
+    from blimp_sim.model import ModelError
+
+    config_dir = Path(args.config_dir)
+    stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
+    bag_dir = None if args.no_record else Path(args.output or f'bags/demo_{stamp}')
+    context = Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    nodes = []
+    try:
+        try:
+            nodes = build_graph(context, config_dir, bag_dir, args.seed, args.rule)
+        except (ConfigError, ModelError, ValueError, OSError) as exc:
+            print(f'blimp demo: {exc}', file=sys.stderr)
+            return 1
+        sim, learner = nodes[0], nodes[1]
+        for node in nodes:
+            executor.add_node(node)
+        test = held_out_set(sim.sim.model, 500, seed=12345)
+        t_end = sim.sim.t + args.duration
+        next_print = sim.sim.t + args.progress
+        wall0 = time.monotonic()
+        curve = []
+        print(f'blimp demo: {args.duration:.0f} simulated s, rule '
+              f'{learner.config.rule}, bag {bag_dir or "(none)"}', file=sys.stderr)
+        last_t, last_progress = sim.sim.t, time.monotonic()
+        while sim.sim.t < t_end + 3.0 and rclpy.ok(context=context):   # a little past the end
+            executor.spin_once(timeout_sec=0.05)
+            if sim.sim.t != last_t:
+                last_t, last_progress = sim.sim.t, time.monotonic()
+            elif time.monotonic() - last_progress > STALL_SECONDS:
+                print(f'blimp demo: simulated time stuck at {last_t:.2f} s for {STALL_SECONDS} wall s',
+                      file=sys.stderr)
+                return 1
+            if sim.sim.t >= next_print:
+                next_print += args.progress
+                err = rmse(learner.learner.model, *test) if learner.learner.fitted else [np.nan] * 2
+                n = len(learner.learner.active)
+                if not curve or curve[-1][1] != n:
+                    curve.append((sim.sim.t, n, *err))
+                print(f't={sim.sim.t:6.1f} s  active set {n:3d}  RMSE h {err[0]:.4f} m  '
+                      f'ḣ {err[1]:.4f} m/s  best gain {learner.best_gain:.3f}', file=sys.stderr)
+        wall = time.monotonic() - wall0
+        ctrl = nodes[2]
+        print(f'summary: {args.duration:.0f} simulated s in {wall:.1f} wall s '
+              f'({args.duration / wall:.1f}x real time); active set {len(learner.learner.active)}; '
+              f'targets reached {learner.learner.counts["reached"]}, abandoned '
+              f'{learner.learner.counts["abandoned"]}; transitions {learner.pairer.accepted}, '
+              f'rejected {dict(learner.pairer.rejected)}; controller fallbacks '
+              f'{ {k: v for k, v in ctrl.counts.items() if k.startswith("fallback")} }')
+        if bag_dir is not None:
+            nodes[-1].close_bag()
+            print(f'bag: {bag_dir}')
+            if len(curve) > 1:
+                png = bag_dir.parent / f'{bag_dir.name}_learning_curve.png'
+                c = np.array(curve)
+                plot_curve(png, c[:, 0], c[:, 1], c[:, 2:], f'blimp demo, rule {learner.config.rule}')
+                print(f'learning curve: {png}')
+        return 0
+    finally:
+        executor.shutdown()
+        for node in nodes:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        context.try_shutdown()

@@ -1,0 +1,51 @@
+"""The whole loop in one process over real DDS: sim (lockstep, /clock), learner, controller."""
+from pathlib import Path
+
+import numpy as np
+from rclpy.node import Node
+from std_msgs.msg import Float64MultiArray
+
+from blimp_learning.demo import build_graph
+from blimp_learning.loop import rmse, held_out_set
+from blimp_learning.nodes.common import STATE_QOS
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+DURATION = 90.0
+
+
+def run_loop(graph, seed, bag_dir=None):
+    nodes = build_graph(graph.context, CONFIG, bag_dir, seed)
+    for node in nodes:
+        graph.add(node)
+    sim, learner, controller = nodes[:3]
+    probe = graph.add(Node('probe', context=graph.context))
+    commands = []
+    probe.create_subscription(Float64MultiArray, '/blimp/motor_cmd',
+                              lambda m: commands.append(m.data[0]), STATE_QOS)
+    assert graph.spin_until(lambda: sim.sim.t >= DURATION + 1.0, timeout=240)
+    return sim, learner, controller, np.array(commands), nodes
+
+
+def test_closed_loop_learns_reaches_targets_and_is_reproducible(graph, tmp_path):
+    sim, learner, controller, commands, nodes = run_loop(graph, seed=3, bag_dir=tmp_path / 'bag')
+    nodes[-1].close_bag()
+    active = np.array([tr.x for tr in learner.learner.active])
+    assert len(active) >= 6
+    assert learner.learner.counts['reached'] > 0
+    assert controller.counts['targets_reached'] > 0
+    assert len(commands) > 0.9 * DURATION / 0.25
+    assert np.all(np.isfinite(commands)) and np.all(np.abs(commands) <= 1.0)
+    err = rmse(learner.learner.model, *held_out_set(sim.sim.model, 300, seed=99))
+    assert err[0] < 0.02 and err[1] < 0.05, err       # thresholds: measured 0.004 / 0.013
+    assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
+
+    graph.close()
+    from conftest import Graph
+    graph2 = Graph(graph.context)
+    try:
+        _, learner2, _, commands2, _ = run_loop(graph2, seed=3)
+        active2 = np.array([tr.x for tr in learner2.learner.active])
+        np.testing.assert_array_equal(active2, active)
+        np.testing.assert_array_equal(commands2[:len(commands)], commands[:len(commands2)])
+    finally:
+        graph2.close()
