@@ -6,7 +6,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning.demo import build_graph
-from blimp_learning.loop import rmse, held_out_set
+from blimp_learning.loop import held_out_set, rmse
 from blimp_learning.nodes.common import STATE_QOS
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
