@@ -89,7 +89,7 @@ def run(args) -> int:
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from blimp_learning.loop import rmse, held_out_set
+    from blimp_learning.loop import held_out_set, rmse
     from blimp_learning.nodes.common import ConfigError
     from blimp_sim.model import ModelError
 
