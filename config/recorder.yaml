@@ -12,4 +12,4 @@ blimp_recorder_node:
     chunk_size: 262144       # bytes; a chunk is committed to disk when it grows past this
     flush_period: 1.0        # s of wall time between commits (bounds the loss at kill -9); 0 = off
     fsync: false             # also fsync each commit (only power loss needs it)
-    queue_depth: 100         # subscription depth for volatile topics
+    queue_depth: 1000        # subscription depth: a recorder that falls behind must not drop

@@ -24,11 +24,16 @@ DT_NS = 250_000_000
 
 # --- helpers shared with test_replay ------------------------------------------------------
 
-def contract_publishers(node, topics=tuple(CONTRACT)):
-    """Publishers with the contract's own QoS (transient_local where the contract says so)."""
+def contract_publishers(node, topics=tuple(CONTRACT), depth_min=1):
+    """Publishers with the contract's own QoS (transient_local where the contract says so).
+
+    ``depth_min``: a deeper writer history, so reliable repair can resend every sample of a
+    burst to another process (keep_last 10 overwrote unacknowledged samples under load).
+    """
     from blimp_learning.bag.replay import rclpy_qos
     from blimp_learning.nodes.recorder import message_class
-    return {t: node.create_publisher(message_class(CONTRACT[t].msgtype), t, rclpy_qos(CONTRACT[t].qos))
+    return {t: node.create_publisher(message_class(CONTRACT[t].msgtype), t,
+                                     rclpy_qos(CONTRACT[t].qos, depth_min=depth_min))
             for t in topics}
 
 
@@ -292,7 +297,7 @@ def publish_acked(pubs, batches):
 def talker_matched(graph):
     from rclpy.node import Node
     talker = graph.add(Node('talker', context=graph.context))
-    pubs = contract_publishers(talker, (STATE, COMMAND, TARGET))
+    pubs = contract_publishers(talker, (STATE, COMMAND, TARGET), depth_min=1000)
     assert graph.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 30.0)
     return pubs
 

@@ -57,7 +57,7 @@ class RecorderNode(Node):
         self.declare_parameter('chunk_size', DEFAULT_CHUNK_SIZE)
         self.declare_parameter('flush_period', 1.0)
         self.declare_parameter('fsync', False)
-        self.declare_parameter('queue_depth', 100)
+        self.declare_parameter('queue_depth', 1000)
         output = self.get_parameter('output_dir').value or default_output_dir()
         try:
             specs = [topic_spec(entry) for entry in self.get_parameter('topics').value]
