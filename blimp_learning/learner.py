@@ -17,6 +17,7 @@ the nominal linear model ``prior_A``, ``prior_B`` of the configuration. With ``t
 GP's Jacobians at 4-10 points drove the blimp out of its box (344 of 800 transitions), the
 prior-mean model's kept it flying (docs/results/online.md).
 """
+import io
 import os
 import time
 import zipfile
@@ -27,7 +28,7 @@ from typing import List, Optional
 import numpy as np
 
 from blimp_learning.active import select
-from blimp_learning.gp import DynamicsModel
+from blimp_learning.gp import MOGP, DynamicsModel
 from blimp_learning.prior_model import PriorMeanModel
 from blimp_learning.transitions import Transition
 
@@ -285,9 +286,12 @@ class OnlineLearner:
         for key, rows in (('t', [[tr.t] for tr in self.active]), ('S', [tr.s for tr in self.active]),
                           ('A', [tr.a for tr in self.active]), ('S1', [tr.s_next for tr in self.active])):
             arrays[key] = np.array(rows, dtype=float).reshape(len(self.active), -1)
-        if self.fitted:
-            for k, v in self.model.gp.params.items():
-                arrays['param_' + k] = v
+        if self.fitted:   # the GP's own file, embedded: its exact posterior, not just its params
+            gp_tmp = f'{path}.gp.tmp'
+            self.model.gp.save(gp_tmp)
+            with open(gp_tmp, 'rb') as f:
+                arrays['gp'] = np.frombuffer(f.read(), dtype=np.uint8)
+            os.remove(gp_tmp)
         tmp = f'{path}.tmp'
         with open(tmp, 'wb') as f:
             np.savez(f, **arrays)
@@ -309,9 +313,11 @@ class OnlineLearner:
             raise ValueError(f'{path}: states have {S.shape[1]} entries, expected {self.n_states}')
         self.active = [Transition(float(t[i, 0]), S[i], A[i], S1[i]) for i in range(len(S))]
         self.model_seq = int(data['model_seq'])
-        if 'param_v' in data and len(S) >= self.config.n_initial:
-            params = {k[6:]: v for k, v in data.items() if k.startswith('param_')}
+        if 'gp' in data:
             self.model = self._new_model()
-            self.model.fit(S, A, S1, params=params, optimize=False)
+            gp = MOGP.load(io.BytesIO(data['gp'].tobytes()))
+            self.model.gp = gp
+            if hasattr(self.model, 'inner'):
+                self.model.inner.gp = gp
             self.fitted = True
         self.target, self.queue = None, []

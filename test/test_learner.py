@@ -1,0 +1,92 @@
+"""The learner's cycle without ROS: Algorithm 1 in the numpy closed loop, persistence, limits."""
+import numpy as np
+import pytest
+
+from blimp_learning.learner import LearnerConfig, OnlineLearner
+from blimp_learning.loop import ClosedLoop, held_out_set, rmse
+from blimp_learning.transitions import Transition
+from blimp_sim.heave import BlimpHeave
+from blimp_sim.simulation import CommandHold, Simulation
+
+Q, R, TOL = np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05]
+
+
+def loop(seed=0, **cfg):
+    model = BlimpHeave.realistic()
+    sim = Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0))
+    config = LearnerConfig(seed=seed, noise_floor=0.01, n_candidates=500, **cfg)
+    return ClosedLoop(sim, config, Q, R, TOL, test=held_out_set(model, 200, seed=5))
+
+
+def test_closed_loop_grows_the_active_set_and_is_reproducible():
+    a, b = loop(seed=1), loop(seed=1)
+    ra, rb = a.run(80.0), b.run(80.0)
+    xa = np.array([tr.x for tr in a.learner.active])
+    assert len(xa) >= 5
+    assert a.learner.counts['reached'] >= 1
+    np.testing.assert_array_equal(xa, np.array([tr.x for tr in b.learner.active]))
+    np.testing.assert_array_equal(ra.commands, rb.commands)
+    assert np.all(np.abs(ra.commands) <= 1.0)
+    # every active point is a real transition: its x lies in the box
+    assert np.all(xa >= a.learner.lo) and np.all(xa <= a.learner.hi)
+    assert ra.active == sorted(ra.active)
+
+
+def test_save_and_restore_give_the_same_model(tmp_path):
+    a = loop(seed=2)
+    a.run(60.0)
+    path = tmp_path / 'learner.npz'
+    a.learner.save(path)
+    b = OnlineLearner(a.learner.config)
+    b.restore(path)
+    assert len(b.active) == len(a.learner.active) and b.model_seq == a.learner.model_seq
+    X, S1 = held_out_set(BlimpHeave.realistic(), 50, seed=3)
+    np.testing.assert_allclose(rmse(b.model, X, S1), rmse(a.learner.model, X, S1), rtol=1e-9)
+
+
+def test_restore_rejects_foreign_files(tmp_path):
+    bad = tmp_path / 'x.npz'
+    bad.write_bytes(b'not a zip')
+    with pytest.raises(ValueError, match='not a readable learner state'):
+        OnlineLearner(LearnerConfig()).restore(bad)
+    np.savez(tmp_path / 'y.npz', format=np.array('something else'))
+    with pytest.raises(ValueError, match='not a learner state file'):
+        OnlineLearner(LearnerConfig()).restore(tmp_path / 'y.npz')
+
+
+def test_gain_threshold_stops_asking_for_targets():
+    lp = loop(seed=0, gain_threshold=1e6)
+    lp.run(80.0)
+    assert lp.learner.converged
+    assert lp.learner.target is None
+    assert any(r.reason == 'best information gain below threshold' for r in lp.record.reports)
+
+
+def test_max_active_caps_the_active_set():
+    lp = loop(seed=0, max_active=5)
+    lp.run(120.0)
+    assert len(lp.learner.active) == 5 and lp.learner.converged
+
+
+def test_timed_out_target_takes_the_closest_transition():
+    learner = OnlineLearner(LearnerConfig(target_timeout=5.0))
+    learner.cycle(0.0)                       # first (random) target
+    target = learner.target.copy()
+    near = Transition(0.0, target[:2] + 0.5, target[2:], target[:2])
+    far = Transition(0.25, target[:2] + 0.9, target[2:], target[:2])
+    learner.observe(far)
+    learner.observe(near)
+    learner.cycle(2.5)
+    assert learner.active == []              # not reached and not timed out yet
+    learner.cycle(5.0)
+    assert learner.active == [near] and learner.counts['abandoned'] == 1
+
+
+@pytest.mark.parametrize('field,value,match', [
+    ('rule', 'best', 'parameter rule'), ('x_hi', (-2.0, 0.6, 1.0), 'parameter x_hi'),
+    ('dt', -0.1, 'parameter dt'), ('target', 'other', 'parameter target'),
+    ('prior_B', (1.0,), 'parameter prior_B'),
+])
+def test_config_errors_name_the_parameter(field, value, match):
+    with pytest.raises(ValueError, match=match):
+        LearnerConfig(**{field: value}).validate()
