@@ -103,6 +103,20 @@ class LearnerConfig:
                 np.reshape(np.asarray(self.prior_B, float), (n, self.n_actions)))
 
 
+def plausible(A: np.ndarray, B: np.ndarray, B0: np.ndarray, max_radius: float = 1.5) -> bool:
+    """Whether learned derivatives are fit to steer by.
+
+    Finite, every nonzero entry of the nominal B0 matched in sign by B, and a spectral radius of A
+    at most ``max_radius`` per step.
+    """
+    if not (np.all(np.isfinite(A)) and np.all(np.isfinite(B))):
+        return False
+    nz = B0 != 0
+    if np.any(np.sign(B[nz]) != np.sign(B0[nz])):
+        return False
+    return float(np.max(np.abs(np.linalg.eigvals(A)))) <= max_radius
+
+
 @dataclass
 class Publication:
     """What one cycle publishes: the target and the model's linearisation at it."""
@@ -269,11 +283,16 @@ class OnlineLearner:
 
     def _publication(self) -> Publication:
         s_star, a_star = self.target[:self.n_states], self.target[self.n_states:]
-        if self.fitted:
-            A, B, f = self.model.linearize(s_star, a_star)
-        else:
-            A, B = self.config.prior()
-            f = A @ s_star + B @ a_star
+        A0, B0 = self.config.prior()
+        if not self.fitted:
+            return Publication(self.model_seq, s_star.copy(), a_star.copy(), A0, B0,
+                               A0 @ s_star + B0 @ a_star)
+        A, B, f = self.model.linearize(s_star, a_star)
+        if not plausible(A, B, B0):
+            # A few points can give the GP's derivatives the wrong sign (measured: K flipped and
+            # the blimp flew to 12 m): steer with the nominal derivatives, keep the GP's f*.
+            self.counts['jacobian_fallback'] += 1
+            A, B = A0, B0
         return Publication(self.model_seq, s_star.copy(), a_star.copy(),
                            np.asarray(A), np.asarray(B), np.ravel(f))
 

@@ -90,3 +90,24 @@ def test_timed_out_target_takes_the_closest_transition():
 def test_config_errors_name_the_parameter(field, value, match):
     with pytest.raises(ValueError, match=match):
         LearnerConfig(**{field: value}).validate()
+
+
+def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():
+    from blimp_learning.learner import plausible
+    A0, B0 = LearnerConfig().prior()
+    assert plausible(A0, B0, B0)
+    assert not plausible(A0, -B0, B0)                      # thrust pushing down: LQR would diverge
+    assert not plausible(3.0 * A0, B0, B0)                 # explosive per-step growth
+    assert not plausible(A0, np.full_like(B0, np.nan), B0)
+    # a fitted learner whose model returns a flipped B publishes the nominal (A0, B0), counted
+    a = loop(seed=1)
+    a.run(80.0)
+    learner = a.learner
+    assert learner.fitted
+    real = learner.model.linearize
+    learner.model.linearize = lambda s, x: (lambda A, B, f: (A, -np.abs(B) - 1.0, f))(*real(s, x))
+    before = learner.counts['jacobian_fallback']
+    pub = learner._publication()
+    np.testing.assert_array_equal(pub.B, B0)
+    np.testing.assert_array_equal(pub.A, A0)
+    assert learner.counts['jacobian_fallback'] == before + 1
