@@ -17,6 +17,7 @@ the nominal linear model ``prior_A``, ``prior_B`` of the configuration. With ``t
 GP's Jacobians at 4-10 points drove the blimp out of its box (344 of 800 transitions), the
 prior-mean model's kept it flying (docs/results/online.md).
 """
+import copy
 import io
 import os
 import time
@@ -101,6 +102,18 @@ class LearnerConfig:
         n = len(self.x_lo) - self.n_actions
         return (np.reshape(np.asarray(self.prior_A, float), (n, n)),
                 np.reshape(np.asarray(self.prior_B, float), (n, self.n_actions)))
+
+
+def _non_finite(gp, nll: float) -> str:
+    """What of a fitted GP's state is non-finite ('' if nothing): the LML, params or weights."""
+    if not np.isfinite(nll):
+        return 'log marginal likelihood'
+    for key, value in getattr(gp, 'params_', {}).items():
+        if not np.all(np.isfinite(value)):
+            return f'hyperparameter {key}'
+    if not np.all(np.isfinite(getattr(gp, 'alpha_', 0.0))):
+        return 'posterior weights'
+    return ''
 
 
 def plausible(A: np.ndarray, B: np.ndarray, B0: np.ndarray, max_radius: float = 1.5) -> bool:
@@ -192,12 +205,21 @@ class OnlineLearner:
     def cycle(self, t: float) -> tuple:
         """One retrain cycle at time t: (Publication or None, CycleReport)."""
         report = CycleReport(t=t, active_set_size=len(self.active))
+        if self.target is not None and t < self.target_since:
+            # The clock went back (a sim reset): time the target from now, not from the future.
+            self.target_since = t
+            self.counts['clock_backwards'] += 1
         added = self._collect(t)
         if added and len(self.active) >= self.config.n_initial:
             self._update_model(report)
         report.active_set_size = len(self.active)
         if self.target is None and not self.converged:
-            self._next_target(t, report)
+            try:
+                self._next_target(t, report)
+            except Exception as exc:  # noqa: BLE001 -- a scoring failure must not stop the loop
+                self.queue = []
+                self.counts['select_failed'] += 1
+                report.model_ok, report.reason = False, f'target selection failed: {exc!r}'
         report.converged = self.converged
         report.counts = self.counts.copy()
         if self.target is None:
@@ -225,6 +247,9 @@ class OnlineLearner:
         A = np.array([tr.a for tr in self.active])
         S1 = np.array([tr.s_next for tr in self.active])
         t0 = time.perf_counter()
+        # A fit that raises half-way can leave the GP inconsistent (new params, old factor), and
+        # one can "succeed" with non-finite numbers: restore this copy of the last good model.
+        last_good, was_fitted = copy.deepcopy(self.model), self.fitted
         try:
             if not self.fitted or self._since_refit >= self.config.refit_every:
                 if self.model is None:
@@ -232,14 +257,24 @@ class OnlineLearner:
                 self.model.fit(S, A, S1)
                 self._since_refit = 0
                 report.refit = True
+                if not getattr(self.model.gp, 'last_fit_ok_', True):
+                    # Every optimiser start failed: the GP kept its previous hyperparameters.
+                    self.counts['optimiser_failed'] += 1
+                    report.model_ok = False
+                    report.reason = f'optimiser failed ({self.model.gp.fit_message_}); kept the last params'
             else:
                 self.model.add(S[-1:], A[-1:], S1[-1:])
+            nll = -float(self.model.gp.log_marginal_likelihood())
+            problem = _non_finite(self.model.gp, nll)
+            if problem:
+                raise FloatingPointError(f'non-finite {problem}')
             self.fitted = True
-            report.nll = -float(self.model.gp.log_marginal_likelihood())
-        except (ValueError, np.linalg.LinAlgError) as exc:
-            # The model keeps its last good state; the point stays in the active set.
+            report.nll = nll
+        except Exception as exc:  # noqa: BLE001 -- any failure of the model keeps the last good one
+            self.model, self.fitted = last_good, was_fitted
+            self._since_refit = max(self._since_refit, self.config.refit_every)  # next: a full fit
             report.model_ok = False
-            report.reason = f'fit failed: {exc}'
+            report.reason = f'fit failed: {exc}; kept the last good model'
             self.counts['fit_failed'] += 1
         self.model_seq += 1
         report.fit_seconds = time.perf_counter() - t0
@@ -287,7 +322,13 @@ class OnlineLearner:
         if not self.fitted:
             return Publication(self.model_seq, s_star.copy(), a_star.copy(), A0, B0,
                                A0 @ s_star + B0 @ a_star)
-        A, B, f = self.model.linearize(s_star, a_star)
+        try:
+            A, B, f = self.model.linearize(s_star, a_star)
+        except Exception:  # noqa: BLE001 -- the nominal model below is always usable
+            A, B, f = np.full_like(A0, np.nan), np.full_like(B0, np.nan), np.full(self.n_states, np.nan)
+        if not np.all(np.isfinite(f)):
+            self.counts['prediction_fallback'] += 1
+            f = A0 @ s_star + B0 @ a_star
         if not plausible(A, B, B0):
             # A few points can give the GP's derivatives the wrong sign (measured: K flipped and
             # the blimp flew to 12 m): steer with the nominal derivatives, keep the GP's f*.
