@@ -35,6 +35,16 @@ def _finite(values, what: str) -> np.ndarray:
     return arr
 
 
+def _stamp_and_seq(data: np.ndarray, what: str) -> Tuple[float, int]:
+    """(t, model_seq) of a ``[sec, nanosec, model_seq, ...]`` prefix; ValueError if not integers."""
+    sec, nanosec, seq = data[:3]
+    if sec < 0 or sec != int(sec) or not 0 <= nanosec < 1e9 or nanosec != int(nanosec):
+        raise ValueError(f'{what}: stamp ({sec}, {nanosec}) is not a valid sec, nanosec pair')
+    if seq < 0 or seq != int(seq) or seq >= 2.0 ** 53:
+        raise ValueError(f'{what}: model_seq {seq} is not a non-negative integer')
+    return sec + nanosec * 1e-9, int(seq)
+
+
 # --- /blimp/state: nav_msgs/Odometry ------------------------------------------------------
 
 def state_to_msg(t: float, s, h_var: float = 0.0, hdot_var: float = 0.0) -> Odometry:
@@ -74,10 +84,18 @@ def command_to_msg(a) -> Float64MultiArray:
 
 
 def command_from_msg(msg: Float64MultiArray, n_actions: int = 1) -> np.ndarray:
-    """Action vector of a motor command; ValueError on a wrong size or a non-finite value."""
+    """Action vector of a motor command; ValueError on a wrong size or a non-finite value.
+
+    The layout may be empty (as ros2_control's forward command controller accepts); when it has
+    dims they must describe the data: one dim whose size is the number of values.
+    """
     data = np.asarray(msg.data, dtype=float)[msg.layout.data_offset:]
     if data.size != n_actions:
         raise ValueError(f'motor command: expected {n_actions} value(s), got {data.size}')
+    dims = msg.layout.dim
+    if dims and (len(dims) != 1 or dims[0].size != data.size):
+        raise ValueError(f'motor command: layout {[(d.label, d.size) for d in dims]} does not describe '
+                         f'{data.size} value(s)')
     return _finite(data, 'motor command')
 
 
@@ -102,9 +120,14 @@ def target_from_msg(msg: Float64MultiArray, n_states: int = 2, n_actions: int = 
     if data.size != TARGET_OFFSET + n_states + n_actions:
         raise ValueError(f'target: expected {TARGET_OFFSET + n_states + n_actions} values, '
                          f'got {data.size}')
+    dims = msg.layout.dim
+    if dims and (len(dims) != 1 or dims[0].size != n_states + n_actions):
+        raise ValueError(f'target: layout {[(d.label, d.size) for d in dims]} does not describe '
+                         f'{n_states + n_actions} values')
     _finite(data, 'target')
+    t, seq = _stamp_and_seq(data, 'target')
     x = data[TARGET_OFFSET:]
-    return data[0] + data[1] * 1e-9, int(data[2]), x[:n_states], x[n_states:]
+    return t, seq, x[:n_states], x[n_states:]
 
 
 # --- /blimp/learner/jacobians ---------------------------------------------------------------
@@ -138,9 +161,10 @@ def jacobians_from_msg(msg: Float64MultiArray, n_states: int = 2, n_actions: int
     if data.size != JACOBIAN_OFFSET + rows * cols:
         raise ValueError(f'jacobians: expected {JACOBIAN_OFFSET + rows * cols} values, got {data.size}')
     _finite(data, 'jacobians')
+    t, seq = _stamp_and_seq(data, 'jacobians')
     dt = data[3]
     if dt <= 0:
         raise ValueError(f'jacobians: dt must be positive, got {dt}')
     M = data[JACOBIAN_OFFSET:].reshape(rows, cols)
-    return (data[0] + data[1] * 1e-9, int(data[2]), dt,
+    return (t, seq, dt,
             M[:, :n_states], M[:, n_states:n_states + n_actions], M[:, -1])

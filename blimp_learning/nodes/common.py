@@ -7,6 +7,7 @@ value kept (STYLE.md, ros2/demos).
 """
 import dataclasses
 import time
+from collections import Counter
 from typing import Callable, Dict, Iterable, Type
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -55,12 +56,16 @@ def _param_value(value):
     return list(value) if isinstance(value, tuple) else value
 
 
-def declare_config(node: Node, config_cls: Type, on_change: Callable = None):
+def declare_config(node: Node, config_cls: Type, on_change: Callable = None, fixed: Iterable[str] = ()):
     """Declare one parameter per field of ``config_cls``; return the validated config.
 
     Raises ConfigError naming the parameter when a start-up value is invalid. When
     ``on_change`` is given it is called with the new config after an accepted run-time change.
+    A run-time change is rejected (reason given, old value kept) when the new configuration
+    does not validate, or when it changes a parameter of ``fixed``: those are read once at
+    start-up (timers, buffers), so accepting a new value would be a lie.
     """
+    fixed = frozenset(fixed)
     defaults = config_cls()
     fields = [f.name for f in dataclasses.fields(config_cls)]
     for name in fields:
@@ -76,6 +81,10 @@ def declare_config(node: Node, config_cls: Type, on_change: Callable = None):
             new = build_config(config_cls, current)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        for p in params:
+            if p.name in fixed and getattr(new, p.name) != getattr(config, p.name):
+                return SetParametersResult(successful=False, reason=(
+                    f'parameter {p.name}: fixed at start-up; restart the node to change it'))
         if on_change is not None:
             on_change(new)
         return SetParametersResult(successful=True)
@@ -116,19 +125,26 @@ def diagnostic_array(node: Node, *statuses: DiagnosticStatus) -> DiagnosticArray
 
 
 class RateLimitedLog:
-    """Logs each kind of problem at most once per ``period`` seconds (wall time)."""
+    """Logs each kind of problem at most once per ``period`` seconds (wall time).
+
+    ``logged`` and ``suppressed`` count, per kind, the warnings written and those held back.
+    """
 
     def __init__(self, logger, period: float = 5.0):
         self.logger, self.period = logger, period
         self._last: Dict[str, float] = {}
+        self.logged: Counter = Counter()
+        self.suppressed: Counter = Counter()
 
     def warn(self, kind: str, message: str) -> bool:
         """Warn about ``kind`` unless it was warned about recently; return whether it logged."""
         now = time.monotonic()
         last = self._last.get(kind)
         if last is not None and now - last < self.period:
+            self.suppressed[kind] += 1
             return False
         self._last[kind] = now
+        self.logged[kind] += 1
         self.logger.warning(f'{kind}: {message}')
         return True
 

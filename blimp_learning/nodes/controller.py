@@ -54,6 +54,7 @@ class ControllerConfig:
     model_timeout: float = 10.0
     state_timeout: float = 1.0
     diagnostics_period: float = 1.0
+    warn_period: float = 5.0
 
     def validate(self) -> 'ControllerConfig':
         """Raise ValueError naming the first bad parameter; return self."""
@@ -72,6 +73,7 @@ class ControllerConfig:
             ('model_timeout', self.model_timeout > 0, 'must be positive'),
             ('state_timeout', self.state_timeout > 0, 'must be positive'),
             ('diagnostics_period', self.diagnostics_period > 0, 'must be positive'),
+            ('warn_period', self.warn_period >= 0, 'must be non-negative'),
         ]
         for name, ok, why in checks:
             if not ok:
@@ -84,11 +86,13 @@ class ControllerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('blimp_controller_node', **kwargs)
-        self.config = declare_config(self, ControllerConfig, on_change=self._apply)
+        self.config = declare_config(self, ControllerConfig, on_change=self._apply,
+                                     fixed=('diagnostics_period',))
         self.counts: Counter = Counter()
-        self.log = RateLimitedLog(self.get_logger())
+        self.log = RateLimitedLog(self.get_logger(), self.config.warn_period)
         self._targets: OrderedDict = OrderedDict()     # model_seq -> (s*, a*)
         self._jacobians: OrderedDict = OrderedDict()   # model_seq -> (t, A, B, f)
+        self._paired: OrderedDict = OrderedDict()      # model_seqs that were paired (recent)
         self.model_seq = None
         self.model_stamp = None
         self.fallback = 'no_model'
@@ -111,6 +115,8 @@ class ControllerNode(Node):
         self.tracker = LQRTracker(_square(config.Q, N_STATES, 'Q'), _square(config.R, N_ACTIONS, 'R'),
                                   config.tolerance)
         self.lo, self.hi = np.asarray(config.x_lo), np.asarray(config.x_hi)
+        if hasattr(self, 'log'):
+            self.log.period = config.warn_period
         if self.model_seq is not None:
             self._try_pair(self.model_seq)
 
@@ -122,6 +128,7 @@ class ControllerNode(Node):
 
     def on_target(self, msg: Float64MultiArray) -> None:
         """Keep the target under its model_seq and try to pair it with Jacobians."""
+        self.counts['received_target'] += 1
         try:
             _, seq, s_star, a_star = msgs.target_from_msg(msg, N_STATES, N_ACTIONS)
             x = np.concatenate([s_star, a_star])
@@ -130,25 +137,30 @@ class ControllerNode(Node):
         except ValueError as exc:
             self._reject('target', exc)
             return
-        self._remember(self._targets, seq, (s_star, a_star))
+        self._remember(self._targets, seq, (s_star, a_star), 'target')
         self._try_pair(seq)
 
     def on_jacobians(self, msg: Float64MultiArray) -> None:
         """Keep the Jacobians under their model_seq and try to pair them with a target."""
+        self.counts['received_jacobians'] += 1
         try:
             t, seq, _, A, B, f = msgs.jacobians_from_msg(msg, N_STATES, N_ACTIONS)
         except ValueError as exc:
             self._reject('jacobians', exc)
             return
-        self._remember(self._jacobians, seq, (t, A, B, f))
+        self._remember(self._jacobians, seq, (t, A, B, f), 'jacobians')
         self._try_pair(seq)
 
-    @staticmethod
-    def _remember(store: OrderedDict, seq: int, value) -> None:
+    def _remember(self, store: OrderedDict, seq: int, value, kind: str) -> None:
+        """Keep the latest 8 per kind; one dropped unpaired (its seq never matched) is counted."""
         store[seq] = value
         store.move_to_end(seq)
         while len(store) > 8:
-            store.popitem(last=False)
+            old, _ = store.popitem(last=False)
+            if old not in self._paired:
+                self.counts[f'unpaired_{kind}'] += 1
+                self.log.warn(f'unpaired_{kind}', f'model_seq {old} never matched a '
+                              f'{"target" if kind == "jacobians" else "Jacobian"}: dropped unused')
 
     def _try_pair(self, seq: int) -> None:
         if seq not in self._targets or seq not in self._jacobians:
@@ -161,11 +173,16 @@ class ControllerNode(Node):
             self._reject('model', exc)
             self.model_seq, self.fallback = None, 'rejected_model'
             return
+        self._paired[seq] = True
+        while len(self._paired) > 16:
+            self._paired.popitem(last=False)
+        if seq != self.model_seq:          # a re-publication of the same target keeps its state
+            self.was_reached = False
         self.model_seq, self.model_stamp = seq, t
-        self.was_reached = False
 
     def on_state(self, msg: Odometry) -> None:
         """Publish one command for this state: the LQR action, or the safe command."""
+        self.counts['received_state'] += 1
         try:
             t, s = msgs.state_from_msg(msg)
         except ValueError as exc:
@@ -179,17 +196,23 @@ class ControllerNode(Node):
     def command_for(self, s: np.ndarray) -> np.ndarray:
         """The action for state s under the current model, or the safe command with its reason."""
         now = self.get_clock().now().nanoseconds * 1e-9
+        if self.model_stamp is not None and now < self.model_stamp:
+            # The clock went back past the model's stamp (a sim reset, a replay): age it from now,
+            # or a dead learner's model would look fresh until the clock caught up.
+            self.model_stamp = now
         if self.tracker.law is None or self.model_seq is None:
             self.fallback = self.fallback if self.fallback == 'rejected_model' else 'no_model'
         elif now - self.model_stamp > self.config.model_timeout:
             self.fallback = 'stale_model'
         else:
-            self.fallback = ''
             a, reached = self.tracker.command(s)
-            if reached and not self.was_reached:
-                self.counts['targets_reached'] += 1
-            self.was_reached = self.was_reached or reached
-            return a
+            if np.all(np.isfinite(a)):
+                self.fallback = ''
+                if reached and not self.was_reached:
+                    self.counts['targets_reached'] += 1
+                self.was_reached = self.was_reached or reached
+                return a
+            self.fallback = 'non_finite_command'   # a far-off state overflowed the law
         self.counts[f'fallback_{self.fallback}'] += 1
         self.log.warn(self.fallback, f'publishing the safe command {self.config.safe_command}')
         return np.array([self.config.safe_command])

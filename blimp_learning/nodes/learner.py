@@ -10,7 +10,7 @@ and every ``save_period``; ``load_path`` resumes from such a file.
 """
 import threading
 import time
-from collections import deque
+from collections import Counter, deque
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -46,6 +46,7 @@ class LearnerNodeConfig(LearnerConfig):
     model_path: str = ''
     save_period: float = 60.0
     load_path: str = ''
+    warn_period: float = 5.0
 
     def validate(self) -> 'LearnerNodeConfig':
         """Raise ValueError naming the first bad parameter; return self."""
@@ -53,7 +54,15 @@ class LearnerNodeConfig(LearnerConfig):
         for name in ('retrain_period', 'dt_tolerance', 'save_period'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'parameter {name}: must be positive')
+        if not self.warn_period >= 0:
+            raise ValueError('parameter warn_period: must be non-negative')
         return self
+
+
+#: Read once at start-up (the pairer, buffers, model and timers are built from them).
+FIXED_AT_START = ('dt', 'x_lo', 'x_hi', 'n_actions', 'max_active', 'buffer_size', 'target', 'noise_floor',
+                  'restarts', 'seed', 'prior_A', 'prior_B', 'retrain_period', 'dt_tolerance',
+                  'inline_cycle', 'load_path')
 
 
 class LearnerNode(Node):
@@ -61,9 +70,11 @@ class LearnerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('blimp_learner_node', **kwargs)
-        self.config = declare_config(self, LearnerNodeConfig, on_change=self._on_change)
+        self.config = declare_config(self, LearnerNodeConfig, on_change=self._on_change,
+                                     fixed=FIXED_AT_START)
         c = self.config
-        self.log = RateLimitedLog(self.get_logger())
+        self.log = RateLimitedLog(self.get_logger(), c.warn_period)
+        self.received: Counter = Counter()     # messages per topic, valid or not
         self.pairer = TransitionPairer(c.dt, c.dt_tolerance, c.x_lo, c.x_hi, c.n_actions)
         self.learner = OnlineLearner(LearnerConfig(**{k: getattr(c, k) for k in
                                                       LearnerConfig.__dataclass_fields__}))
@@ -92,8 +103,9 @@ class LearnerNode(Node):
 
     def _on_change(self, config: LearnerNodeConfig) -> None:
         # Settings read at each use (rule, thresholds, tolerances) apply from the next cycle;
-        # the box, dt and periods are fixed at start-up (the timers and buffers depend on them).
+        # FIXED_AT_START ones are refused at run time by declare_config.
         self.config = config
+        self.log.period = config.warn_period
         for k in ('rule', 'targets_per_cycle', 'gain_threshold', 'reach_tolerance', 'target_timeout',
                   'refit_every', 'n_candidates'):
             setattr(self.learner.config, k, getattr(config, k))
@@ -102,6 +114,7 @@ class LearnerNode(Node):
 
     def on_command(self, msg: Float64MultiArray) -> None:
         """Hold the command applied from now on (zero-order hold)."""
+        self.received['command'] += 1
         try:
             a = msgs.command_from_msg(msg, self.config.n_actions)
         except ValueError as exc:
@@ -112,6 +125,7 @@ class LearnerNode(Node):
 
     def on_state(self, msg: Odometry) -> None:
         """Pair the state with the previous one; queue the transition for the next cycle."""
+        self.received['state'] += 1
         try:
             t, s = msgs.state_from_msg(msg)
         except ValueError as exc:
@@ -132,7 +146,7 @@ class LearnerNode(Node):
         """Run one learner cycle, inline or on the worker thread (skipped if one is running)."""
         t = self.get_clock().now().nanoseconds * 1e-9
         if self._pool is None:
-            self._publish(*self._cycle(t))
+            self._cycle_and_publish(t)
             return
         if self._future is not None and not self._future.done():
             self.learner.counts['cycles_skipped_busy'] += 1
@@ -148,7 +162,8 @@ class LearnerNode(Node):
     def _cycle_and_publish(self, t: float) -> None:
         try:
             self._publish(*self._cycle(t))
-        except Exception as exc:  # a worker's exception would vanish silently in its future
+        except Exception as exc:  # noqa: BLE001 -- never out of a callback (or lost in a future)
+            self.learner.counts['cycle_failed'] += 1
             self.get_logger().error(f'learner cycle failed: {exc!r}')
 
     def _publish(self, pub: Publication, report: CycleReport) -> None:
