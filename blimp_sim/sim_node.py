@@ -159,6 +159,7 @@ class BlimpSimNode(Node):
                               CommandHold(self.cfg['safe_action'], self.cfg['command_timeout']), start_ns)
         self.lockstep_timeouts = 0
         self._last_warn: Dict[str, float] = {}
+        self.warned: Dict[str, int] = {}        # warnings written per kind (rate-limited)
         self._published_first = False
         self._command_since_publish = False
         self._published_wall = time.monotonic()
@@ -288,6 +289,7 @@ class BlimpSimNode(Node):
         now = time.monotonic()
         if now - self._last_warn.get(kind, -math.inf) >= self.cfg['warn_period']:
             self._last_warn[kind] = now
+            self.warned[kind] = self.warned.get(kind, 0) + 1
             self.get_logger().warning(text)
 
     # --- introspection --------------------------------------------------------------------

@@ -106,5 +106,6 @@ class LQRTracker:
         s = np.asarray(s, dtype=float)
         if self.reached(s):
             return np.clip(self.law.a_star, self.a_min, self.a_max), True
-        a = self.law.u_ff - self.law.K @ (s - self.law.s_star)
+        with np.errstate(over='ignore', invalid='ignore'):   # a far-off s: the caller checks finiteness
+            a = self.law.u_ff - self.law.K @ (s - self.law.s_star)
         return np.clip(a, self.a_min, self.a_max), False

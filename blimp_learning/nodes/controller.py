@@ -167,15 +167,16 @@ class ControllerNode(Node):
             return
         s_star, a_star = self._targets[seq]
         t, A, B, f = self._jacobians[seq]
+        self._paired[seq] = True
+        self._paired.move_to_end(seq)
+        while len(self._paired) > 16:
+            self._paired.popitem(last=False)
         try:
             self.tracker.set_model(A, B, f, s_star, a_star)
         except ModelRejected as exc:
             self._reject('model', exc)
             self.model_seq, self.fallback = None, 'rejected_model'
             return
-        self._paired[seq] = True
-        while len(self._paired) > 16:
-            self._paired.popitem(last=False)
         if seq != self.model_seq:          # a re-publication of the same target keeps its state
             self.was_reached = False
         self.model_seq, self.model_stamp = seq, t
