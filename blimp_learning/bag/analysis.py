@@ -1,0 +1,424 @@
+"""Offline evaluation of a recorded run: re-run the learner, learning curve, tracking (no rclpy).
+
+DESIGN.md section 5 (replay): from the state and command topics alone the run's transitions
+are rebuilt with the learner's own ``TransitionPairer`` (states and commands fed in recording
+order), then an ``OnlineLearner`` with the run's configuration is cycled at the recorded
+cycle times, each cycle observing exactly as many transitions as the recorded learner had
+(its /diagnostics ``transitions`` count). With the same seed and rule this reproduces the
+recorded targets bit for bit, which ``Reproduction.matched`` counts; the model the re-run
+holds at each active-set size gives the learning curve:
+
+* against the run's own transitions that never entered the active set (measured s', so the
+  error has a floor at the sensor noise), and
+* when a simulator model is given, against its noise-free s' on a held-out set of the box
+  (``loop.held_out_set``), as ``blimp demo`` reports.
+
+``tracking`` measures the controller: for each distinct target, the time from its publish
+stamp to the first state within the controller's tolerance of s*.
+"""
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional, Sequence, Tuple, Union
+
+import numpy as np
+import yaml
+
+from blimp_learning.bag.contract import CLOCK, COMMAND, DIAGNOSTICS, STATE
+from blimp_learning.bag.reader import Bag, Run
+from blimp_learning.learner import RULES, LearnerConfig, OnlineLearner, Publication
+from blimp_learning.loop import held_out_set, rmse
+from blimp_learning.transitions import Transition, TransitionPairer
+
+LEARNER_STATUS = 'blimp_learning/learner'
+#: Held-out set of the sim comparison: the size and seed ``blimp demo`` uses.
+SIM_TEST_SIZE, SIM_TEST_SEED = 500, 12345
+
+
+class EvalError(ValueError):
+    """A configuration or bag the evaluation cannot use; the message is one line."""
+
+
+# --- configuration ---------------------------------------------------------------------------
+
+@dataclass
+class RunSettings:
+    """How the recorded run was configured: learner settings plus node-only periods."""
+
+    learner: LearnerConfig
+    retrain_period: float = 2.5
+    dt_tolerance: float = 0.2
+    tolerance: np.ndarray = field(default_factory=lambda: np.array([0.05, 0.05]))
+
+
+def _ros_parameters(path: Union[str, Path], node: str) -> dict:
+    """The ``ros__parameters`` of ``node`` (after ``/**``) in a ROS params file."""
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text()) or {}
+    except OSError as exc:
+        raise EvalError(f'{path}: cannot read config ({exc.strerror})') from None
+    except yaml.YAMLError as exc:
+        raise EvalError(f'{path}: not YAML ({type(exc).__name__})') from None
+    if not isinstance(doc, dict):
+        raise EvalError(f'{path}: not a ROS params file')
+    values: dict = {}
+    for key in ('/**', node, '/' + node):
+        section = doc.get(key) or {}
+        values.update(section.get('ros__parameters', {}) if isinstance(section, dict) else {})
+    if not values:
+        raise EvalError(f'{path}: no parameters for {node}')
+    return values
+
+
+def load_settings(learner_yaml, controller_yaml=None, rule: Optional[str] = None,
+                  seed: Optional[int] = None) -> RunSettings:
+    """RunSettings from the learner's (and controller's) params files, ``rule``/``seed`` overriding."""
+    values = _ros_parameters(learner_yaml, 'blimp_learner_node')
+    fields = LearnerConfig.__dataclass_fields__
+    kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in fields}
+    if rule is not None:
+        kwargs['rule'] = rule
+    if seed is not None:
+        kwargs['seed'] = seed
+    try:
+        config = LearnerConfig(**kwargs).validate()
+    except (TypeError, ValueError) as exc:
+        raise EvalError(f'{learner_yaml}: {exc}') from None
+    settings = RunSettings(config, float(values.get('retrain_period', 2.5)),
+                           float(values.get('dt_tolerance', 0.2)))
+    if controller_yaml is not None:
+        tol = _ros_parameters(controller_yaml, 'blimp_controller_node').get('tolerance')
+        if tol is not None:
+            settings.tolerance = np.asarray(tol, dtype=float)
+    return settings
+
+
+def sim_model_from_yaml(path):
+    """The BlimpHeave model of a sim params file (its preset, then its physics overrides)."""
+    from blimp_sim.heave import BlimpHeave
+    from blimp_sim.model import ModelError
+    values = _ros_parameters(path, 'blimp_sim_node')
+    preset = values.get('preset', 'realistic')
+    known = set(BlimpHeave.PRESETS.get(preset, {})) - {'seed'}   # noise-free use: no seed
+    try:
+        return BlimpHeave.from_params({'preset': preset, **{k: v for k, v in values.items() if k in known}})
+    except ModelError as exc:
+        raise EvalError(f'{path}: {exc}') from None
+
+
+# --- transitions and cycles ------------------------------------------------------------------
+
+@dataclass
+class Transitions:
+    """The run's transitions and, per transition, the stamp of the state that closed it."""
+
+    items: List[Transition]
+    closed_at: np.ndarray
+    rejected: Dict[str, int]
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+
+def rebuild_transitions(bag: Bag, run: Run, settings: RunSettings) -> Transitions:
+    """Pair states and commands in recording order, as the learner node's pairer did."""
+    c = settings.learner
+    pairer = TransitionPairer(c.dt, settings.dt_tolerance, c.x_lo, c.x_hi, c.n_actions)
+    order = [m.topic == STATE for m in bag.messages([STATE, COMMAND])]
+    if run.rejected.get(STATE) or run.rejected.get(COMMAND):
+        # Messages the reader dropped must still reach the pairer (a bad state resets it).
+        states, commands = _decode_each(bag)
+    else:
+        states = list(zip(run.states.stamp, run.states.s, strict=True))
+        commands = list(run.commands.a)
+    items, closed = [], []
+    si = ci = 0
+    for is_state in order:
+        if is_state:
+            t, s = states[si]
+            si += 1
+            tr = pairer.on_state(t, s)
+            if tr is not None:
+                items.append(tr)
+                closed.append(t)
+        else:
+            pairer.on_command(commands[ci])
+            ci += 1
+    return Transitions(items, np.asarray(closed, float), dict(pairer.rejected))
+
+
+def _decode_each(bag: Bag) -> Tuple[list, list]:
+    states, commands = [], []
+    for msg in bag.messages([STATE, COMMAND]):
+        m = bag.decode(msg)
+        if msg.topic == STATE:
+            t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+            states.append((t, np.array([m.pose.pose.position.z, m.twist.twist.linear.z])))
+        else:
+            ok = m.layout.data_offset == 0 and len(m.data) >= 1
+            commands.append(np.asarray(m.data, float) if ok else np.full(1, np.nan))
+    return states, commands
+
+
+@dataclass
+class Cycle:
+    """One learner cycle: its clock time and how many transitions the learner had observed."""
+
+    t: float
+    observed: Optional[int]   # None: unknown, take every transition closed by t
+
+
+def recorded_cycles(bag: Bag) -> List[Cycle]:
+    """The learner's cycles from its /diagnostics statuses (header stamp, ``transitions``)."""
+    cycles = []
+    for msg in bag.messages([DIAGNOSTICS]):
+        m = bag.decode(msg)
+        for st in m.status:
+            if st.name != LEARNER_STATUS:
+                continue
+            values = {kv.key: kv.value for kv in st.values}
+            # The node's clock time is now().nanoseconds * 1e-9: the same float from the same ns.
+            ns = m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+            try:
+                observed = int(values.get('transitions', 0))
+            except ValueError:
+                observed = None
+            cycles.append(Cycle(ns * 1e-9, observed))
+    return cycles
+
+
+def periodic_cycles(tr: Transitions, period: float, t_end: float) -> List[Cycle]:
+    """Cycles every ``period`` of the run's clock, for a bag without learner diagnostics."""
+    k = np.arange(1, int(np.floor(t_end / period + 1e-9)) + 1)
+    return [Cycle(int(round(kk * period * 1e9)) * 1e-9, None) for kk in k]
+
+
+# --- the re-run ------------------------------------------------------------------------------
+
+@dataclass
+class CurvePoint:
+    """Prediction error after a cycle that grew the active set."""
+
+    t: float
+    points: int
+    heldout: np.ndarray            # (n,) RMSE on transitions outside the final active set
+    sim: Optional[np.ndarray]      # (n,) RMSE against the noise-free sim, or None
+    refit: bool = False
+
+
+@dataclass
+class Reproduction:
+    """The offline re-run of the learner and how it compares with the recorded targets."""
+
+    rule: str
+    seed: int
+    cycles: int
+    publications: List[Tuple[float, Publication]]
+    learner: OnlineLearner
+    compared: int = 0              # recorded targets that had an offline cycle at their stamp
+    matched: int = 0               # of those, identical model_seq and x* (to 1e-9)
+    first_mismatch: Optional[float] = None
+    stopped_early: bool = False
+    curve: List[CurvePoint] = field(default_factory=list)
+    prior_error: Optional[Tuple[np.ndarray, Optional[np.ndarray]]] = None
+    heldout_count: int = 0
+
+    @property
+    def complete(self) -> bool:
+        """True if every recorded target was reproduced (and there was at least one)."""
+        return self.compared > 0 and self.matched == self.compared and not self.stopped_early
+
+
+def _stamp_key(t: float) -> int:
+    return int(round(t * 1e6))   # microseconds: stamps and cycle times agree far better than that
+
+
+def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: Run,
+          sim_test=None, stop_at_mismatch: bool = False, curve: bool = True) -> Reproduction:
+    """Re-run an OnlineLearner on the bag's transitions at its cycles; compare and measure.
+
+    ``sim_test``: (X, S1) held-out noise-free set, or None. ``stop_at_mismatch``: stop at the
+    first recorded target not reproduced (used to infer the rule cheaply).
+    """
+    c = settings.learner
+    learner = OnlineLearner(LearnerConfig(**{k: getattr(c, k) for k in LearnerConfig.__dataclass_fields__}))
+    rec = {_stamp_key(t): i for i, t in enumerate(run.targets.stamp)}
+    out = Reproduction(c.rule, c.seed, 0, [], learner)
+    n = learner.n_states
+    X_all = np.array([t.x for t in tr.items]).reshape(len(tr), -1)
+    S1_all = np.array([t.s_next for t in tr.items]).reshape(len(tr), n)
+    preds: List[Tuple[CurvePoint, np.ndarray]] = []
+    fed = 0
+    last_size = 0
+    for cyc in cycles:
+        upto = cyc.observed
+        if upto is None:
+            upto = int(np.searchsorted(tr.closed_at, cyc.t, 'right'))
+        upto = min(upto, len(tr))
+        while fed < upto:
+            learner.observe(tr.items[fed])
+            fed += 1
+        pub, report = learner.cycle(cyc.t)
+        out.cycles += 1
+        if pub is not None:
+            out.publications.append((cyc.t, pub))
+            i = rec.get(_stamp_key(cyc.t))
+            if i is not None:
+                out.compared += 1
+                same = (int(run.targets.model_seq[i]) == pub.model_seq
+                        and np.allclose(run.targets.s_star[i], pub.s_star, rtol=0, atol=1e-9)
+                        and np.allclose(run.targets.a_star[i], pub.a_star, rtol=0, atol=1e-9))
+                if same:
+                    out.matched += 1
+                elif out.first_mismatch is None:
+                    out.first_mismatch = cyc.t
+                    if stop_at_mismatch:
+                        out.stopped_early = True
+                        return out
+        size = len(learner.active)
+        if curve and size != last_size and learner.fitted:
+            last_size = size
+            mean = learner.model.predict(X_all[:, :n], X_all[:, n:])[0] if len(tr) else np.zeros((0, n))
+            sim = rmse(learner.model, *sim_test) if sim_test is not None else None
+            preds.append((CurvePoint(cyc.t, size, np.empty(0), sim, report.refit), mean))
+    if curve:
+        active = {id(t) for t in learner.active}
+        keep = np.array([id(t) not in active for t in tr.items], bool)
+        out.heldout_count = int(keep.sum())
+        for point, mean in preds:
+            point.heldout = _rmse(mean[keep], S1_all[keep])
+            out.curve.append(point)
+        if c.target == 'prior':   # the nominal model the learner starts from: the curve's origin
+            A0, B0 = c.prior()
+            prior_mean = X_all[:, :n] @ A0.T + X_all[:, n:] @ B0.T
+            sim = None
+            if sim_test is not None:
+                X, S1 = sim_test
+                sim = _rmse(X[:, :n] @ A0.T + X[:, n:] @ B0.T, S1)
+            out.prior_error = (_rmse(prior_mean[keep], S1_all[keep]), sim)
+    return out
+
+
+def _rmse(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    if len(truth) == 0:
+        return np.full(truth.shape[1], np.nan)
+    return np.sqrt(np.mean((pred - truth) ** 2, axis=0))
+
+
+def infer_rule(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: Run,
+               rules: Sequence[str] = RULES, sim_test=None) -> Tuple[str, Reproduction]:
+    """The rule whose re-run reproduces the recorded targets, trying ``rules`` in order.
+
+    Before the first GP fit every rule draws the same random targets, so a wrong rule shows at
+    the first model-chosen target and its re-run stops there; the one that reproduces every
+    target runs to the end and comes back with its learning curve (``sim_test`` as in
+    ``rerun``). Returns (rule, re-run): the complete one, else the rule that matched longest
+    with its partial re-run (``stopped_early``).
+    """
+    best = None
+    for rule in rules:
+        trial = RunSettings(_with(settings.learner, rule=rule), settings.retrain_period,
+                            settings.dt_tolerance, settings.tolerance)
+        rep = rerun(tr, cycles, trial, run, sim_test=sim_test, stop_at_mismatch=True)
+        if rep.complete:
+            return rule, rep
+        if best is None or rep.matched > best[1].matched:
+            best = (rule, rep)
+    if best is None:
+        raise ValueError('infer_rule: no rules to try')
+    return best
+
+
+def _with(config: LearnerConfig, **changes) -> LearnerConfig:
+    kwargs = {k: getattr(config, k) for k in LearnerConfig.__dataclass_fields__}
+    kwargs.update(changes)
+    return LearnerConfig(**kwargs)
+
+
+def sim_test_set(sim_model):
+    """The held-out noise-free set ``blimp demo`` reports on: (X (N, n+m), S1 (N, n))."""
+    return held_out_set(sim_model, SIM_TEST_SIZE, seed=SIM_TEST_SEED)
+
+
+def came_from_sim(bag: Bag) -> bool:
+    """True if the run was on sim time (the sim is the only /clock publisher of the contract)."""
+    return CLOCK in bag.topics and bag.topics[CLOCK].count > 0
+
+
+# --- tracking --------------------------------------------------------------------------------
+
+@dataclass
+class TargetTrack:
+    """One distinct target: publish stamp, x*, and when (if) a state came within tolerance."""
+
+    t: float
+    s_star: np.ndarray
+    a_star: np.ndarray
+    until: float                   # when the next target replaced it (inf: last one)
+    reached_at: Optional[float]
+
+    @property
+    def time_to_reach(self) -> Optional[float]:
+        """Seconds from publish to the first state within tolerance, or None."""
+        return None if self.reached_at is None else self.reached_at - self.t
+
+
+@dataclass
+class Tracking:
+    """The controller's tracking of the run's targets."""
+
+    targets: List[TargetTrack]
+    tolerance: np.ndarray
+
+    @property
+    def reached(self) -> int:
+        """Targets a state came within tolerance of before the next target."""
+        return sum(t.reached_at is not None for t in self.targets)
+
+    @property
+    def abandoned(self) -> int:
+        """Targets replaced before any state came within tolerance."""
+        return sum(t.reached_at is None and np.isfinite(t.until) for t in self.targets)
+
+    @property
+    def open(self) -> int:
+        """The last target, if the bag ended before it was reached."""
+        return sum(t.reached_at is None and not np.isfinite(t.until) for t in self.targets)
+
+    def times(self) -> np.ndarray:
+        """Times to reach [s] of the reached targets."""
+        return np.array([t.time_to_reach for t in self.targets if t.reached_at is not None], float)
+
+
+def tracking(run: Run, tolerance) -> Tracking:
+    """Per distinct recorded target (consecutive equal x* merged), the time to reach it."""
+    tol = np.asarray(tolerance, float)
+    tg = run.targets
+    x = np.column_stack([tg.s_star, tg.a_star]) if len(tg.t) else np.zeros((0, 3))
+    starts = [i for i in range(len(x)) if i == 0 or not np.array_equal(x[i], x[i - 1])]
+    st_t, st_s = run.states.stamp, run.states.s
+    out = []
+    for k, i in enumerate(starts):
+        t0 = tg.stamp[i]
+        t1 = tg.stamp[starts[k + 1]] if k + 1 < len(starts) else np.inf
+        sel = (st_t >= t0) & (st_t < t1)
+        close = np.all(np.abs(st_s[sel] - tg.s_star[i]) <= tol, axis=1)
+        hit = np.flatnonzero(close)
+        out.append(TargetTrack(float(t0), tg.s_star[i], tg.a_star[i], float(t1),
+                               float(st_t[sel][hit[0]]) if len(hit) else None))
+    return Tracking(out, tol)
+
+
+def learner_counts(run: Run) -> Dict[str, int]:
+    """The learner's own last reported counts (reached, abandoned, transitions...)."""
+    d = run.diagnostics
+    for name, values in zip(reversed(d.name), reversed(d.values), strict=True):
+        if name == LEARNER_STATUS:
+            out = {}
+            for k, v in values.items():
+                try:
+                    out[k] = int(v)
+                except ValueError:
+                    pass
+            return out
+    return {}

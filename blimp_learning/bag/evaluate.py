@@ -1,0 +1,227 @@
+"""`blimp eval BAG`: learning curve and tracking report of a recorded run, offline (no ROS).
+
+Re-runs the learner on the bag's transitions (``analysis.rerun``), checks that it reproduces
+the recorded targets, prints the learning curve (RMSE of the next state at each active-set
+size, on the run's held-out transitions and against the noise-free sim) and the controller's
+tracking, and writes ``<bag>_eval.csv`` and ``<bag>_eval.png`` beside the bag (or in
+``--out``). Bad input: one line on stderr, exit 1.
+"""
+import csv
+import logging
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from blimp_learning.bag import analysis as an
+from blimp_learning.bag.contract import COMMAND, STATE
+from blimp_learning.bag.reader import BagError, open_bag, read_run
+from blimp_learning.learner import RULES
+
+CONFIG = Path(__file__).resolve().parents[2] / 'config'
+PROG = 'blimp eval'
+
+
+def add_arguments(parser) -> None:
+    """Arguments of `blimp eval`."""
+    parser.add_argument('bag', help='bag directory (or its .mcap file)')
+    parser.add_argument('--out', default=None, metavar='DIR',
+                        help='folder for the CSV and PNG (default: beside the bag)')
+    parser.add_argument('--learner-config', default=str(CONFIG / 'learner.yaml'), metavar='YAML',
+                        help='learner params file the run used (default config/learner.yaml)')
+    parser.add_argument('--controller-config', default=str(CONFIG / 'controller.yaml'), metavar='YAML',
+                        help='controller params file, for the tracking tolerance')
+    parser.add_argument('--sim-config', default=None, metavar='YAML',
+                        help='sim params file for the noise-free comparison (default: '
+                             'config/sim.yaml if the bag ran on sim time)')
+    parser.add_argument('--no-sim', action='store_true', help='skip the comparison with the sim')
+    parser.add_argument('--rule', default=None, choices=RULES,
+                        help='selection rule of the run (default: inferred from the recorded targets)')
+    parser.add_argument('--seed', type=int, default=None,
+                        help="learner seed of the run (default: the config's)")
+    parser.add_argument('--allow-truncated', action='store_true',
+                        help='evaluate the readable part of a bag whose recorder did not close it')
+    parser.add_argument('--check', action='store_true',
+                        help='exit 3 unless every recorded target is reproduced')
+    parser.add_argument('--no-plot', action='store_true', help='write no PNG')
+
+
+def _fail(message: str) -> int:
+    print(f'{PROG}: {message}', file=sys.stderr)
+    return 1
+
+
+def run(args) -> int:
+    """Evaluate the bag; 0 on success, 1 with a one-line message on bad input."""
+    wall0 = time.monotonic()
+    reader_log = logging.getLogger('blimp_learning.bag.reader')
+    disabled, reader_log.disabled = reader_log.disabled, True   # the recovery note is ours to print
+    try:
+        bag = open_bag(args.bag)
+        if bag.recovery and not args.allow_truncated:
+            return _fail(f'{bag.recovery} (the bag is truncated; --allow-truncated evaluates that part)')
+        run_ = read_run(bag, require=(STATE, COMMAND))
+    except BagError as exc:
+        return _fail(str(exc))
+    finally:
+        reader_log.disabled = disabled
+    try:
+        report = evaluate(bag, run_, args)
+    except an.EvalError as exc:
+        return _fail(str(exc))
+    print_report(report, sys.stdout)
+    out = Path(args.out) if args.out else bag.path.parent
+    stem = (bag.path.stem if bag.path.is_file() else bag.path.name) + '_eval'
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        written = [write_csv(out / f'{stem}.csv', report)]
+        if not args.no_plot and report['rep'].curve:
+            written.append(plot(out / f'{stem}.png', report))
+    except OSError as exc:
+        return _fail(f'{out}: cannot write results ({exc.strerror})')
+    print(f'wrote {", ".join(str(p) for p in written)} ({time.monotonic() - wall0:.1f} s)')
+    rep = report['rep']
+    if args.check and not rep.complete:
+        print(f'{PROG}: {rep.matched} of {rep.compared} recorded targets reproduced', file=sys.stderr)
+        return 3
+    return 0
+
+
+def evaluate(bag, run_, args) -> dict:
+    """All the numbers of the report, as a dict (``rep``: the analysis.Reproduction)."""
+    settings = an.load_settings(args.learner_config, args.controller_config, args.rule, args.seed)
+    tr = an.rebuild_transitions(bag, run_, settings)
+    if not len(tr):
+        raise an.EvalError(f'{bag.path}: no usable transitions (pairing rejected {tr.rejected or "all"})')
+    cycles = an.recorded_cycles(bag)
+    cycles_from = 'learner diagnostics'
+    if not cycles:
+        cycles = an.periodic_cycles(tr, settings.retrain_period, float(tr.closed_at[-1]))
+        cycles_from = f'every retrain_period ({settings.retrain_period} s)'
+    sim_path, sim_test = None, None
+    if not args.no_sim and (args.sim_config or an.came_from_sim(bag)):
+        sim_path = Path(args.sim_config) if args.sim_config else CONFIG / 'sim.yaml'
+        if args.sim_config or sim_path.is_file():
+            sim_test = an.sim_test_set(an.sim_model_from_yaml(sim_path))
+        else:
+            sim_path = None
+    configured = settings.learner.rule
+    infer = args.rule is None and len(run_.targets.t) > 0
+    # Inferring, the configured rule goes first and every re-run stops at its first target
+    # that differs from the recorded one; the rule that reproduces them all ran in full.
+    rule, rep = an.infer_rule(tr, cycles, settings, run_, sim_test=sim_test,
+                              rules=[configured] + ([r for r in RULES if r != configured] if infer else []))
+    rule_note = 'given' if args.rule else 'config'
+    if rep.stopped_early:   # nothing reproduced the run: the closest rule, re-run to the end
+        if args.rule:
+            rule_note = 'given; it does not reproduce the recorded targets'
+        elif rule != configured:
+            rule_note = 'inferred: matched the most recorded targets, not all'
+        else:
+            rule_note = 'config; no rule reproduces the recorded targets'
+        settings.learner.rule = rule
+        rep = an.rerun(tr, cycles, settings, run_, sim_test=sim_test)
+    elif rule != configured:
+        rule_note = 'inferred from the recorded targets'
+    settings.learner.rule = rule
+    return {'bag': bag, 'run': run_, 'settings': settings, 'transitions': tr, 'cycles_from': cycles_from,
+            'rule_note': rule_note, 'sim_path': sim_path, 'rep': rep,
+            'tracking': an.tracking(run_, settings.tolerance), 'counts': an.learner_counts(run_)}
+
+
+def _fmt(v, digits=4) -> str:
+    return '-' if v is None or not np.isfinite(v) else f'{v:.{digits}f}'
+
+
+def print_report(r: dict, out) -> None:
+    """The human-readable report: run, reproduction, learning curve table, tracking."""
+    run_, rep, tr, trk = r['run'], r['rep'], r['transitions'], r['tracking']
+    c = r['settings'].learner
+    span = run_.states.stamp[-1] - run_.states.stamp[0] if len(run_.states.stamp) else 0.0
+    w = out.write
+    w(f'bag {r["bag"].path}: {len(run_.states.t)} states over {span:.1f} s, '
+      f'{len(run_.targets.t)} recorded targets\n')
+    rejected = ', '.join(f'{k} {v}' for k, v in sorted(tr.rejected.items())) or 'none'
+    w(f'transitions: {len(tr)} accepted, rejected: {rejected}\n')
+    status = 'reproduced' if rep.complete else 'NOT reproduced'
+    w(f'learner re-run (rule {c.rule} [{r["rule_note"]}], seed {c.seed}, {rep.cycles} cycles at '
+      f'{r["cycles_from"]}): {rep.matched} of {rep.compared} recorded targets {status}'
+      + (f', first mismatch at t={rep.first_mismatch:.2f} s' if rep.first_mismatch is not None else '')
+      + f'; final active set {len(rep.learner.active)}'
+      + (f' (recorded {r["counts"]["active_set_size"]})' if 'active_set_size' in r['counts'] else '') + '\n')
+    sim = r['sim_path'] is not None
+    w(f'learning curve: RMSE of the next state on {rep.heldout_count} held-out transitions of the run'
+      + (f' and on {an.SIM_TEST_SIZE} noise-free points of {r["sim_path"]}' if sim else '') + '\n')
+    head = f'{"points":>6} {"t [s]":>7}  {"h [m]":>8} {"hdot [m/s]":>10}'
+    if sim:
+        head += f'  {"sim h [m]":>9} {"sim hdot":>9}'
+    w(head + '\n')
+    rows = []
+    if rep.prior_error is not None:
+        rows.append(('prior', '-', rep.prior_error[0], rep.prior_error[1], False))
+    rows += [(str(p.points), f'{p.t:.1f}', p.heldout, p.sim, p.refit) for p in rep.curve]
+    for points, t, held, sim_err, refit in rows:
+        line = f'{points:>6} {t:>7}  {_fmt(held[0]):>8} {_fmt(held[1]):>10}'
+        if sim:
+            line += f'  {_fmt(sim_err[0]):>9} {_fmt(sim_err[1]):>9}'
+        w(line + (' *' if refit else '') + '\n')
+    if rep.curve:
+        w('  (* hyperparameters refitted; prior = the nominal linear model alone)\n')
+    times = trk.times()
+    tol = ', '.join(f'{v:g}' for v in trk.tolerance)
+    w(f'tracking (controller tolerance [{tol}]): {len(trk.targets)} targets, reached {trk.reached}'
+      + (f' (time to reach median {np.median(times):.2f} s, max {times.max():.2f} s)' if len(times) else '')
+      + f', abandoned {trk.abandoned}, open at the end {trk.open}')
+    counts = r['counts']
+    if 'reached' in counts or 'abandoned' in counts:
+        w(f'; learner (reach tolerance {c.reach_tolerance:g} of the box): '
+          f'reached {counts.get("reached", 0)}, abandoned {counts.get("abandoned", 0)}')
+    w('\n')
+
+
+def write_csv(path: Path, r: dict) -> Path:
+    """One row per active-set size: points, t, held-out and sim RMSE per output, refit."""
+    rep = r['rep']
+    with open(path, 'w', newline='') as f:
+        out = csv.writer(f)
+        out.writerow(['points', 't', 'heldout_rmse_h', 'heldout_rmse_hdot', 'sim_rmse_h', 'sim_rmse_hdot',
+                      'refit'])
+        rows = []
+        if rep.prior_error is not None:
+            rows.append((0, '', rep.prior_error[0], rep.prior_error[1], ''))
+        rows += [(p.points, f'{p.t:.3f}', p.heldout, p.sim, int(p.refit)) for p in rep.curve]
+        for points, t, held, sim, refit in rows:
+            sim = sim if sim is not None else [np.nan, np.nan]
+            out.writerow([points, t, *(f'{v:.6g}' for v in (*held, *sim)), refit])
+    return path
+
+
+def plot(path: Path, r: dict) -> Path:
+    """Height and speed RMSE against active-set size, the paper's Fig. 4 b and c layout."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    rep = r['rep']
+    n = np.array([p.points for p in rep.curve])
+    held = np.array([p.heldout for p in rep.curve])
+    sim = np.array([p.sim for p in rep.curve]) if rep.curve[0].sim is not None else None
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
+    for j, (ax, name) in enumerate(zip(axes, ('height h [m]', 'speed ḣ [m/s]'), strict=True)):
+        ax.plot(n, held[:, j], 'o-', label='held-out transitions (measured)')
+        if sim is not None:
+            ax.plot(n, sim[:, j], 's-', label='noise-free sim')
+        if rep.prior_error is not None:
+            ax.axhline(rep.prior_error[0][j], color='C0', ls=':', lw=1, label='nominal model, measured')
+            if rep.prior_error[1] is not None:
+                ax.axhline(rep.prior_error[1][j], color='C1', ls=':', lw=1, label='nominal model, sim')
+        ax.set_xlabel('active-set size (training points)')
+        ax.set_ylabel(f'RMSE of next {name}')
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    c = r['settings'].learner
+    fig.suptitle(f'{r["bag"].path.name}: rule {c.rule}, {len(rep.learner.active)} points')
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
