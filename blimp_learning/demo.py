@@ -30,6 +30,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='bag directory (default bags/demo_<time>); the PNG goes beside it')
     parser.add_argument('--progress', type=float, default=20.0, help='simulated seconds between lines')
     parser.add_argument('--no-record', action='store_true', help='run without the recorder')
+    parser.add_argument('--visible', action='store_true',
+                        help='let other processes on this host see the topics (default: in-process '
+                             'only, so that two demos at once never hear each other)')
 
 
 def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None):
@@ -84,7 +87,8 @@ def plot_curve(path: Path, t, active, err, title: str) -> None:
 
 def run(args) -> int:
     """Run the demo; 0 on success."""
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    # Measured: two demos on one domain with LOCALHOST discovery pair each other's states.
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST' if args.visible else 'OFF'
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
