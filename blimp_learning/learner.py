@@ -343,9 +343,11 @@ class OnlineLearner:
         """Write the active set and the model's params to ``path`` (.npz, no pickle; atomic)."""
         arrays = {'format': np.array(FILE_FORMAT), 'model_seq': np.array(self.model_seq),
                   'target': np.array(self.config.target)}
-        for key, rows in (('t', [[tr.t] for tr in self.active]), ('S', [tr.s for tr in self.active]),
-                          ('A', [tr.a for tr in self.active]), ('S1', [tr.s_next for tr in self.active])):
-            arrays[key] = np.array(rows, dtype=float).reshape(len(self.active), -1)
+        n, m = self.n_states, self.config.n_actions
+        act = self.active
+        for key, rows, width in (('t', [[tr.t] for tr in act], 1), ('S', [tr.s for tr in act], n),
+                                 ('A', [tr.a for tr in act], m), ('S1', [tr.s_next for tr in act], n)):
+            arrays[key] = np.array(rows, dtype=float).reshape(len(self.active), width)   # (0, w) if empty
         if self.fitted:   # the GP's own file, embedded: its exact posterior, not just its params
             gp_tmp = f'{path}.gp.tmp'
             self.model.gp.save(gp_tmp)

@@ -200,3 +200,12 @@ def test_a_failing_selection_is_counted_and_retried(base, monkeypatch):
     monkeypatch.undo()
     pub, report = learner.cycle(t + 5.0)
     assert_finite_publication(pub)
+
+
+def test_an_empty_learner_saves_and_restores(tmp_path):
+    # The node saves every save_period from the start: before the first point too.
+    learner = OnlineLearner(LearnerConfig())
+    learner.save(tmp_path / 'empty.npz')
+    again = OnlineLearner(LearnerConfig())
+    again.restore(tmp_path / 'empty.npz')
+    assert again.active == [] and not again.fitted

@@ -90,7 +90,7 @@ class ControllerNode(Node):
                                      fixed=('diagnostics_period',))
         self.counts: Counter = Counter()
         self.log = RateLimitedLog(self.get_logger(), self.config.warn_period)
-        self._targets: OrderedDict = OrderedDict()     # model_seq -> (s*, a*)
+        self._targets: OrderedDict = OrderedDict()     # model_seq -> (t, s*, a*)
         self._jacobians: OrderedDict = OrderedDict()   # model_seq -> (t, A, B, f)
         self._paired: OrderedDict = OrderedDict()      # model_seqs that were paired (recent)
         self.model_seq = None
@@ -130,14 +130,14 @@ class ControllerNode(Node):
         """Keep the target under its model_seq and try to pair it with Jacobians."""
         self.counts['received_target'] += 1
         try:
-            _, seq, s_star, a_star = msgs.target_from_msg(msg, N_STATES, N_ACTIONS)
+            t, seq, s_star, a_star = msgs.target_from_msg(msg, N_STATES, N_ACTIONS)
             x = np.concatenate([s_star, a_star])
             if np.any(x < self.lo) or np.any(x > self.hi):
                 raise ValueError(f'target {x.round(3).tolist()} outside the box')
         except ValueError as exc:
             self._reject('target', exc)
             return
-        self._remember(self._targets, seq, (s_star, a_star), 'target')
+        self._remember(self._targets, seq, (t, s_star, a_star), 'target')
         self._try_pair(seq)
 
     def on_jacobians(self, msg: Float64MultiArray) -> None:
@@ -163,10 +163,18 @@ class ControllerNode(Node):
                               f'{"target" if kind == "jacobians" else "Jacobian"}: dropped unused')
 
     def _try_pair(self, seq: int) -> None:
+        """Use target and Jacobians of one publication: the same model_seq and the same stamp.
+
+        The stamp matters when a learner restarts from a saved state: its model_seqs start
+        again from the saved one, and the old learner's Jacobians of that seq must not meet
+        the new learner's target.
+        """
         if seq not in self._targets or seq not in self._jacobians:
             return
-        s_star, a_star = self._targets[seq]
+        t_target, s_star, a_star = self._targets[seq]
         t, A, B, f = self._jacobians[seq]
+        if t != t_target:
+            return
         self._paired[seq] = True
         self._paired.move_to_end(seq)
         while len(self._paired) > 16:

@@ -212,7 +212,8 @@ class LearnerNode(Node):
         try:
             with self._lock:
                 self.learner.save(self.config.model_path)
-        except OSError as exc:
+        except Exception as exc:  # noqa: BLE001 -- a failed save must not kill the learner
+            self.learner.counts['save_failed'] += 1
             self.log.warn('save_failed', f'{self.config.model_path}: {exc}')
 
     def close(self) -> None:

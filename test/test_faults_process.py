@@ -1,0 +1,150 @@
+"""The learner process killed mid-run (SIGKILL) and restarted from its saved model.
+
+The sim and the controller run in this process (a SingleThreadedExecutor, sim time from the
+sim's /clock, 10x real time); the learner is the ``blimp_learner_node`` entry point in its own
+process on the same private domain (LOCALHOST discovery). Neither the sim nor the controller is
+restarted: the controller must notice the stale model within ``model_timeout``, publish the
+safe command and say WARN on /diagnostics; the restarted learner must resume from the state it
+saved (its active set and fitted GP) and the controller must track its targets again.
+"""
+import os
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from std_msgs.msg import Float64MultiArray
+
+from blimp_learning.nodes.common import STATE_QOS
+from blimp_learning.nodes.controller import ControllerNode
+from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+LEARNER = str(Path(sys.executable).parent / 'blimp_learner_node')
+SAFE = 0.07
+MODEL_TIMEOUT = 4.0     # sim seconds
+
+
+@pytest.fixture
+def localhost_graph(ros_domain, monkeypatch):
+    import rclpy
+    from conftest import Graph
+    from rclpy.context import Context
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    context = Context()
+    rclpy.init(context=context, domain_id=ros_domain)
+    g = Graph(context)
+    yield g
+    g.close()
+    context.try_shutdown()
+
+
+def start_learner(domain, log_path, model_path, *extra):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    argv = [LEARNER, '--ros-args', '--params-file', str(ROOT / 'config' / 'learner.yaml'),
+            '-p', 'use_sim_time:=true', '-p', f'model_path:={model_path}', '-p', 'save_period:=0.3',
+            '-p', 'n_candidates:=300', '-p', 'target_timeout:=3.0', '-p', 'restarts:=0']
+    for p in extra:
+        argv += ['-p', p]
+    log = open(log_path, 'w')
+    return subprocess.Popen(argv, env=env, stdout=log, stderr=subprocess.STDOUT), log
+
+
+def saved_rows(path):
+    """(active-set rows, has a fitted GP) of a saved learner state, or (0, False)."""
+    try:
+        with np.load(path) as f:
+            return len(f['S']), 'gp' in f.files
+    except (OSError, ValueError, KeyError, EOFError):
+        return 0, False
+
+
+class Monitor:
+    def __init__(self, graph):
+        self.node = graph.add(Node('monitor', context=graph.context))
+        self.commands = []          # (sim time, value)
+        self.learner, self.controller = [], []
+        self.node.create_subscription(Float64MultiArray, '/blimp/motor_cmd', self._on_cmd, STATE_QOS)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on_diag, 10)
+
+    def _on_cmd(self, msg):
+        self.commands.append(msg.data[0])
+
+    def _on_diag(self, msg):
+        for st in msg.status:
+            values = {kv.key: kv.value for kv in st.values}
+            if st.name == 'blimp_learning/learner':
+                self.learner.append(values)
+            elif st.name == 'blimp_learning/controller':
+                self.controller.append((st.level, st.message, values))
+
+
+def test_learner_killed_and_restarted_from_its_saved_model(localhost_graph, ros_domain, tmp_path):
+    graph = localhost_graph
+    sim_params = parameter_overrides_from_yaml(ROOT / 'config' / 'sim.yaml')
+    sim_params += [Parameter('publish_clock', value=True), Parameter('real_time_factor', value=10.0)]
+    sim_params += [Parameter('wait_for_subscribers', value=2)]   # the controller and the learner
+    sim = graph.add(BlimpSimNode(context=graph.context, parameter_overrides=sim_params))
+    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=[
+        Parameter('use_sim_time', value=True), Parameter('model_timeout', value=MODEL_TIMEOUT),
+        Parameter('safe_command', value=SAFE), Parameter('diagnostics_period', value=0.1)]))
+    mon = Monitor(graph)
+    model_path = tmp_path / 'learner.npz'
+    procs = []
+    try:
+        first, log1 = start_learner(ros_domain, tmp_path / 'learner1.log', model_path)
+        procs.append(first)
+        # Run until the learner has saved a fitted model, with the controller tracking it.
+        assert graph.spin_until(lambda: saved_rows(model_path)[1] and ctrl.fallback == '', 90), \
+            (tmp_path / 'learner1.log').read_text()[-2000:]
+        n_saved, _ = saved_rows(model_path)
+        assert n_saved >= 4
+        first.send_signal(signal.SIGKILL)
+        first.wait(10)
+        steps_at_kill = sim.sim.k
+        last_model_stamp = ctrl.model_stamp
+        seq_before = ctrl.model_seq
+        # The controller notices within model_timeout (sim time) and falls back.
+        assert graph.spin_until(lambda: ctrl.fallback == 'stale_model', 30)
+        detected_at = sim.sim.t
+        assert detected_at - last_model_stamp <= MODEL_TIMEOUT + 2 * sim.sim.model.dt
+        n_cmd = len(mon.commands)
+        assert graph.spin_until(lambda: any(lvl == DiagnosticStatus.WARN and m == 'stale_model'
+                                            for lvl, m, _ in mon.controller[-3:]), 5)
+        graph.spin_until(lambda: False, 0.5)
+        assert len(mon.commands) > n_cmd and set(mon.commands[n_cmd:]) == {SAFE}
+        # Restart the learner alone, from what it saved.
+        second, log2 = start_learner(ros_domain, tmp_path / 'learner2.log', model_path,
+                                     f'load_path:={model_path}')
+        procs.append(second)
+        assert graph.spin_until(lambda: ctrl.fallback == '' and ctrl.model_seq is not None
+                                and ctrl.model_stamp > detected_at, 60), \
+            (tmp_path / 'learner2.log').read_text()[-2000:]
+        assert graph.spin_until(lambda: mon.learner
+                                and int(mon.learner[-1]['active_set_size']) >= n_saved, 20)
+        n_cmd = len(mon.commands)
+        graph.spin_until(lambda: False, 0.5)
+        assert any(a != SAFE for a in mon.commands[n_cmd:])           # LQR again, not the safe command
+        assert ctrl.model_seq != seq_before or ctrl.model_stamp > detected_at
+        assert sim.sim.k > steps_at_kill                              # the sim never stopped
+        second.send_signal(signal.SIGINT)
+        assert second.wait(30) == 0
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait(10)
+        for log in (locals().get('log1'), locals().get('log2')):
+            if log is not None:
+                log.close()
+    out = (tmp_path / 'learner2.log').read_text()
+    resumed = re.search(rf'resumed from {re.escape(str(model_path))}: (\d+) points', out)
+    assert resumed and int(resumed.group(1)) >= n_saved, out[-2000:]
+    assert 'Traceback' not in out
+    assert np.all(np.abs(mon.commands) <= 1.0) and np.all(np.isfinite(mon.commands))
