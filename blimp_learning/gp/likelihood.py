@@ -3,8 +3,9 @@
 ∂ log p(y)/∂θ = ½ tr((α αᵀ − K⁻¹) ∂K/∂θ) (DESIGN.md section 4; docs notes/mogp-math.md 1.4),
 with θ the logs of v, L, w, M, σ. The squared differences per input dimension between the
 training pairs are computed once per data set, so one evaluation costs a kernel assembly
-(two matrix-vector products per block), one Cholesky, one ``potri`` inverse and one
-contraction per block.
+(one small matrix product and one exp per block), one Cholesky, one ``potri`` inverse and one
+contraction per block. The Cholesky and ``potri`` are most of it (at m=2, n=100 per output,
+about 70%): the rest is a fixed number of whole-block numpy operations, no per-parameter dK.
 """
 import numpy as np
 from scipy.linalg import LinAlgError, lapack
@@ -78,41 +79,53 @@ class MarginalLikelihood:
         edges = np.concatenate([[0], np.cumsum(counts)])
         self.sl = [slice(edges[a], edges[a + 1]) for a in range(m)]
         self.n = counts
-        # Squared differences per dimension, (n_a·n_b, D), lower block triangle only (a ≥ b).
+        # Squared differences per dimension, (D, n_a·n_b), lower block triangle only (a ≥ b).
         self.d2 = {}
         for a in range(m):
             for b in (range(a + 1) if coupled else (a,)):
                 Xa, Xb = self.X[self.sl[a]], self.X[self.sl[b]]
-                self.d2[a, b] = ((Xa[:, None, :] - Xb[None, :, :]) ** 2).reshape(-1, self.D)
+                self.d2[a, b] = np.ascontiguousarray(
+                    ((Xa[:, None, :] - Xb[None, :, :]) ** 2).reshape(-1, self.D).T)
+        # A sum over a symmetric diagonal block from its lower triangle: weight 2 below the
+        # diagonal, 1 on it, 0 above (where potri leaves K's upper triangle, not K⁻¹'s).
+        self.weight = {a: (2.0 * np.tri(self.n[a], k=-1) + np.eye(self.n[a])).ravel() for a in range(m)}
 
     def _assemble(self, p: dict):
-        """K's lower block triangle (N, N) and the kernel blocks needed for the gradient."""
-        m, N, sl = self.m, self.N, self.sl
-        # Coupled: every lower block is written; independent: off-diagonal blocks stay zero.
+        """K's lower block triangle (N, N) and the kernel blocks needed for the gradient.
+
+        Diagonal blocks are written whole (so K⁻¹'s unused upper part stays finite);
+        blocks above the diagonal are left unset in the coupled case (LAPACK reads the lower
+        triangle only) and zero in the independent one.
+        """
+        m, N, sl, D = self.m, self.N, self.sl, self.D
         K = np.empty((N, N)) if self.coupled else np.zeros((N, N))
         parts = {}
+        rows = 2 if self.coupled else 1
         for a in range(m):
             na = self.n[a]
-            inv = np.empty((self.D, 2))
-            inv[:, 0] = 0.5 / p['L'][a] ** 2
-            inv[:, 1] = 0.5 / p['M'][a] ** 2
-            E = self.d2[a, a] @ inv
-            CV = (p['w'][a] ** 2) * np.exp(-E[:, 1]).reshape(na, na)
+            inv = np.empty((rows, D))
+            inv[-1] = 0.5 / p['M'][a] ** 2          # last row: independent source
             if self.coupled:
-                CU = (p['v'][a] ** 2) * np.exp(-E[:, 0]).reshape(na, na)
-                K[sl[a], sl[a]] = CU + CV
+                inv[0] = 0.5 / p['L'][a] ** 2       # first row: shared source
+            E = inv @ self.d2[a, a]
+            np.exp(-E, out=E)
+            E[-1] *= p['w'][a] ** 2
+            if self.coupled:
+                E[0] *= p['v'][a] ** 2
+                block = E[0] + E[1]
             else:
-                CU = None
-                K[sl[a], sl[a]] = CV
-            K[sl[a], sl[a]].flat[::na + 1] += p['noise'][a] ** 2 + self.jitter
-            parts[a, a] = (CU, CV)
+                block = E[0].copy()
+            block[::na + 1] += p['noise'][a] ** 2 + self.jitter
+            K[sl[a], sl[a]] = block.reshape(na, na)
+            parts[a, a] = E                          # (rows, n_a²): [C^U;] C^V
             if not self.coupled:
                 continue
             for b in range(a):
                 S, pref = shared_scale(p['L'][a], p['L'][b])
-                CU = (p['v'][a] * p['v'][b] * pref) * np.exp(-(self.d2[a, b] @ (1.0 / S)))
-                CU = CU.reshape(na, self.n[b])
-                K[sl[a], sl[b]] = CU
+                CU = (1.0 / S) @ self.d2[a, b]
+                np.exp(-CU, out=CU)
+                CU *= p['v'][a] * p['v'][b] * pref
+                K[sl[a], sl[b]] = CU.reshape(na, self.n[b])
                 parts[a, b] = (CU, S)
         return K, parts
 
@@ -122,39 +135,39 @@ class MarginalLikelihood:
         K, parts = self._assemble(p)
         c, self.extra_jitter = cholesky(K)
         alpha, info = lapack.dpotrs(c, self.y, lower=1)
-        diag = np.diag(c)
-        lml = -0.5 * float(self.y @ alpha) - float(np.sum(np.log(diag))) - 0.5 * self.N * LOG_2PI
+        lml = (-0.5 * float(self.y @ alpha) - float(np.sum(np.log(np.diagonal(c))))
+               - 0.5 * self.N * LOG_2PI)
         if not eval_gradient:
             return lml
-        Kinv, info = lapack.dpotri(c, lower=1)
+        Kinv, info = lapack.dpotri(c, lower=1, overwrite_c=1)
         if info != 0:
             raise LinAlgError('potri failed')
         return lml, self._gradient(p, parts, alpha, Kinv)
 
     def _gradient(self, p, parts, alpha, Kinv):
         """½ tr(W ∂K/∂θ), W = ααᵀ − K⁻¹, block by block (Kinv: lower triangle valid)."""
-        m, sl = self.m, self.sl
+        m, sl, coupled = self.m, self.sl, self.coupled
         g = {k: np.zeros_like(p[k]) for k in ('v', 'L', 'w', 'M', 'noise')}
         for a in range(m):
             aa = alpha[sl[a]]
-            Ki = np.tril(Kinv[sl[a], sl[a]])
-            Ki += np.tril(Ki, -1).T
-            W = np.outer(aa, aa) - Ki
-            CU, CV = parts[a, a]
-            GV = (W * CV).ravel()
-            g['w'][a] = GV.sum()
-            g['M'][a] = 0.5 * (GV @ self.d2[a, a]) / p['M'][a] ** 2
-            g['noise'][a] = p['noise'][a] ** 2 * np.trace(W)
-            if CU is None:
+            Ki = Kinv[sl[a], sl[a]]
+            W = (aa[:, None] * aa[None, :] - Ki).ravel()
+            W *= self.weight[a]
+            G = parts[a, a] * W                       # (rows, n_a²), summed as full blocks
+            sums = G.sum(axis=1)
+            T = self.d2[a, a] @ G.T                   # (D, rows)
+            g['w'][a] = sums[-1]
+            g['M'][a] = 0.5 * T[:, -1] / p['M'][a] ** 2
+            g['noise'][a] = p['noise'][a] ** 2 * (float(aa @ aa) - float(np.trace(Ki)))
+            if not coupled:
                 continue
-            GU = (W * CU).ravel()
-            g['v'][a] += GU.sum()
-            g['L'][a] += 0.5 * (GU @ self.d2[a, a]) / p['L'][a] ** 2
+            g['v'][a] += sums[0]
+            g['L'][a] += 0.5 * T[:, 0] / p['L'][a] ** 2
             for b in range(a):
                 CU, S = parts[a, b]
-                W = np.outer(aa, alpha[sl[b]]) - Kinv[sl[a], sl[b]]
-                G = (W * CU).ravel()
-                sG, T = G.sum(), G @ self.d2[a, b]
+                Wab = (aa[:, None] * alpha[sl[b]][None, :] - Kinv[sl[a], sl[b]]).ravel()
+                Wab *= CU
+                sG, T = Wab.sum(), self.d2[a, b] @ Wab
                 g['v'][a] += sG
                 g['v'][b] += sG
                 for i in (a, b):

@@ -13,15 +13,21 @@ def cholesky(K: np.ndarray, jitter: float = 0.0):
     (e.g. what the last factorisation needed). Returns (L, jitter_used); L's upper triangle
     is not cleaned. Raises LinAlgError when even JITTER_MAX × mean diagonal fails.
     """
+    if jitter == 0.0:   # the common case: no diagonal scan before LAPACK is asked
+        c, info = lapack.dpotrf(K, lower=1, clean=0, overwrite_a=0)
+        if info == 0 and np.isfinite(np.sum(np.diagonal(c))):   # a NaN anywhere reaches the diagonal
+            return c, 0.0
     scale = float(np.mean(np.diag(K))) if K.shape[0] else 1.0
     if not np.isfinite(scale) or scale <= 0:
         raise LinAlgError('covariance has a non-finite or non-positive diagonal')
     tried = jitter
     while True:
-        A = K if tried == 0.0 else K + tried * np.eye(K.shape[0])
-        c, info = lapack.dpotrf(A, lower=1, clean=0, overwrite_a=0)
-        if info == 0:
-            return c, tried
+        if tried > 0.0:
+            A = K.copy()
+            A[np.diag_indices_from(A)] += tried
+            c, info = lapack.dpotrf(A, lower=1, clean=0, overwrite_a=1)
+            if info == 0 and np.isfinite(np.sum(np.diagonal(c))):
+                return c, tried
         tried = max(tried * 10.0, JITTER_START * scale)
         if tried > JITTER_MAX * scale:
             raise LinAlgError(f'covariance is not positive definite even with jitter {tried:.3g}')

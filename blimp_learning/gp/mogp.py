@@ -32,6 +32,8 @@ NOISE_FLOOR_DEFAULT = 1e-3   # × the output's std, when noise_floor is None
 RANDOM_LENGTH = (0.2, 5.0)   # log-uniform box of the random starts
 RANDOM_AMPLITUDE = (0.2, 1.5)
 NESTED_V = 0.1               # shared amplitude, × w, of the start nested at the independent fit
+LBFGS_MEMORY = 10            # L-BFGS-B correction pairs (scipy's default)
+LBFGS_FTOL = 2.220446049250313e-09   # L-BFGS-B relative reduction test (scipy's default)
 
 
 class MOGP:
@@ -214,9 +216,14 @@ class MOGP:
                 'w': logu(*RANDOM_AMPLITUDE, k) * uy, 'M': logu(*RANDOM_LENGTH, (k, D)) * ux,
                 'noise': logu(floor, np.maximum(0.3 * uy, 3.0 * floor), k)}
 
-    def _run_starts(self, ml: MarginalLikelihood, starts: list, bounds: list):
-        """Maximise ml from each start θ; returns (best θ, best value) or (None, -inf)."""
+    def _run_starts(self, ml: MarginalLikelihood, starts: list, bounds: list, max_iter: int = None,
+                    ftol: float = LBFGS_FTOL):
+        """Maximise ml from each start θ; returns (best θ, best value) or (None, -inf).
+
+        The best point any evaluation saw wins (a start counts even when L-BFGS-B fails).
+        """
         lo, hi = np.array(bounds).T
+        best = [None, -np.inf]
 
         def neg(theta):
             self.n_evals_ += 1
@@ -226,23 +233,19 @@ class MOGP:
                 return 1e25, np.zeros_like(theta)
             if not (np.isfinite(f) and np.all(np.isfinite(g))):
                 return 1e25, np.zeros_like(theta)
+            if f > best[1]:
+                best[:] = theta.copy(), f
             return -f, -g
 
-        best, best_f = None, -np.inf
+        options = {'maxiter': self.max_iter if max_iter is None else max_iter,
+                   'maxcor': LBFGS_MEMORY, 'ftol': ftol}
         for theta0 in starts:
             theta0 = np.clip(theta0, lo, hi)
             try:
-                res = minimize(neg, theta0, jac=True, method='L-BFGS-B', bounds=bounds,
-                               options={'maxiter': self.max_iter})
-                cand = [(res.x, -res.fun)]
+                minimize(neg, theta0, jac=True, method='L-BFGS-B', bounds=bounds, options=options)
             except (ValueError, LinAlgError, FloatingPointError):
-                cand = []
-            f0, _ = neg(theta0)
-            cand.append((theta0, -f0))
-            for theta, f in cand:
-                if np.all(np.isfinite(theta)) and np.isfinite(f) and f > -1e24 and f > best_f:
-                    best, best_f = theta, f
-        return best, best_f
+                neg(theta0)   # the start itself still counts
+        return best[0], best[1]
 
     def _optimise(self, Z, t, y, warm, warm_only=False):
         """Best params (internal units) over the starts; (params, ok, message)."""
