@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import rclpy
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutException
 from rclpy.node import Node
@@ -47,17 +48,25 @@ class RecorderNode(Node):
 
     Parameters: ``output_dir`` ('' = timestamped folder under bags/), ``topics`` (contract
     names or ``name:pkg/msg/Type``), ``chunk_size`` [bytes], ``flush_period`` [s of wall time,
-    0 = only at chunk_size], ``fsync``, ``queue_depth``.
+    0 = only at chunk_size], ``fsync``, ``queue_depth``. All are read once at start-up, so
+    they are read-only: a run-time change is refused with the reason, not silently ignored.
+    A bad value is a BagWriteError naming the parameter.
     """
 
     def __init__(self, **kwargs):
         super().__init__('blimp_recorder_node', **kwargs)
-        self.declare_parameter('output_dir', '')
-        self.declare_parameter('topics', list(CONTRACT))
-        self.declare_parameter('chunk_size', DEFAULT_CHUNK_SIZE)
-        self.declare_parameter('flush_period', 1.0)
-        self.declare_parameter('fsync', False)
-        self.declare_parameter('queue_depth', 1000)
+        fixed = ParameterDescriptor(read_only=True)
+        self.declare_parameter('output_dir', '', fixed)
+        self.declare_parameter('topics', list(CONTRACT), fixed)
+        self.declare_parameter('chunk_size', DEFAULT_CHUNK_SIZE, fixed)
+        self.declare_parameter('flush_period', 1.0, fixed)
+        self.declare_parameter('fsync', False, fixed)
+        self.declare_parameter('queue_depth', 1000, fixed)
+        for name, lowest, why in (('chunk_size', 1, 'must be positive'),
+                                  ('flush_period', 0, 'must be non-negative (0 = commit only at chunk_size)'),
+                                  ('queue_depth', 1, 'must be at least 1')):
+            if not self.get_parameter(name).value >= lowest:
+                raise BagWriteError(f'parameter {name}: {why}')
         output = self.get_parameter('output_dir').value or default_output_dir()
         try:
             specs = [topic_spec(entry) for entry in self.get_parameter('topics').value]
