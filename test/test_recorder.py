@@ -294,10 +294,10 @@ def publish_acked(pubs, batches):
         assert pubs[topic].wait_for_all_acked(Duration(seconds=15))
 
 
-def talker_matched(graph):
+def talker_matched(graph, topics=(STATE, COMMAND, TARGET)):
     from rclpy.node import Node
     talker = graph.add(Node('talker', context=graph.context))
-    pubs = contract_publishers(talker, (STATE, COMMAND, TARGET), depth_min=1000)
+    pubs = contract_publishers(talker, topics, depth_min=1000)
     assert graph.spin_until(lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 30.0)
     return pubs
 
@@ -395,3 +395,85 @@ def test_params_file_is_accepted(ros_domain, tmp_path):
     assert proc.returncode == 0, err
     bag = open_bag(out)
     assert set(bag.topics) == set(doc['blimp_recorder_node']['ros__parameters']['topics'])
+
+
+# --- write failures at the node -------------------------------------------------------------
+
+def test_node_write_failure_warns_and_closes_the_bag_with_what_it_had(graph, tmp_path, monkeypatch,
+                                                                      capfd):
+    """ENOSPC on one commit: the node warns, stops writing, and the bag is closed and readable."""
+    from rclpy.node import Node
+
+    import blimp_learning.bag.writer as writer_module
+    bag_dir = tmp_path / 'bag'
+    rec = graph.add(recorder_node(graph.context, bag_dir, topics=[STATE], flush_period=0.0,
+                                  chunk_size=10**9))
+    talker = graph.add(Node('talker', context=graph.context))
+    pub = contract_publishers(talker, (STATE,))[STATE]
+    assert graph.spin_until(lambda: pub.get_subscription_count() > 0, 10)
+    for k in range(40):
+        pub.publish(state_of(k))
+        assert graph.spin_until(lambda k=k: rec.received[STATE] == k + 1, 5)
+    rec.writer.flush()                          # 40 messages committed
+    real_write = os.write
+    failed = []
+
+    def disk_full(fd, data):
+        if failed:
+            return real_write(fd, data)
+        failed.append(True)
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+    monkeypatch.setattr(writer_module.os, 'write', disk_full)
+    for k in range(40, 60):
+        pub.publish(state_of(k))
+        assert graph.spin_until(lambda k=k: rec.received[STATE] == k + 1, 5)
+    rec._flush()                                # the periodic flush's callback: it must not raise
+    assert rec.failed and not rec.writer.is_open
+    for k in range(60, 70):                     # later messages: received, not written, no exception
+        pub.publish(state_of(k))
+        assert graph.spin_until(lambda k=k: rec.received[STATE] == k + 1, 5)
+    rec.close_bag()
+    err = capfd.readouterr().err
+    assert '[WARN]' in err and 'No space left on device' in err and '40 messages' in err
+    bag = open_bag(bag_dir)
+    assert bag.recovery is None and len(bag) == 40
+    meta = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())
+    assert meta['rosbag2_bagfile_information']['message_count'] == 40
+
+
+def test_disk_filling_up_under_a_running_recorder_process(process_graph, ros_domain, tmp_path):
+    """A real write limit (RLIMIT_FSIZE, EFBIG like a full disk): WARN, exit 1, a readable prefix."""
+    import resource
+
+    def limit_file_size():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)     # get EFBIG instead of being killed
+        resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, 150_000))
+
+    bag_dir = tmp_path / 'bag'
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               ROS_LOG_DIR=str(tmp_path / 'log'))
+    proc = subprocess.Popen([RECORDER, '--ros-args', '-p', f'output_dir:={bag_dir}',
+                             '-p', f'topics:=[{STATE}]', '-p', 'flush_period:=0.05',
+                             '-p', 'chunk_size:=20000'],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=limit_file_size)
+    try:
+        pubs = talker_matched(process_graph, (STATE,))
+        k = 0
+        while proc.poll() is None and k < 5000:     # ~ 1.5 MB of states against a 150 kB limit
+            pubs[STATE].publish(state_of(k))
+            k += 1
+            time.sleep(0.001)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 1, err
+    assert 'Traceback' not in err
+    assert 'File too large' in err and 'WARN' in err
+    bag = open_bag(bag_dir)
+    n = len(bag)
+    assert 0 < n < k
+    run = read_run(bag, require=(STATE,))
+    np.testing.assert_array_equal(run.states.h, [state_of(i).pose.pose.position.z for i in range(n)])
+    assert (bag_dir / 'bag.mcap').stat().st_size <= 150_000
+    print(f'\nrecorder under a 150 kB file limit: {k} states published, {n} on disk; {err.strip()}')
