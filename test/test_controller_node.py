@@ -126,3 +126,16 @@ def test_bad_parameters_fail_fast_and_are_rejected_at_run_time(graph, name, valu
     assert ctrl.config == before
     ok = ctrl.set_parameters([Parameter('safe_command', value=0.1)])[0]
     assert ok.successful and ctrl.config.safe_command == 0.1
+
+
+def test_target_and_jacobians_pair_only_from_one_publication(graph):
+    # A restarted learner reuses model_seqs: the old Jacobians of seq 5 must not meet its new target.
+    ctrl, peer = start(graph)
+    s_star, a_star = np.array([0.5, 0.0]), np.array([0.0])
+    peer.jac.publish(msgs.jacobians_to_msg(1.0, 5, DT, A, B, A @ s_star))
+    assert graph.spin_until(lambda: ctrl.counts['received_jacobians'] == 1, 10)
+    peer.target.publish(msgs.target_to_msg(2.0, 5, s_star, a_star))
+    assert graph.spin_until(lambda: ctrl.counts['received_target'] == 1, 10)
+    assert ctrl.model_seq is None
+    peer.jac.publish(msgs.jacobians_to_msg(2.0, 5, DT, A, B, A @ s_star))
+    assert graph.spin_until(lambda: ctrl.model_seq == 5, 10)

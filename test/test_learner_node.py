@@ -146,3 +146,21 @@ def test_a_corrupt_saved_model_is_a_clear_start_up_error(graph, tmp_path):
     bad.write_bytes(b'garbage')
     with pytest.raises(ConfigError, match='parameter load_path'):
         LearnerNode(context=graph.context, parameter_overrides=[Parameter('load_path', value=str(bad))])
+
+
+def test_a_failing_cycle_or_save_is_counted_and_the_node_goes_on(graph, tmp_path):
+    blocked = tmp_path / 'file'
+    blocked.write_text('x')
+    learner, driver = start(graph, inline_cycle=True, retrain_period=0.1,
+                            model_path=str(blocked / 'learner.npz'), save_period=0.1)
+
+    def broken(t):
+        raise RuntimeError('cycle exploded')
+    real, learner.learner.cycle = learner.learner.cycle, broken
+    assert graph.spin_until(lambda: learner.learner.counts['cycle_failed'] >= 2, 10)   # no exception out
+    assert graph.spin_until(lambda: learner.learner.counts['save_failed'] >= 1, 10)    # unwritable path
+    assert learner.log.logged['save_failed'] == 1
+    learner.learner.cycle = real
+    assert graph.spin_until(lambda: learner.last_publication is not None, 10)
+    assert feed(graph, driver, learner, [(0.25 * k, [0.0, 0.0], 0.0) for k in range(3)])
+    assert learner.pairer.accepted == 2
