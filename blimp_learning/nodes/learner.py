@@ -84,7 +84,7 @@ class LearnerNode(Node):
             except ValueError as exc:
                 raise ConfigError(f'parameter load_path: {exc}') from exc
             self.get_logger().info(f'resumed from {c.load_path}: {len(self.learner.active)} points')
-        self.pending: deque = deque()          # transitions waiting for the next cycle
+        self.pending: deque = deque(maxlen=c.buffer_size)   # transitions waiting for the next cycle
         self.last_report = CycleReport(t=0.0, active_set_size=len(self.learner.active))
         self.last_publication = None
         self.best_gain = float('nan')          # of the last selection
