@@ -16,6 +16,8 @@ holds at each active-set size gives the learning curve:
 ``tracking`` measures the controller: for each distinct target, the time from its publish
 stamp to the first state within the controller's tolerance of s*.
 """
+import copy
+from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple, Union
@@ -222,6 +224,7 @@ class Reproduction:
     curve: List[CurvePoint] = field(default_factory=list)
     prior_error: Optional[Tuple[np.ndarray, Optional[np.ndarray]]] = None
     heldout_count: int = 0
+    before_mismatch: Optional[OnlineLearner] = None   # stopped early: the learner just before it
 
     @property
     def complete(self) -> bool:
@@ -233,12 +236,29 @@ def _stamp_key(t: float) -> int:
     return int(round(t * 1e6))   # microseconds: stamps and cycle times agree far better than that
 
 
+def _matches(run: Run, i: int, pub: Optional[Publication]) -> bool:
+    """Whether a publication is the recorded target ``i`` (model_seq and x*, to 1e-9)."""
+    return (pub is not None and int(run.targets.model_seq[i]) == pub.model_seq
+            and np.allclose(run.targets.s_star[i], pub.s_star, rtol=0, atol=1e-9)
+            and np.allclose(run.targets.a_star[i], pub.a_star, rtol=0, atol=1e-9))
+
+
+def _snapshot(learner: OnlineLearner) -> OnlineLearner:
+    """A deep copy of the learner without its transition buffer (a cycle never reads it)."""
+    buffer, learner.buffer = learner.buffer, deque(maxlen=1)
+    try:
+        return copy.deepcopy(learner)
+    finally:
+        learner.buffer = buffer
+
+
 def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: Run,
           sim_test=None, stop_at_mismatch: bool = False, curve: bool = True) -> Reproduction:
     """Re-run an OnlineLearner on the bag's transitions at its cycles; compare and measure.
 
     ``sim_test``: (X, S1) held-out noise-free set, or None. ``stop_at_mismatch``: stop at the
-    first recorded target not reproduced (used to infer the rule cheaply).
+    first recorded target not reproduced, keeping the learner as it was just before that cycle
+    (``before_mismatch``), so that other rules can be tried on that one cycle.
     """
     c = settings.learner
     learner = OnlineLearner(LearnerConfig(**{k: getattr(c, k) for k in LearnerConfig.__dataclass_fields__}))
@@ -258,23 +278,21 @@ def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: 
         while fed < upto:
             learner.observe(tr.items[fed])
             fed += 1
+        i = rec.get(_stamp_key(cyc.t))
+        before = _snapshot(learner) if stop_at_mismatch and i is not None else None
         pub, report = learner.cycle(cyc.t)
         out.cycles += 1
         if pub is not None:
             out.publications.append((cyc.t, pub))
-            i = rec.get(_stamp_key(cyc.t))
-            if i is not None:
-                out.compared += 1
-                same = (int(run.targets.model_seq[i]) == pub.model_seq
-                        and np.allclose(run.targets.s_star[i], pub.s_star, rtol=0, atol=1e-9)
-                        and np.allclose(run.targets.a_star[i], pub.a_star, rtol=0, atol=1e-9))
-                if same:
-                    out.matched += 1
-                elif out.first_mismatch is None:
-                    out.first_mismatch = cyc.t
-                    if stop_at_mismatch:
-                        out.stopped_early = True
-                        return out
+        if i is not None:
+            out.compared += 1
+            if _matches(run, i, pub):
+                out.matched += 1
+            elif out.first_mismatch is None:
+                out.first_mismatch = cyc.t
+                if stop_at_mismatch:
+                    out.stopped_early, out.before_mismatch = True, before
+                    return out
         size = len(learner.active)
         if curve and size != last_size and learner.fitted:
             last_size = size
@@ -307,26 +325,63 @@ def _rmse(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:
 
 def infer_rule(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: Run,
                rules: Sequence[str] = RULES, sim_test=None) -> Tuple[str, Reproduction]:
-    """The rule whose re-run reproduces the recorded targets, trying ``rules`` in order.
+    """The rule whose re-run reproduces the recorded targets, ``rules[0]`` (the configured) first.
 
     Before the first GP fit every rule draws the same random targets, so a wrong rule shows at
-    the first model-chosen target and its re-run stops there; the one that reproduces every
-    target runs to the end and comes back with its learning curve (``sim_test`` as in
-    ``rerun``). Returns (rule, re-run): the complete one, else the rule that matched longest
-    with its partial re-run (``stopped_early``).
+    a model-chosen target. The first rule's re-run stops at its first differing target; the
+    others are tried on that one cycle, from the learner as it was just before it (no refit),
+    and only those that choose the recorded target there are re-run from the start. The one
+    that reproduces every target comes back complete with its learning curve (``sim_test`` as
+    in ``rerun``); else the rule that matched longest, with its partial re-run.
     """
-    best = None
-    for rule in rules:
-        trial = RunSettings(_with(settings.learner, rule=rule), settings.retrain_period,
-                            settings.dt_tolerance, settings.tolerance)
-        rep = rerun(tr, cycles, trial, run, sim_test=sim_test, stop_at_mismatch=True)
+    if not rules:
+        raise ValueError('infer_rule: no rules to try')
+
+    def trial(rule: str) -> Reproduction:
+        s = RunSettings(_with(settings.learner, rule=rule), settings.retrain_period,
+                        settings.dt_tolerance, settings.tolerance)
+        return rerun(tr, cycles, s, run, sim_test=sim_test, stop_at_mismatch=True)
+
+    first = trial(rules[0])
+    best = (rules[0], first)
+    if first.complete:
+        return best
+    others = list(rules[1:])
+    if first.before_mismatch is not None:
+        i = {_stamp_key(t): k for k, t in enumerate(run.targets.stamp)}[_stamp_key(first.first_mismatch)]
+        others = [r for r in others if _cycle_matches(first.before_mismatch, r, first.first_mismatch, run, i)]
+    for rule in others:
+        rep = trial(rule)
         if rep.complete:
             return rule, rep
-        if best is None or rep.matched > best[1].matched:
+        if rep.matched > best[1].matched:
             best = (rule, rep)
-    if best is None:
-        raise ValueError('infer_rule: no rules to try')
     return best
+
+
+def _cycle_matches(before: OnlineLearner, rule: str, t: float, run: Run, i: int) -> bool:
+    learner = _snapshot(before)
+    learner.config.rule = rule
+    pub, _ = learner.cycle(t)
+    return _matches(run, i, pub)
+
+
+def infer_seed(settings: RunSettings, run: Run, seeds: Sequence[int] = range(1000)) -> Optional[int]:
+    """The learner seed that draws the run's first recorded target, the configured one first.
+
+    Until its first fit the learner draws targets at random from its seeded generator, the
+    same for every rule, so one cycle of a fresh learner per seed (no fit: microseconds)
+    identifies the seed. None if no seed tried draws it (another box, or not this learner).
+    """
+    if not len(run.targets.t):
+        return None
+    x0 = np.concatenate([run.targets.s_star[0], run.targets.a_star[0]])
+    first = settings.learner.seed
+    for seed in [first] + [s for s in seeds if s != first]:
+        pub, _ = OnlineLearner(_with(settings.learner, seed=int(seed))).cycle(float(run.targets.stamp[0]))
+        if pub is not None and np.allclose(np.concatenate([pub.s_star, pub.a_star]), x0, rtol=0, atol=1e-9):
+            return int(seed)
+    return None
 
 
 def _with(config: LearnerConfig, **changes) -> LearnerConfig:
@@ -409,16 +464,21 @@ def tracking(run: Run, tolerance) -> Tracking:
     return Tracking(out, tol)
 
 
-def learner_counts(run: Run) -> Dict[str, int]:
-    """The learner's own last reported counts (reached, abandoned, transitions...)."""
+def learner_status(run: Run) -> Dict[str, str]:
+    """The key-values of the learner's last recorded /diagnostics status ({} if none)."""
     d = run.diagnostics
     for name, values in zip(reversed(d.name), reversed(d.values), strict=True):
         if name == LEARNER_STATUS:
-            out = {}
-            for k, v in values.items():
-                try:
-                    out[k] = int(v)
-                except ValueError:
-                    pass
-            return out
+            return dict(values)
     return {}
+
+
+def learner_counts(run: Run) -> Dict[str, int]:
+    """The learner's own last reported counts (reached, abandoned, transitions...)."""
+    out = {}
+    for k, v in learner_status(run).items():
+        try:
+            out[k] = int(v)
+        except ValueError:
+            pass
+    return out

@@ -39,7 +39,8 @@ def add_arguments(parser) -> None:
     parser.add_argument('--rule', default=None, choices=RULES,
                         help='selection rule of the run (default: inferred from the recorded targets)')
     parser.add_argument('--seed', type=int, default=None,
-                        help="learner seed of the run (default: the config's)")
+                        help="learner seed of the run (default: the config's, or the one that "
+                             'draws the first recorded target)')
     parser.add_argument('--allow-truncated', action='store_true',
                         help='evaluate the readable part of a bag whose recorder did not close it')
     parser.add_argument('--check', action='store_true',
@@ -106,16 +107,29 @@ def evaluate(bag, run_, args) -> dict:
             sim_test = an.sim_test_set(an.sim_model_from_yaml(sim_path))
         else:
             sim_path = None
+    # Rule and seed: given, else as the learner reported them in /diagnostics, else inferred
+    # from the recorded targets (the config's first).
+    status = an.learner_status(run_)
+    seed_note = 'given' if args.seed is not None else 'config'
+    if args.seed is None and status.get('seed', '').lstrip('-').isdigit():
+        settings.learner.seed, seed_note = int(status['seed']), 'recorded'
+    elif args.seed is None:
+        seed = an.infer_seed(settings, run_)
+        if seed is not None and seed != settings.learner.seed:
+            settings.learner.seed, seed_note = seed, 'inferred from the first target'
+    recorded_rule = args.rule is None and status.get('rule') in RULES
+    if recorded_rule:
+        settings.learner.rule = status['rule']
     configured = settings.learner.rule
-    infer = args.rule is None and len(run_.targets.t) > 0
+    infer = args.rule is None and not recorded_rule and len(run_.targets.t) > 0
     # Inferring, the configured rule goes first and every re-run stops at its first target
     # that differs from the recorded one; the rule that reproduces them all ran in full.
     rule, rep = an.infer_rule(tr, cycles, settings, run_, sim_test=sim_test,
                               rules=[configured] + ([r for r in RULES if r != configured] if infer else []))
-    rule_note = 'given' if args.rule else 'config'
+    rule_note = 'given' if args.rule else 'recorded' if recorded_rule else 'config'
     if rep.stopped_early:   # nothing reproduced the run: the closest rule, re-run to the end
-        if args.rule:
-            rule_note = 'given; it does not reproduce the recorded targets'
+        if args.rule or recorded_rule:
+            rule_note += '; it does not reproduce the recorded targets'
         elif rule != configured:
             rule_note = 'inferred: matched the most recorded targets, not all'
         else:
@@ -126,7 +140,7 @@ def evaluate(bag, run_, args) -> dict:
         rule_note = 'inferred from the recorded targets'
     settings.learner.rule = rule
     return {'bag': bag, 'run': run_, 'settings': settings, 'transitions': tr, 'cycles_from': cycles_from,
-            'rule_note': rule_note, 'sim_path': sim_path, 'rep': rep,
+            'rule_note': rule_note, 'seed_note': seed_note, 'sim_path': sim_path, 'rep': rep,
             'tracking': an.tracking(run_, settings.tolerance), 'counts': an.learner_counts(run_)}
 
 
@@ -145,8 +159,8 @@ def print_report(r: dict, out) -> None:
     rejected = ', '.join(f'{k} {v}' for k, v in sorted(tr.rejected.items())) or 'none'
     w(f'transitions: {len(tr)} accepted, rejected: {rejected}\n')
     status = 'reproduced' if rep.complete else 'NOT reproduced'
-    w(f'learner re-run (rule {c.rule} [{r["rule_note"]}], seed {c.seed}, {rep.cycles} cycles at '
-      f'{r["cycles_from"]}): {rep.matched} of {rep.compared} recorded targets {status}'
+    w(f'learner re-run (rule {c.rule} [{r["rule_note"]}], seed {c.seed} [{r["seed_note"]}], '
+      f'{rep.cycles} cycles at {r["cycles_from"]}): {rep.matched} of {rep.compared} recorded targets {status}'
       + (f', first mismatch at t={rep.first_mismatch:.2f} s' if rep.first_mismatch is not None else '')
       + f'; final active set {len(rep.learner.active)}'
       + (f' (recorded {r["counts"]["active_set_size"]})' if 'active_set_size' in r['counts'] else '') + '\n')
