@@ -36,12 +36,25 @@ def grow(learner, n_points, t=0.0):
     return learner, t
 
 
+@pytest.fixture(autouse=True, scope='module')
+def one_blas_thread():
+    """One BLAS thread: on 2 shared cores a threaded OpenBLAS made these small fits ~30x slower."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:
+        yield
+        return
+    with threadpool_limits(1):
+        yield
+
+
 @pytest.fixture(scope='module')
 def base():
     """One learner fitted on 5 points (one full fit, one incremental add); tests get copies."""
     cfg = LearnerConfig(noise_floor=0.01, n_candidates=200, restarts=0, refit_every=100, seed=3)
     learner, t = grow(OnlineLearner(cfg), 5)
     assert learner.fitted
+    learner.model.gp.max_iter = 40      # the refits below test failure handling, not the optimum
     return learner, t
 
 
@@ -146,11 +159,8 @@ def test_optimiser_fault_keeps_the_last_good_model(base, monkeypatch, fault):
             raise RuntimeError('ABNORMAL_TERMINATION_IN_LNSRCH')
         monkeypatch.setattr(mogp, 'minimize', minimize)
     elif fault == 'non_finite_params':
-        real = mogp.MOGP._optimise
-
         def optimise(self, *args, **kwargs):
-            p, _, _ = real(self, *args, **kwargs)
-            return {k: np.full_like(v, np.nan) for k, v in p.items()}, True, 'converged'
+            return {k: np.full_like(v, np.nan) for k, v in self.params_.items()}, True, 'converged'
         monkeypatch.setattr(mogp.MOGP, '_optimise', optimise)
     else:   # the fit "succeeds" but leaves non-finite hyperparameters behind
         real_fit = mogp.MOGP.fit
@@ -192,7 +202,7 @@ def test_a_failing_linearisation_publishes_the_nominal_model(base, monkeypatch):
 
 
 def test_a_failing_selection_is_counted_and_retried(base, monkeypatch):
-    learner, t = fitted_learner(base)
+    learner, t = fitted_learner(base, refit_every=100)
     import blimp_learning.learner as core
     monkeypatch.setattr(core, 'select', lambda *a, **k: (_ for _ in ()).throw(ValueError('bad gains')))
     pub, report = reach(learner, t + 2.5)

@@ -46,7 +46,8 @@ def localhost_graph(ros_domain, monkeypatch):
 
 
 def start_learner(domain, log_path, model_path, *extra):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               OPENBLAS_NUM_THREADS='1', OMP_NUM_THREADS='1')   # small fits; 2 shared cores
     argv = [LEARNER, '--ros-args', '--params-file', str(ROOT / 'config' / 'learner.yaml'),
             '-p', 'use_sim_time:=true', '-p', f'model_path:={model_path}', '-p', 'save_period:=0.3',
             '-p', 'n_candidates:=300', '-p', 'target_timeout:=3.0', '-p', 'restarts:=0']
