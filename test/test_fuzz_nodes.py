@@ -1,5 +1,8 @@
 """Seeded fuzz: thousands of malformed messages at the controller, the learner and the sim, over DDS.
 
+The recorder listens to the learner's and the sim's share: it records bytes without judging them,
+so it must simply keep every message.
+
 Every malformed message must be rejected and counted (in /diagnostics for the controller and
 the learner, in ``stats`` for the sim), each kind logged once (the warn period is longer than
 the test), no exception may escape a callback (``spin_once`` re-raises one), and every command
@@ -255,16 +258,21 @@ def test_fuzz_controller(graph, capfd):
           f'{len(fz.commands)} commands in [{min(fz.commands)[0]:.3f}, {max(fz.commands)[0]:.3f}]')
 
 
-def test_fuzz_learner_and_sim(second_graph, capfd):
+def test_fuzz_learner_and_sim(second_graph, capfd, tmp_path):
+    from blimp_learning.bag.reader import open_bag
+    from blimp_learning.nodes.recorder import RecorderNode
     graph = second_graph
     learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[
         Parameter('warn_period', value=1e6), Parameter('inline_cycle', value=True),
         Parameter('retrain_period', value=0.3), Parameter('n_candidates', value=100)]))
     sim = graph.add(BlimpSimNode(context=graph.context, start_timer=False, parameter_overrides=[
         Parameter('warn_period', value=1e6)]))
+    rec = graph.add(RecorderNode(context=graph.context, parameter_overrides=[
+        Parameter('output_dir', value=str(tmp_path / 'bag')),
+        Parameter('topics', value=['/blimp/state', '/blimp/motor_cmd'])]))
     fz = Fuzzer(graph)
-    assert graph.spin_until(lambda: fz.state.get_subscription_count()
-                            and fz.cmd.get_subscription_count() >= 3, 10)   # learner, sim, fuzzer
+    assert graph.spin_until(lambda: fz.state.get_subscription_count() >= 2
+                            and fz.cmd.get_subscription_count() >= 4, 10)   # learner, sim, recorder, fuzzer
     rng = np.random.default_rng(SEED + 1)
     sent = {}
     n_bad_state = n_bad_cmd = 0
@@ -275,18 +283,20 @@ def test_fuzz_learner_and_sim(second_graph, capfd):
         r = rng.random()
         if r < 0.45:
             bad = None if r < 0.15 else ('non_finite' if r < 0.35 else 'huge')
-            published(graph, fz.state, state(rng, k, bad), lambda: learner.received['state'])
+            published(graph, fz.state, state(rng, k, bad),
+                      lambda: min(learner.received['state'], rec.received['/blimp/state']))
             n_bad_state += bad == 'non_finite'
             key = f'state {bad or "ok"}'
         elif r < 0.55:
             n = seen_by_sim()
             published(graph, fz.cmd, msgs.command_to_msg([rng.uniform(-3, 3)]),
-                      lambda: learner.received['command'])
+                      lambda: min(learner.received['command'], rec.received['/blimp/motor_cmd']))
             assert graph.spin_until(lambda n=n: seen_by_sim() > n, 5)
             key = 'command ok'
         else:
             n = seen_by_sim()
-            published(graph, fz.cmd, bad_command(rng), lambda: learner.received['command'])
+            published(graph, fz.cmd, bad_command(rng),
+                      lambda: min(learner.received['command'], rec.received['/blimp/motor_cmd']))
             assert graph.spin_until(lambda n=n: seen_by_sim() > n, 5)
             n_bad_cmd += 1
             key = 'command malformed'
@@ -305,5 +315,8 @@ def test_fuzz_learner_and_sim(second_graph, capfd):
     s = sim.step_once()
     assert np.all(np.isfinite(s)) and abs(sim.sim.last_action[0]) <= 1.0
     assert capfd.readouterr().err.count('bad_command: ') == 1
+    # The recorder took every message as it came (it records bytes, it does not judge them).
+    rec.close_bag()
+    assert not rec.failed and len(open_bag(tmp_path / 'bag')) == N_LEARNER_SIM
     print(f'\nlearner/sim fuzz: {sum(sent.values())} messages {dict(sorted(sent.items()))}; learner rejected '
           f'{dict(learner.pairer.rejected)}; sim rejected {sim.stats["commands_rejected"]} commands')
