@@ -153,11 +153,16 @@ def test_a_failing_cycle_or_save_is_counted_and_the_node_goes_on(graph, tmp_path
     blocked.write_text('x')
     learner, driver = start(graph, inline_cycle=True, retrain_period=0.1,
                             model_path=str(blocked / 'learner.npz'), save_period=0.1)
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    errors = []
+    driver.node.create_subscription(DiagnosticArray, '/diagnostics', lambda m: errors.extend(
+        st.message for st in m.status if st.level == DiagnosticStatus.ERROR), 10)
 
     def broken(t):
         raise RuntimeError('cycle exploded')
     real, learner.learner.cycle = learner.learner.cycle, broken
     assert graph.spin_until(lambda: learner.learner.counts['cycle_failed'] >= 2, 10)   # no exception out
+    assert graph.spin_until(lambda: any('cycle failed' in e and 'exploded' in e for e in errors), 10)
     assert graph.spin_until(lambda: learner.learner.counts['save_failed'] >= 1, 10)    # unwritable path
     assert learner.log.logged['save_failed'] == 1
     learner.learner.cycle = real

@@ -165,6 +165,9 @@ class LearnerNode(Node):
         except Exception as exc:  # noqa: BLE001 -- never out of a callback (or lost in a future)
             self.learner.counts['cycle_failed'] += 1
             self.get_logger().error(f'learner cycle failed: {exc!r}')
+            report = CycleReport(t=t, active_set_size=len(self.learner.active), model_ok=False,
+                                 reason=f'cycle failed: {exc!r}', counts=self.learner.counts.copy())
+            self.diag_pub.publish(diagnostic_array(self, self._status(report, 'ERROR')))
 
     def _publish(self, pub: Publication, report: CycleReport) -> None:
         self.cycles += 1
@@ -184,10 +187,11 @@ class LearnerNode(Node):
                 + (f', {report.reason}' if report.reason else ''))
         self.diag_pub.publish(diagnostic_array(self, self._status(report)))
 
-    def _status(self, report: CycleReport):
-        level = 'OK'
-        if not report.model_ok:
-            level = 'ERROR' if not self.learner.fitted else 'WARN'
+    def _status(self, report: CycleReport, level: str = ''):
+        if not level:
+            level = 'OK'
+            if not report.model_ok:
+                level = 'ERROR' if not self.learner.fitted else 'WARN'
         values = {
             'model_seq': self.learner.model_seq, 'active_set_size': report.active_set_size,
             'fit_ms': round(report.fit_seconds * 1e3, 1), 'nll': report.nll,
