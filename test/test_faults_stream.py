@@ -22,6 +22,7 @@ from blimp_learning import msgs
 from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS
 from blimp_learning.nodes.controller import ControllerNode
 from blimp_learning.nodes.learner import LearnerNode
+from blimp_sim.sim_node import BlimpSimNode
 
 DT = 0.25
 A = np.array([[1.0, DT], [0.0, 1.0]])
@@ -119,6 +120,40 @@ def test_driver_stall_gives_the_safe_command_and_no_transition_across_the_gap(gr
     assert learner.pairer.rejected['period'] == 1
     assert learner.pairer.accepted == 18      # 9 before the gap, 9 after, none across it
     assert_no_transition_spans(learner, {9})
+
+
+def test_a_stalled_sim_freezes_its_time_and_applies_the_safe_command_it_was_sent(graph):
+    # The sim's time stops with it, so there is no gap to reject: the one transition after the
+    # stall must pair the safe command, which is what the sim applied.
+    sim = graph.add(BlimpSimNode(context=graph.context, start_timer=False))
+    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[
+        Parameter('inline_cycle', value=True), Parameter('retrain_period', value=1000.0)]))
+    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=[
+        Parameter('state_timeout', value=0.5), Parameter('safe_command', value=0.05),
+        Parameter('model_timeout', value=1e12)]))
+    drv = Driver(graph)
+    assert graph.spin_until(lambda: sim.state_pub.get_subscription_count() >= 2
+                            and ctrl.cmd_pub.get_subscription_count() >= 3, 10)
+    drv.target.publish(msgs.target_to_msg(1.0, 1, [0.5, 0.0], [0.0]))
+    drv.jac.publish(msgs.jacobians_to_msg(1.0, 1, DT, A, B, A @ [0.5, 0.0]))
+    assert graph.spin_until(lambda: ctrl.model_seq == 1, 10)
+
+    def step(extra=0):
+        sim.step_once()             # the first call publishes the initial state too
+        n = sim.sim.k + 1 + extra   # states published (+ the safe command): commands to hear
+        assert graph.spin_until(lambda: learner.received['command'] == n
+                                and sim.stats['commands_accepted'] == n, 10)
+    for _ in range(8):
+        step()
+    assert ctrl.counts['state_stalls'] == 0
+    n = sim.stats['commands_accepted']
+    assert graph.spin_until(lambda: ctrl.counts['state_stalls'] == 1
+                            and sim.stats['commands_accepted'] == n + 1, 5)   # the safe command
+    step(extra=1)
+    assert sim.sim.last_action.tolist() == [0.05]
+    trs = list(learner.pending)
+    assert len(trs) == learner.pairer.accepted == 8 and learner.pairer.rejected['period'] == 0
+    assert trs[-1].a.tolist() == [0.05] and all(tr.a[0] != 0.05 for tr in trs[:-1])
 
 
 def test_clock_jumps_reset_pairing_and_timers_keep_firing(graph):
