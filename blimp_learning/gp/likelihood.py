@@ -79,16 +79,21 @@ class MarginalLikelihood:
         edges = np.concatenate([[0], np.cumsum(counts)])
         self.sl = [slice(edges[a], edges[a + 1]) for a in range(m)]
         self.n = counts
-        # Squared differences per dimension, (D, n_a·n_b), lower block triangle only (a ≥ b).
+        # Squared differences per dimension plus a row of ones, (D + 1, n_a·n_b), lower block
+        # triangle only (a ≥ b). With [1/(2L²), −log v²] as the row vector, one product gives the
+        # exponent of v² exp(−Σ d²/(2L²)); in the gradient, the ones row gives the block sum.
         self.d2 = {}
         for a in range(m):
             for b in (range(a + 1) if coupled else (a,)):
                 Xa, Xb = self.X[self.sl[a]], self.X[self.sl[b]]
-                self.d2[a, b] = np.ascontiguousarray(
-                    ((Xa[:, None, :] - Xb[None, :, :]) ** 2).reshape(-1, self.D).T)
+                d2 = np.ones((self.D + 1, self.n[a] * self.n[b]))
+                d2[:self.D] = ((Xa[:, None, :] - Xb[None, :, :]) ** 2).reshape(-1, self.D).T
+                self.d2[a, b] = d2
         # A sum over a symmetric diagonal block from its lower triangle: weight 2 below the
         # diagonal, 1 on it, 0 above (where potri leaves K's upper triangle, not K⁻¹'s).
-        self.weight = {a: (2.0 * np.tri(self.n[a], k=-1) + np.eye(self.n[a])).ravel() for a in range(m)}
+        self.wd2 = {a: self.d2[a, a] * (2.0 * np.tri(self.n[a], k=-1) + np.eye(self.n[a])).ravel()
+                    for a in range(m)}
+        self.diag = np.arange(self.N)
 
     def _assemble(self, p: dict):
         """K's lower block triangle (N, N) and the kernel blocks needed for the gradient.
@@ -103,30 +108,31 @@ class MarginalLikelihood:
         rows = 2 if self.coupled else 1
         for a in range(m):
             na = self.n[a]
-            inv = np.empty((rows, D))
-            inv[-1] = 0.5 / p['M'][a] ** 2          # last row: independent source
+            coef = np.empty((rows, D + 1))
+            coef[-1, :D] = 0.5 / p['M'][a] ** 2          # last row: independent source
+            coef[-1, D] = -2.0 * np.log(p['w'][a])
             if self.coupled:
-                inv[0] = 0.5 / p['L'][a] ** 2       # first row: shared source
-            E = inv @ self.d2[a, a]
-            np.exp(-E, out=E)
-            E[-1] *= p['w'][a] ** 2
+                coef[0, :D] = 0.5 / p['L'][a] ** 2       # first row: shared source
+                coef[0, D] = -2.0 * np.log(p['v'][a])
+            E = coef @ self.d2[a, a]
+            np.exp(-E, out=E)                             # (rows, n_a²): [C^U;] C^V
             if self.coupled:
-                E[0] *= p['v'][a] ** 2
-                block = E[0] + E[1]
+                np.add(E[0].reshape(na, na), E[1].reshape(na, na), out=K[sl[a], sl[a]])
             else:
-                block = E[0].copy()
-            block[::na + 1] += p['noise'][a] ** 2 + self.jitter
-            K[sl[a], sl[a]] = block.reshape(na, na)
-            parts[a, a] = E                          # (rows, n_a²): [C^U;] C^V
+                K[sl[a], sl[a]] = E[0].reshape(na, na)
+            parts[a, a] = E
             if not self.coupled:
                 continue
             for b in range(a):
                 S, pref = shared_scale(p['L'][a], p['L'][b])
-                CU = (1.0 / S) @ self.d2[a, b]
+                coef = np.empty(D + 1)
+                coef[:D] = 1.0 / S
+                coef[D] = -np.log(p['v'][a] * p['v'][b] * pref)
+                CU = coef @ self.d2[a, b]
                 np.exp(-CU, out=CU)
-                CU *= p['v'][a] * p['v'][b] * pref
                 K[sl[a], sl[b]] = CU.reshape(na, self.n[b])
                 parts[a, b] = (CU, S)
+        K[self.diag, self.diag] += p['noise'][self.t] ** 2 + self.jitter
         return K, parts
 
     def __call__(self, theta: np.ndarray, eval_gradient: bool = False):
@@ -146,28 +152,27 @@ class MarginalLikelihood:
 
     def _gradient(self, p, parts, alpha, Kinv):
         """½ tr(W ∂K/∂θ), W = ααᵀ − K⁻¹, block by block (Kinv: lower triangle valid)."""
-        m, sl, coupled = self.m, self.sl, self.coupled
+        m, sl, coupled, D = self.m, self.sl, self.coupled, self.D
         g = {k: np.zeros_like(p[k]) for k in ('v', 'L', 'w', 'M', 'noise')}
         for a in range(m):
             aa = alpha[sl[a]]
             Ki = Kinv[sl[a], sl[a]]
-            W = (aa[:, None] * aa[None, :] - Ki).ravel()
-            W *= self.weight[a]
-            G = parts[a, a] * W                       # (rows, n_a²), summed as full blocks
-            sums = G.sum(axis=1)
-            T = self.d2[a, a] @ G.T                   # (D, rows)
-            g['w'][a] = sums[-1]
-            g['M'][a] = 0.5 * T[:, -1] / p['M'][a] ** 2
+            W = np.subtract(aa[:, None] * aa[None, :], Ki)
+            G = parts[a, a] * W.ravel()                   # (rows, n_a²)
+            R = self.wd2[a] @ G.T                         # (D + 1, rows): Σ d² G per dim, Σ G
+            g['w'][a] = R[D, -1]
+            g['M'][a] = 0.5 * R[:D, -1] / p['M'][a] ** 2
             g['noise'][a] = p['noise'][a] ** 2 * (float(aa @ aa) - float(np.trace(Ki)))
             if not coupled:
                 continue
-            g['v'][a] += sums[0]
-            g['L'][a] += 0.5 * T[:, 0] / p['L'][a] ** 2
+            g['v'][a] += R[D, 0]
+            g['L'][a] += 0.5 * R[:D, 0] / p['L'][a] ** 2
             for b in range(a):
                 CU, S = parts[a, b]
-                Wab = (aa[:, None] * alpha[sl[b]][None, :] - Kinv[sl[a], sl[b]]).ravel()
+                Wab = np.subtract(aa[:, None] * alpha[sl[b]][None, :], Kinv[sl[a], sl[b]]).ravel()
                 Wab *= CU
-                sG, T = Wab.sum(), self.d2[a, b] @ Wab
+                R = self.d2[a, b] @ Wab
+                sG, T = R[D], R[:D]
                 g['v'][a] += sG
                 g['v'][b] += sG
                 for i in (a, b):
