@@ -31,9 +31,24 @@ NOISE_MAX = 10.0
 NOISE_FLOOR_DEFAULT = 1e-3   # × the output's std, when noise_floor is None
 RANDOM_LENGTH = (0.2, 5.0)   # log-uniform box of the random starts
 RANDOM_AMPLITUDE = (0.2, 1.5)
-NESTED_V = 0.1               # shared amplitude, × w, of the start nested at the independent fit
-LBFGS_MEMORY = 10            # L-BFGS-B correction pairs (scipy's default)
+# The coupled start nested at the independent fit moves this share of each output's signal
+# variance w² to the shared source (v² = share·w², w'² = (1 − share)·w², L = M): every output's own
+# covariance is the independent fit's, only cross-covariances appear. (v = 0.1 w before: at small v
+# the likelihood is flat in log v, and that start spent ~45 L-BFGS-B iterations leaving it.)
+NESTED_SHARE = 0.5
+# Coupled starts are screened: each runs SCREEN_ITER L-BFGS-B iterations, then the SCREEN_KEEP best
+# run on to convergence. Measured on 18 blimp fits (n = 32..100, next and delta, restarts=2): 3923
+# coupled evaluations instead of 4822, mean log likelihood 0.25 nats lower (one fit lost 3.4 nats,
+# the rest ≤ 1.1); test RMSE (8 seeds, 500 points) unchanged within seed noise.
+SCREEN_ITER = 40
+SCREEN_KEEP = 1
+# L-BFGS-B correction pairs: 30 (scipy's default 10) cut evaluations ~20% at m(2D+3) = 18 params.
+LBFGS_MEMORY = 30
 LBFGS_FTOL = 2.220446049250313e-09   # L-BFGS-B relative reduction test (scipy's default)
+# Iterations of a warm-only refit. Measured (bench data, 4 rows added, n = 32..200): after 10
+# iterations from the warm params the likelihood is typically within 0.03 nats of where a
+# converged run (15..120 iterations) ends; the full fit is the thorough one.
+WARM_MAX_ITER = 10
 
 
 class MOGP:
@@ -136,14 +151,17 @@ class MOGP:
         """Fit to X (N, D), Y (N, m) (NaN = not observed) and return self.
 
         optimize=True maximises the log marginal likelihood from the warm start (``params``
-        if given, else the current params), a default start, the independent fit with a small
-        v (coupled only: the result is never below the independent model's likelihood) and
-        ``restarts`` seeded random starts; the best likelihood wins. If every start fails, the
+        if given, else the current params), a default start, the independent fit with part of
+        its signal on the shared source (coupled only; the result is never below the independent
+        model's likelihood) and
+        ``restarts`` seeded random starts; the best likelihood wins (coupled starts are screened
+        for SCREEN_ITER iterations, the best runs on to convergence). If every start fails, the
         previous params are kept and ``last_fit_ok_`` is False (with a RuntimeWarning).
         optimize=False conditions on the data with ``params`` (default: the current params);
         on a fitted model it keeps the current standardisation, so it equals ``add`` of the
-        same rows. warm_only=True (a fast refit between full ones) optimises from the warm
-        start alone; a full fit is the robust one (warm-only refits can collapse to noise).
+        same rows. warm_only=True (a fast refit between full ones) takes at most WARM_MAX_ITER
+        L-BFGS-B iterations from the warm start alone; a full fit is the robust one (warm-only
+        refits can collapse to noise).
         """
         m = self.n_outputs
         X, Y = check_training_data(X, Y, m)
@@ -217,7 +235,7 @@ class MOGP:
                 'noise': logu(floor, np.maximum(0.3 * uy, 3.0 * floor), k)}
 
     def _run_starts(self, ml: MarginalLikelihood, starts: list, bounds: list, max_iter: int = None,
-                    ftol: float = LBFGS_FTOL):
+                    ftol: float = LBFGS_FTOL, screen: int = None, keep: int = 1):
         """Maximise ml from each start θ; returns (best θ, best value) or (None, -inf).
 
         The best point any evaluation saw wins (a start counts even when L-BFGS-B fails).
@@ -237,22 +255,37 @@ class MOGP:
                 best[:] = theta.copy(), f
             return -f, -g
 
-        options = {'maxiter': self.max_iter if max_iter is None else max_iter,
-                   'maxcor': LBFGS_MEMORY, 'ftol': ftol}
-        for theta0 in starts:
-            theta0 = np.clip(theta0, lo, hi)
+        max_iter = self.max_iter if max_iter is None else max_iter
+
+        def run(theta0, iters):
             try:
-                minimize(neg, theta0, jac=True, method='L-BFGS-B', bounds=bounds, options=options)
+                res = minimize(neg, theta0, jac=True, method='L-BFGS-B', bounds=bounds,
+                               options={'maxiter': iters, 'maxcor': LBFGS_MEMORY, 'ftol': ftol})
+                return res.x, -res.fun, res.nit < iters
             except (ValueError, LinAlgError, FloatingPointError):
-                neg(theta0)   # the start itself still counts
+                f0, _ = neg(theta0)   # the start itself still counts
+                return theta0, -f0, True
+
+        starts = [np.clip(theta0, lo, hi) for theta0 in starts]
+        if screen is None or len(starts) <= keep or screen >= max_iter:
+            for theta0 in starts:
+                run(theta0, max_iter)
+            return best[0], best[1]
+        ends = [run(theta0, screen) for theta0 in starts]
+        order = np.argsort([-f if np.isfinite(f) else np.inf for _, f, _ in ends], kind='stable')
+        for k in order[:keep]:
+            x, f, done = ends[k]
+            if not done and np.isfinite(f) and f > -1e24:
+                run(x, max_iter - screen)
         return best[0], best[1]
 
     def _optimise(self, Z, t, y, warm, warm_only=False):
         """Best params (internal units) over the starts; (params, ok, message)."""
         m, D = self.n_outputs, Z.shape[1]
         warm_only = warm_only and warm is not None
+        cap = WARM_MAX_ITER if warm_only else None
         if warm_only and self.coupled:
-            return self._optimise_coupled(Z, t, y, [warm], None)
+            return self._optimise_coupled(Z, t, y, [warm], None, cap)
         seeds = np.random.SeedSequence(self.seed).spawn(m + 1)
         indep = {'v': np.zeros(m), 'L': np.ones((m, D)), 'w': np.ones(m), 'M': np.ones((m, D)),
                  'noise': np.ones(m)}
@@ -269,7 +302,7 @@ class MOGP:
             starts += [] if warm_only else [self._random(rng, D, [i]) for _ in range(self.restarts)]
             uy_i, floor_i = self._units([i])
             theta, _ = self._run_starts(ml, [ml.layout.pack(s) for s in starts],
-                                        self._bounds(ml.layout, floor_i, uy_i))
+                                        self._bounds(ml.layout, floor_i, uy_i), cap)
             if theta is None:
                 return None, False, f'no start gave a finite likelihood for output {i}'
             q = ml.layout.unpack(theta)
@@ -279,13 +312,18 @@ class MOGP:
         if not self.coupled:
             return indep, True, 'independent fit'
         rng = np.random.default_rng(seeds[m])
-        starts = [dict(indep, v=NESTED_V * indep['w']), self._default(D)]
+        starts = [self._nested(indep), self._default(D)]
         starts += [self._random(rng, D) for _ in range(self.restarts)]
         if warm is not None:
             starts.insert(0, warm)
         return self._optimise_coupled(Z, t, y, starts, indep)
 
-    def _optimise_coupled(self, Z, t, y, starts, indep):
+    @staticmethod
+    def _nested(indep: dict) -> dict:
+        """The coupled start nested at the independent fit (see NESTED_SHARE), internal units."""
+        return dict(indep, v=np.sqrt(NESTED_SHARE) * indep['w'], w=np.sqrt(1.0 - NESTED_SHARE) * indep['w'])
+
+    def _optimise_coupled(self, Z, t, y, starts, indep, max_iter=None):
         """Coupled fit from the starts; never below ``indep`` (the independent fit) if given."""
         ml = MarginalLikelihood(Z, t, y, self.n_outputs, True)
         layout = ml.layout
@@ -293,7 +331,8 @@ class MOGP:
         bounds = self._bounds(layout, floor, uy)
         lo_v = np.exp(np.array(bounds)[layout.slices['v'], 0])
         starts = [dict(s, v=np.maximum(s['v'], lo_v)) for s in starts]
-        theta, f = self._run_starts(ml, [layout.pack(s) for s in starts], bounds)
+        theta, f = self._run_starts(ml, [layout.pack(s) for s in starts], bounds, max_iter,
+                                    screen=SCREEN_ITER, keep=SCREEN_KEEP)
         if indep is not None:
             at_indep = layout.pack(dict(indep, v=lo_v))   # the independent model, up to v's bound
             f_indep = ml(at_indep)
