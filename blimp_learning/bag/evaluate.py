@@ -144,6 +144,14 @@ def evaluate(bag, run_, args) -> dict:
             'tracking': an.tracking(run_, settings.tolerance), 'counts': an.learner_counts(run_)}
 
 
+def _shown(path: Path) -> str:
+    """``path`` relative to the working directory when it is under it."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd()))
+    except ValueError:
+        return str(path)
+
+
 def _fmt(v, digits=4) -> str:
     return '-' if v is None or not np.isfinite(v) else f'{v:.{digits}f}'
 
@@ -166,7 +174,7 @@ def print_report(r: dict, out) -> None:
       + (f' (recorded {r["counts"]["active_set_size"]})' if 'active_set_size' in r['counts'] else '') + '\n')
     sim = r['sim_path'] is not None
     w(f'learning curve: RMSE of the next state on {rep.heldout_count} held-out transitions of the run'
-      + (f' and on {an.SIM_TEST_SIZE} noise-free points of {r["sim_path"]}' if sim else '') + '\n')
+      + (f' and on {an.SIM_TEST_SIZE} noise-free points of {_shown(r["sim_path"])}' if sim else '') + '\n')
     head = f'{"points":>6} {"t [s]":>7}  {"h [m]":>8} {"hdot [m/s]":>10}'
     if sim:
         head += f'  {"sim h [m]":>9} {"sim hdot":>9}'
@@ -221,7 +229,7 @@ def plot(path: Path, r: dict) -> Path:
     held = np.array([p.heldout for p in rep.curve])
     sim = np.array([p.sim for p in rep.curve]) if rep.curve[0].sim is not None else None
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
-    for j, (ax, name) in enumerate(zip(axes, ('height h [m]', 'speed ḣ [m/s]'), strict=True)):
+    for j, (ax, name) in enumerate(zip(axes, ('height $h$ [m]', r'speed $\dot{h}$ [m/s]'), strict=True)):
         ax.plot(n, held[:, j], 'o-', label='held-out transitions (measured)')
         if sim is not None:
             ax.plot(n, sim[:, j], 's-', label='noise-free sim')
