@@ -18,7 +18,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- control, mcap, mcap-ros2-support, rosbags: pip (requirements.txt); no rosdep keys verified -->
+  <!-- control, mcap, mcap-ros2-support, rosbags, threadpoolctl: pip (requirements.txt); no rosdep keys verified -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

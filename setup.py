@@ -17,7 +17,7 @@ setup(
     # ROS (rclpy, messages) comes from apt on a robot or requirements-ros.txt here;
     # the pure-Python pins live in requirements.txt.
     install_requires=['setuptools', 'numpy', 'scipy', 'control', 'matplotlib',
-                      'mcap', 'mcap-ros2-support', 'rosbags', 'PyYAML'],
+                      'mcap', 'mcap-ros2-support', 'rosbags', 'PyYAML', 'threadpoolctl'],
     extras_require={'test': ['pytest']},
     zip_safe=True,
     maintainer='blimp_learning developers',

@@ -1,4 +1,5 @@
 """The package house: metadata, lint, the CLI, and one message over real DDS."""
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -58,3 +59,18 @@ def test_string_over_dds_in_process(graph):
     pub.publish(String(data='hello blimp'))
     assert graph.spin_until(lambda: received, 10.0)
     assert received == ['hello blimp']
+
+
+@pytest.mark.parametrize('first, env, expected', [
+    ('import blimp_learning, numpy, scipy.linalg', {}, 1),
+    ('import numpy, scipy.linalg, blimp_learning', {}, 1),
+    ('import blimp_learning, numpy, scipy.linalg', {'OPENBLAS_NUM_THREADS': '2'}, 2),
+])
+def test_blas_runs_one_thread_unless_the_user_chose(first, env, expected):
+    code = (f'{first}\nfrom threadpoolctl import threadpool_info\n'
+            "print(max(i['num_threads'] for i in threadpool_info() if i['user_api'] == 'blas'))")
+    clean = {k: v for k, v in os.environ.items()
+             if k not in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS', 'BLIMP_BLAS_THREADS')}
+    done = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
+                          env={**clean, **env}, check=True)
+    assert int(done.stdout) == min(expected, os.cpu_count())
