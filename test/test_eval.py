@@ -1,0 +1,232 @@
+"""`blimp eval` on the shipped sample bags (learning curve, tracking) and on bad input.
+
+The bags are read back here with rosbags, independently of the package's reader, for the
+numbers the report must agree with (recorded targets, the learner's own counts). Which rule
+and seed made each bag comes from the Makefile's `samples` target, so `make samples` after a
+learner change keeps these tests meaningful.
+"""
+import csv
+import re
+import subprocess
+import sys
+import time
+from contextlib import redirect_stdout
+from io import StringIO
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
+from test_recorder import DT_NS, command_of, state_of
+from test_replay_learner import ROOT, sample, sample_runs
+
+from blimp_learning import msgs
+from blimp_learning.bag.contract import CONTRACT, STATE, TopicSpec, make_qos
+from blimp_learning.bag.reader import open_bag
+from blimp_learning.bag.writer import TYPESTORE, BagWriter
+from blimp_learning.cli import main as blimp
+
+LEARNER_STATUS = 'blimp_learning/learner'
+RUNS = sample_runs()
+IG = next(name for name, r in RUNS.items() if r['rule'] != 'random')
+RANDOM = next(name for name, r in RUNS.items() if r['rule'] == 'random')
+
+
+def recorded(path: Path) -> dict:
+    """Targets (stamp, x*), states (stamp, s) and the learner's last status, via rosbags."""
+    out = {'targets': [], 'states': [], 'status': None}
+    with AnyReader([path], default_typestore=TYPESTORE) as reader:
+        for conn, _, raw in reader.messages():
+            m = reader.deserialize(raw, conn.msgtype)
+            if conn.topic == '/blimp/learner/target':
+                d = np.asarray(m.data)
+                out['targets'].append((d[0] + d[1] * 1e-9, d[3:]))
+            elif conn.topic == STATE:
+                out['states'].append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                                      m.pose.pose.position.z, m.twist.twist.linear.z))
+            elif conn.topic == '/diagnostics':
+                for st in m.status:
+                    if st.name == LEARNER_STATUS:
+                        out['status'] = {kv.key: kv.value for kv in st.values}
+                        out['status_t'] = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
+    out['states'] = np.array(out['states'])
+    return out
+
+
+def eval_cli(*argv):
+    """(exit code, stdout) of `blimp eval ...` run in this process."""
+    buf = StringIO()
+    with redirect_stdout(buf):
+        code = blimp(['eval', *map(str, argv)])
+    return code, buf.getvalue()
+
+
+@pytest.fixture(scope='module')
+def evaluated(tmp_path_factory):
+    """name -> dict(code, out, rows, dir, wall) of `blimp eval BAG --out DIR` (rule inferred)."""
+    results = {}
+    for name in RUNS:
+        out_dir = tmp_path_factory.mktemp(name)
+        wall = time.monotonic()
+        code, out = eval_cli(sample(name), '--out', out_dir)
+        wall = time.monotonic() - wall
+        rows = []
+        csv_path = out_dir / f'{name}_eval.csv'
+        if csv_path.is_file():
+            with open(csv_path, newline='') as f:
+                rows = list(csv.DictReader(f))
+        results[name] = dict(code=code, out=out, rows=rows, dir=out_dir, wall=wall)
+        print(f'blimp eval {name}: {wall:.1f} s')
+    return results
+
+
+@pytest.mark.parametrize('name', sorted(RUNS))
+def test_eval_rebuilds_the_run_and_its_learning_curve(evaluated, name):
+    r = evaluated[name]
+    assert r['code'] == 0, r['out']
+    rec = recorded(sample(name))
+    n_targets = len(rec['targets'])
+    assert n_targets > 0
+    # The learner re-run chose exactly the recorded targets, with the rule the bag was made with.
+    assert f'{n_targets} of {n_targets} recorded targets reproduced' in r['out']
+    assert f'rule {RUNS[name]["rule"]} [' in r['out']
+    final_active = int(rec['status']['active_set_size'])
+    assert f'final active set {final_active} (recorded {final_active})' in r['out']
+    # Transitions: those the recorded learner had accepted at its last cycle, plus at most one per
+    # state recorded after it; held out = those not in the final active set.
+    accepted = int(re.search(r'transitions: (\d+) accepted', r['out']).group(1))
+    later = int(np.sum(rec['states'][:, 0] > rec['status_t']))
+    assert 0 <= accepted - int(rec['status']['transitions_accepted']) <= later
+    assert f'on {accepted - final_active} held-out transitions' in r['out']
+
+    rows = r['rows']
+    assert rows[0]['points'] == '0'   # the nominal model the learner starts from
+    points = [int(row['points']) for row in rows[1:]]
+    assert len(points) >= 2 and points == sorted(set(points))
+    assert points[-1] == final_active and points[0] >= 2
+    errors = np.array([[float(row[k]) for k in ('heldout_rmse_h', 'heldout_rmse_hdot', 'sim_rmse_h',
+                                                'sim_rmse_hdot')] for row in rows])
+    assert np.all(np.isfinite(errors)) and np.all(errors > 0)
+    assert rows[1]['refit'] == '1'   # the first GP is a full fit
+    # Measured s' carries the sensor noise; the noise-free sim comparison does not.
+    assert np.all(errors[:, 0] > errors[:, 2])
+    png = r['dir'] / f'{name}_eval.png'
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    # Printed table: one line per CSV row, same numbers.
+    table = r['out'].split('sim hdot\n')[1].split('  (*')[0].splitlines()
+    assert len(table) == len(rows)
+    assert table[-1].split()[:6] == [str(points[-1]), f'{float(rows[-1]["t"]):.1f}',
+                                     *(f'{v:.4f}' for v in errors[-1])]
+
+
+@pytest.mark.parametrize('name', sorted(RUNS))
+def test_eval_tracking_report_counts_the_recorded_targets(evaluated, name):
+    r = evaluated[name]
+    rec = recorded(sample(name))
+    tol = np.asarray(yaml.safe_load((ROOT / 'config' / 'controller.yaml').read_text())
+                     ['blimp_controller_node']['ros__parameters']['tolerance'])
+    # Distinct targets (a target is re-published every cycle until replaced) and, for each,
+    # whether a state came within the controller's tolerance of s* before the next one.
+    starts = [k for k, (_, x) in enumerate(rec['targets'])
+              if k == 0 or not np.array_equal(x, rec['targets'][k - 1][1])]
+    st = rec['states']
+    reached = 0
+    for j, k in enumerate(starts):
+        t0 = rec['targets'][k][0]
+        t1 = rec['targets'][starts[j + 1]][0] if j + 1 < len(starts) else np.inf
+        sel = (st[:, 0] >= t0) & (st[:, 0] < t1)
+        reached += bool(np.any(np.all(np.abs(st[sel, 1:] - rec['targets'][k][1][:2]) <= tol, axis=1)))
+    line = next(x for x in r['out'].splitlines() if x.startswith('tracking'))
+    assert f'{len(starts)} targets, reached {reached}' in line
+    status = rec['status']
+    counts = f'reached {status.get("reached", 0)}, abandoned {status.get("abandoned", 0)}'
+    assert counts in line.split('learner')[1]
+
+
+def test_information_gain_ends_with_a_lower_height_error_than_random(evaluated):
+    ig, rnd = evaluated[IG]['rows'][-1], evaluated[RANDOM]['rows'][-1]
+    assert int(ig['points']) > 0 and int(rnd['points']) > 0
+    assert float(ig['sim_rmse_h']) < float(rnd['sim_rmse_h']), (ig, rnd)
+
+
+# --- bad input -------------------------------------------------------------------------------
+
+def write_bag(path, topics, state_msg=state_of, n=20):
+    with BagWriter(path, topics) as w:
+        for k in range(n):
+            for spec in topics:
+                msg = state_msg(k) if spec.name == STATE else command_of(k)
+                w.write(spec.name, k * DT_NS, serialize_message(msg))
+    return path
+
+
+def truncated_copy(src: Path, dst: Path, fraction: float) -> Path:
+    """The sample's .mcap cut at ``fraction`` of its size, without metadata.yaml (a kill -9)."""
+    dst.mkdir()
+    mcap = next(src.glob('*.mcap'))
+    data = mcap.read_bytes()
+    (dst / mcap.name).write_bytes(data[:int(len(data) * fraction)])
+    return dst
+
+
+def bad_inputs(tmp_path):
+    not_a_bag = tmp_path / 'notes'
+    not_a_bag.mkdir()
+    (not_a_bag / 'readme.txt').write_text('no bag here')
+    junk = tmp_path / 'junk.mcap'
+    junk.write_bytes(b'not an mcap file at all')
+    cut = tmp_path / 'cut'
+    cut.mkdir()
+    (cut / 'cut.mcap').write_bytes(next(sample(IG).glob('*.mcap')).read_bytes()[:12])
+    wrong_type = TopicSpec(STATE, 'std_msgs/msg/Float64MultiArray', make_qos(10))
+    return {
+        'missing path': (tmp_path / 'nope', 'no such bag'),
+        'folder that is not a bag': (not_a_bag, 'is not a bag'),
+        'not mcap': (junk, 'not an MCAP file'),
+        'cut before any record': (cut, 'no complete MCAP record'),
+        'truncated mcap': (truncated_copy(sample(IG), tmp_path / 'killed', 0.5), 'truncated'),
+        'missing topics': (write_bag(tmp_path / 'states_only', [CONTRACT[STATE]]),
+                           'missing topic(s) /blimp/motor_cmd'),
+        'wrong type': (write_bag(tmp_path / 'wrong', [wrong_type, CONTRACT['/blimp/motor_cmd']],
+                                 state_msg=lambda k: msgs.command_to_msg(0.1 * k)),
+                       'has type std_msgs/msg/Float64MultiArray, expected nav_msgs/msg/Odometry'),
+    }
+
+
+def test_bad_input_is_one_line_and_exit_1(tmp_path, capsys):
+    for case, (path, why) in bad_inputs(tmp_path).items():
+        code, out = eval_cli(path, '--out', tmp_path / 'out')
+        err = capsys.readouterr().err.strip()
+        assert code == 1, case
+        assert err.startswith('blimp eval: ') and '\n' not in err and why in err, (case, err)
+        assert out == '', case
+    assert not (tmp_path / 'out').exists()   # nothing written for a bad bag
+
+
+def test_bad_input_in_a_process_has_no_traceback(tmp_path):
+    cases = bad_inputs(tmp_path)
+    for case in ('truncated mcap', 'wrong type'):
+        proc = subprocess.run([sys.executable, '-m', 'blimp_learning.cli', 'eval', str(cases[case][0])],
+                              capture_output=True, text=True, timeout=60)
+        assert proc.returncode == 1, (case, proc.stderr)
+        assert 'Traceback' not in proc.stderr and proc.stderr.count('\n') == 1, (case, proc.stderr)
+
+
+def test_killed_recording_evaluates_the_recovered_prefix(tmp_path, capsys):
+    # Cut well before the first GP fit: the recovered part is the run's first random targets.
+    src = sample(RANDOM)
+    cut = truncated_copy(src, tmp_path / 'killed', 0.25)
+    code, out = eval_cli(cut, '--allow-truncated', '--out', tmp_path, '--no-plot')
+    assert code == 0, capsys.readouterr().err
+    n_targets = open_bag(cut).topics['/blimp/learner/target'].count
+    assert n_targets > 0
+    assert f'{n_targets} of {n_targets} recorded targets reproduced' in out
+    assert (tmp_path / 'killed_eval.csv').is_file()
+
+
+def test_eval_cli_is_wired(tmp_path):
+    proc = subprocess.run([str(Path(sys.executable).parent / 'blimp'), 'eval', '--help'],
+                          capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and '--allow-truncated' in proc.stdout
