@@ -137,3 +137,25 @@ def test_replayed_bag_reproduces_the_recorded_learner(graph, name):
     nll_rec = [float(s['nll']) for s in recorded]
     np.testing.assert_allclose(nll_mine, nll_rec, rtol=1e-6, atol=1e-6, equal_nan=True)
     assert np.isfinite(nll_rec).any()   # the model was fitted at least once
+
+    # The active set: transitions of the bag (consecutive recorded states, the command between).
+    st, cmd = run.states, run.commands
+    for tr in learner.learner.active:
+        k = int(np.flatnonzero(np.isclose(st.stamp, tr.t, rtol=0, atol=1e-9))[0])
+        np.testing.assert_array_equal(tr.s, st.s[k])
+        np.testing.assert_array_equal(tr.s_next, st.s[k + 1])
+        held = cmd.a[(cmd.t >= st.t[k]) & (cmd.t <= st.t[k + 1])]
+        assert any(np.array_equal(tr.a, a) for a in held)
+
+    # The offline re-run of `blimp eval` (numpy, no DDS) ends with the same active set and params.
+    from blimp_learning.bag import analysis
+    settings = analysis.load_settings(CONFIG / 'learner.yaml', rule=settings['rule'], seed=settings['seed'])
+    rep = analysis.rerun(analysis.rebuild_transitions(bag, run, settings), analysis.recorded_cycles(bag),
+                         settings, run, curve=False)
+    assert rep.complete
+    offline = rep.learner
+    assert [tr.t for tr in offline.active] == [tr.t for tr in learner.learner.active]
+    mine, theirs = learner.learner.model.gp.params, offline.model.gp.params
+    assert sorted(mine) == sorted(theirs)
+    for key in mine:
+        np.testing.assert_allclose(mine[key], theirs[key], rtol=1e-6, atol=1e-9, err_msg=key)
