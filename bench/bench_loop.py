@@ -41,7 +41,7 @@ def demo_speed(duration: float, record: bool) -> float:
     out_dir = Path('/tmp') / f'bench_loop_demo_{time.monotonic_ns()}'
     cmd += ['--output', str(out_dir)] if record else ['--no-record']
     done = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, check=True)
-    found = re.search(r'\(([\d.]+)x real time\)', done.stderr)
+    found = re.search(r'\(([\d.]+)x real time\)', done.stdout)
     if found is None:
         raise RuntimeError(f'blimp demo printed no summary: {done.stderr[-2000:]}')
     return float(found.group(1))
