@@ -1,6 +1,7 @@
 """MOGP core: likelihood and gradient, predictions against independent GPs, add, save, errors."""
 import numpy as np
 import pytest
+from scipy.linalg import LinAlgError
 from scipy.stats import multivariate_normal
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF
@@ -9,6 +10,7 @@ from sklearn.gaussian_process.kernels import ConstantKernel as C
 from blimp_learning.gp import MOGP
 from blimp_learning.gp.kernel import cross_cov
 from blimp_learning.gp.linalg import cholesky
+from blimp_learning.gp.mogp import WARM_MAX_ITER
 
 
 def random_params(rng, m, D, coupled=True):
@@ -247,6 +249,42 @@ def test_cholesky_escalates_jitter():
     A = np.ones((5, 5))  # rank one
     c, used = cholesky(A)
     assert used > 0 and np.all(np.isfinite(np.tril(c)))
+
+
+def test_cholesky_rejects_non_finite_covariance():
+    A = np.eye(4)
+    A[2, 1] = np.nan   # lower triangle: LAPACK itself would return a NaN factor, not fail
+    with pytest.raises(LinAlgError):
+        cholesky(A)
+
+
+def test_nested_start_keeps_each_outputs_covariance():
+    # The coupled start built from the independent fit changes only the cross-covariances.
+    rng = np.random.default_rng(17)
+    p = random_params(rng, 3, 2, coupled=False)
+    p['L'] = p['M'].copy()
+    nested = MOGP._nested(p)
+    assert np.all(nested['v'] > 0)
+    X = rng.uniform(-2, 2, (12, 2))
+    for i in range(3):
+        t = np.full(12, i)
+        np.testing.assert_allclose(cross_cov(nested, X, t, X, t), cross_cov(p, X, t, X, t), rtol=1e-12)
+    t = np.repeat([0, 1], 6)
+    assert np.abs(cross_cov(nested, X, t, X, t)[:6, 6:]).max() > 0.01
+
+
+def test_warm_only_refit_is_short_and_never_loses_likelihood():
+    rng = np.random.default_rng(18)
+    X, Y = heterotopic(rng, 44, 2, 2, frac_missing=0.1)
+    model = MOGP(restarts=0).fit(X[:40], Y[:40])
+    full_evals = model.n_evals_
+    snap = model.params
+    at_snap = MOGP().fit(X, Y, params=snap, optimize=False)
+    model.fit(X, Y, params=snap, warm_only=True)
+    assert model.last_fit_ok_
+    assert model.log_marginal_likelihood() >= at_snap.log_marginal_likelihood() - 1e-9
+    # A capped L-BFGS-B run: far fewer evaluations than the cold fit's starts.
+    assert 1 <= model.n_evals_ <= 3 * WARM_MAX_ITER < full_evals
 
 
 X3 = np.array([[0.0, 1.0], [1.0, 2.0], [2.0, 0.0]])
