@@ -148,3 +148,15 @@ def test_cli_replay_bad_input_in_a_process_has_no_traceback(tmp_path):
     assert proc.returncode == 1
     assert 'Traceback' not in proc.stderr
     assert proc.stderr.strip().count('\n') == 0 and 'is not a bag' in proc.stderr
+
+
+def test_undecodable_messages_are_rejected_not_raised(tmp_path):
+    def garbled(k):
+        data = serialize_message(state_of(k))
+        return {5: data[:30], 7: b'\x00\x01\x00\x00' + b'\xff' * 40}.get(k, data)
+    extra = [(STATE, (40 + k) * DT_NS, garbled(k)) for k in (5, 6, 7)]
+    extra.append(('/blimp/motor_cmd', 41 * DT_NS, b'\x00\x01\x00\x00\x07'))
+    run = read_run(write_bag(tmp_path / 'garbled', extra=extra))
+    assert run.rejected == {STATE: 2, '/blimp/motor_cmd': 1}
+    assert len(run.states.t) == 41 and len(run.commands.t) == 40
+    assert blimp(['eval', str(tmp_path / 'garbled'), '--out', str(tmp_path / 'out'), '--no-plot']) == 0

@@ -152,8 +152,14 @@ def rebuild_transitions(bag: Bag, run: Run, settings: RunSettings) -> Transition
 def _decode_each(bag: Bag) -> Tuple[list, list]:
     states, commands = [], []
     for msg in bag.messages([STATE, COMMAND]):
-        m = bag.decode(msg)
-        if msg.topic == STATE:
+        try:
+            m = bag.decode(msg)
+        except Exception:  # noqa: BLE001 -- undecodable bytes: a bad state resets the pairing
+            m = None
+        if m is None:
+            bad = (np.nan, np.full(2, np.nan)) if msg.topic == STATE else np.full(1, np.nan)
+            (states if msg.topic == STATE else commands).append(bad)
+        elif msg.topic == STATE:
             t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
             states.append((t, np.array([m.pose.pose.position.z, m.twist.twist.linear.z])))
         else:

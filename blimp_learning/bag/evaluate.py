@@ -166,7 +166,7 @@ def print_report(r: dict, out) -> None:
       f'{len(run_.targets.t)} recorded targets\n')
     rejected = ', '.join(f'{k} {v}' for k, v in sorted(tr.rejected.items())) or 'none'
     w(f'transitions: {len(tr)} accepted, rejected: {rejected}\n')
-    status = 'reproduced' if rep.complete else 'NOT reproduced'
+    status = ('reproduced' if rep.complete else 'NOT reproduced') if rep.compared else '(none to compare)'
     w(f'learner re-run (rule {c.rule} [{r["rule_note"]}], seed {c.seed} [{r["seed_note"]}], '
       f'{rep.cycles} cycles at {r["cycles_from"]}): {rep.matched} of {rep.compared} recorded targets {status}'
       + (f', first mismatch at t={rep.first_mismatch:.2f} s' if rep.first_mismatch is not None else '')

@@ -381,10 +381,13 @@ def read_run(bag: Union[str, Path, Bag], require: Sequence[str] = (STATE, COMMAN
     jacobians = _decode_jacobians(*bag.raw(JACOBIANS), rejected)
     diagnostics = _decode_diagnostics(*bag.raw(DIAGNOSTICS))
     ct, craw = bag.raw(CLOCK)
-    clock = np.zeros((len(craw), 2))
+    clock = []
     for k, data in enumerate(craw):
-        c = TYPESTORE.deserialize_cdr(data, CONTRACT[CLOCK].msgtype).clock
-        clock[k] = ct[k] * 1e-9, c.sec + c.nanosec * 1e-9
+        m = _deserialize(data, CONTRACT[CLOCK].msgtype)
+        if m is not None:
+            clock.append((ct[k] * 1e-9, m.clock.sec + m.clock.nanosec * 1e-9))
+    rejected[CLOCK] = len(craw) - len(clock)
+    clock = np.asarray(clock, float).reshape(-1, 2)
     return Run(bag.path, states, commands, targets, jacobians, diagnostics, clock,
                {name: topic.count for name, topic in bag.topics.items()},
                {k: v for k, v in rejected.items() if v}, bag.recovery)
@@ -397,6 +400,14 @@ def read_run(bag: Union[str, Path, Bag], require: Sequence[str] = (STATE, COMMAN
 # for every row; anything irregular goes through rosbags' deserializer instead.
 
 _CDR_LE = b'\x00\x01'
+
+
+def _deserialize(data: bytes, msgtype: str):
+    """The rosbags message, or None if the bytes are not a valid CDR ``msgtype``."""
+    try:
+        return TYPESTORE.deserialize_cdr(data, msgtype)
+    except Exception:  # noqa: BLE001 -- rosbags raises SerdeError, struct.error, IndexError...
+        return None
 
 
 def _align(offset: int, n: int) -> int:
@@ -446,8 +457,11 @@ def _decode_states(t_ns: np.ndarray, raw: List[bytes], rejected: Dict[str, int])
     for length, idx in _groups(raw).items():
         idx = np.asarray(idx)
         first = raw[idx[0]]
-        if first[:2] == _CDR_LE and length >= 24:
-            strings_end, z_off, w_off = _odometry_offsets(first)
+        offsets = None
+        if first[:2] == _CDR_LE and length >= 24 and _deserialize(first, CONTRACT[STATE].msgtype) is not None:
+            offsets = _odometry_offsets(first)
+        if offsets is not None:
+            strings_end, z_off, w_off = offsets
             if w_off + 8 <= length:
                 block = _block(raw, idx, length)
                 same = _same_prefix(block, strings_end)
@@ -457,7 +471,9 @@ def _decode_states(t_ns: np.ndarray, raw: List[bytes], rejected: Dict[str, int])
                 hdot[rows] = _f64(sub, w_off)[:, 0]
                 idx = idx[~same]
         for k in idx:  # irregular layouts: the general deserializer
-            msg = TYPESTORE.deserialize_cdr(raw[k], CONTRACT[STATE].msgtype)
+            msg = _deserialize(raw[k], CONTRACT[STATE].msgtype)
+            if msg is None:
+                continue   # left NaN: rejected
             stamp[k] = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
             h[k], hdot[k] = msg.pose.pose.position.z, msg.twist.twist.linear.z
     ok = np.isfinite(h) & np.isfinite(hdot)
@@ -501,9 +517,10 @@ def _multiarrays(raw: List[bytes], msgtype: str, check) -> Tuple[np.ndarray, np.
     for length, idx in _groups(raw).items():
         idx = np.asarray(idx)
         first = raw[idx[0]]
-        msg = TYPESTORE.deserialize_cdr(first, msgtype)
-        size = len(msg.data)
-        if first[:2] == _CDR_LE and (width is None or size == width) and _layout_ok(check, msg):
+        msg = _deserialize(first, msgtype)
+        size = len(msg.data) if msg is not None else -1
+        if msg is not None and first[:2] == _CDR_LE and (width is None or size == width) \
+                and _layout_ok(check, msg):
             offset = _data_offset(first)
             if offset + 8 * size <= length:
                 block = _block(raw, idx, length)
@@ -513,8 +530,8 @@ def _multiarrays(raw: List[bytes], msgtype: str, check) -> Tuple[np.ndarray, np.
                 width = size
                 idx = idx[~same]
         for k in idx:
-            m = TYPESTORE.deserialize_cdr(raw[k], msgtype)
-            if (width is None or len(m.data) == width) and _layout_ok(check, m):
+            m = _deserialize(raw[k], msgtype)
+            if m is not None and (width is None or len(m.data) == width) and _layout_ok(check, m):
                 width = len(m.data)
                 kept.append(np.array([k]))
                 values.append(np.asarray(m.data, float).reshape(1, -1))
@@ -586,8 +603,8 @@ def _decode_jacobians(t_ns, raw, rejected) -> Jacobians:
 def _decode_diagnostics(t_ns, raw) -> Diagnostics:
     t, names, levels, values = [], [], [], []
     for k, data in enumerate(raw):
-        msg = TYPESTORE.deserialize_cdr(data, CONTRACT[DIAGNOSTICS].msgtype)
-        for status in msg.status:
+        msg = _deserialize(data, CONTRACT[DIAGNOSTICS].msgtype)
+        for status in (msg.status if msg is not None else []):
             t.append(t_ns[k] * 1e-9)
             names.append(status.name)
             levels.append(int(status.level))
