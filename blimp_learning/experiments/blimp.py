@@ -1,0 +1,60 @@
+"""Fig. 2: the paper-preset simulated blimp, MOGP + information gain vs random vs independent GPs.
+
+Paper protocol (§V-A): the same 4 initial points for every method, up to 56 training points,
+hyperparameters refit after every 4 added points, 15 runs, a test set of 4 random points. The
+500-point test set is ours: 4 points cannot support a conclusion. Noise: the paper preset's
+process noise, std 0.01 on h' and ḣ', which is also the MOGP's noise floor (DESIGN.md §4).
+
+Cost (measured): with the paper's refit after every 4 points, 1 seeded restart and up to 300
+L-BFGS-B iterations, one seed took 70 s (MOGP + random) to 220 s (MI) per row, wall, at a
+fraction of a core: the machine's 2 cores were shared with other jobs, our niced processes got
+10–50 % of a core each, and 15 seeds × 9 rows would have taken hours. So the defaults refit the
+hyperparameters when the training set reaches 8, 16 and 32 points (a doubling schedule; in
+between and after 32 the new points are conditioned on with the hyperparameters held), from the
+warm, default and nested-independent starts with no seeded restarts, at most 60 iterations per
+start; every method gets the same schedule. ``--refit-every 4 --restarts 2 --max-iter 300``
+restores the paper's cadence.
+"""
+from blimp_sim.dynamics import BlimpHeave
+
+from .runner import Method, Setup
+
+METHODS = (
+    Method('ig', 'paper', label='MOGP + information gain (paper rule)'),
+    Method('random', 'random', label='MOGP + random'),
+    Method('indep-random', 'random', coupled=False, label='independent GPs + random'),
+    Method('joint', 'joint', label='MOGP + joint gain'),
+    Method('alc', 'alc', label='MOGP + ALC'),
+    Method('mi', 'mi', label='MOGP + MI'),
+    Method('ig-delta', 'paper', target='delta', label='Δ: MOGP + information gain'),
+    Method('random-delta', 'random', target='delta', label='Δ: MOGP + random'),
+    Method('joint-delta', 'joint', target='delta', label='Δ: MOGP + joint gain'),
+    Method('alc-delta', 'alc', target='delta', label='Δ: MOGP + ALC'),
+    Method('mi-delta', 'mi', target='delta', label='Δ: MOGP + MI'),
+)
+MAIN = ('ig', 'random', 'indep-random')          # the paper's three rows
+QUICK = MAIN
+# The full run: the next-target ALC and MI rows are selectable but left out (they cost as much as
+# every other row and the default rule is chosen among the Δ rows, the DynamicsModel's default).
+FULL = tuple(m.name for m in METHODS if m.name not in ('alc', 'mi'))
+PAIRS = (('ig', 'random'), ('ig', 'indep-random'), ('random', 'indep-random'),
+         ('ig-delta', 'random-delta'), ('mi-delta', 'random-delta'), ('ig-delta', 'ig'))
+REFERENCE = {m.name: ('random-delta' if m.target == 'delta' else 'random') for m in METHODS}
+# DEFAULT_RULE candidates: the informative rules with the DynamicsModel's default (Δ) targets.
+DEFAULT_GROUP = ('ig-delta', 'joint-delta', 'alc-delta', 'mi-delta')
+PLOT_DIMS = (0, 1, 2)
+
+
+def setup(quick: bool = False, budget: int = None) -> Setup:
+    """The Fig. 2 setup; quick = a smoke run of a minute or two (12 points, smaller pool and test set)."""
+    sim = BlimpHeave.paper()
+    s = Setup(name='blimp', sim=sim, n_init=4, budget=56, n_candidates=1000,
+              tests={'test4': 4, 'test500': 500}, noise_floor=list(sim.process_noise_std),
+              output_names=('h', 'hdot'), output_units=('m', 'm/s'), output_scale=(1.0, 1.0),
+              refit_every=4, refit_at=(8, 16, 32), restarts=0, max_iter=60, ref_size=100)
+    if quick:
+        s.budget, s.n_candidates, s.restarts, s.max_iter = 12, 300, 0, 100
+        s.tests = {'test4': 4, 'test200': 200}
+    if budget is not None:
+        s.budget = int(budget)
+    return s

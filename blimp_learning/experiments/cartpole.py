@@ -1,0 +1,46 @@
+"""Fig. 3: the paper's cart-pole, 4-output 5-input MOGP, information gain vs an equally spaced grid.
+
+Paper protocol (§V-B): the same 8 initial points for both methods, a 10-point test set, 15 runs,
+errors in cm, cm/s, rad, rad/s. The grid baseline (MOGP-B) is the space-filling rule over a
+4⁵ = 1024-point lattice of the box (``grid_design``): each pick is the lattice point farthest
+from everything already observed, so the picks spread out over an equally spaced grid. Ours:
+a 500-point test set and a random row. The 52-hyperparameter fits dominate the run time (a
+fit at 48 points is ~200 pairs of a 4-output model), so the budget is 40 added points, the
+hyperparameters are refit when the training set reaches 16 and 32 points (held, the new points
+conditioned on, in between and after), each fit from the warm, default and nested-independent
+starts with no seeded restarts and at most 60 L-BFGS-B iterations per start.
+"""
+from blimp_learning.active import grid_design
+from blimp_sim.dynamics import CartPole
+
+from .runner import Method, Setup
+
+METHODS = (
+    Method('ig', 'paper', label='MOGP-A: information gain (paper rule)'),
+    Method('grid', 'grid', pool='lattice', label='MOGP-B: equally spaced grid'),
+    Method('random', 'random', label='MOGP + random'),
+)
+MAIN = ('ig', 'grid', 'random')
+QUICK = ('ig', 'grid')
+FULL = MAIN
+PAIRS = (('ig', 'grid'), ('ig', 'random'), ('grid', 'random'))
+REFERENCE = {'ig': 'grid', 'grid': 'grid', 'random': 'grid'}
+DEFAULT_GROUP = ()
+PLOT_DIMS = (2, 3, 4)
+
+
+def setup(quick: bool = False, budget: int = None) -> Setup:
+    """The Fig. 3 setup; quick = a smoke run (16 points, small pool and test set)."""
+    sim = CartPole.paper()
+    box = sim.box
+    s = Setup(name='cartpole', sim=sim, n_init=8, budget=48, n_candidates=1000,
+              tests={'test10': 10, 'test500': 500}, noise_floor=list(sim.process_noise_std),
+              output_names=('x', 'xdot', 'theta', 'thetadot'), output_units=('cm', 'cm/s', 'rad', 'rad/s'),
+              output_scale=(100.0, 100.0, 1.0, 1.0), refit_every=8, refit_at=(16, 32), restarts=0,
+              max_iter=60, ref_size=100, lattice=grid_design(box.low, box.high, 1000))
+    if quick:
+        s.budget, s.n_candidates, s.tests, s.max_iter = 16, 300, {'test10': 10, 'test200': 200}, 60
+    if budget is not None:
+        s.budget = int(budget)
+    return s
+

@@ -1,0 +1,62 @@
+"""Figures of the offline experiments: learning curves (Fig. 2d–f, Fig. 3) and picked points (Fig. 2a–c)."""
+from typing import Dict, List, Sequence
+
+import matplotlib
+
+matplotlib.use('Agg')   # files only; no display on the robot or in CI
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from .report import curves, mean_curve  # noqa: E402
+
+
+def plot_rmse(rows: List[dict], path, tests: Sequence[str], outputs: Sequence[str], units: Sequence[str],
+              methods: Sequence, title: str = '') -> None:
+    """Mean RMSE ± std over seeds vs training points: one row per test set, one panel per output."""
+    fig, axes = plt.subplots(len(tests), len(outputs), figsize=(4.2 * len(outputs), 3.3 * len(tests)),
+                             squeeze=False)
+    for r, t in enumerate(tests):
+        for c, (o, u) in enumerate(zip(outputs, units, strict=True)):
+            ax = axes[r, c]
+            cv = curves(rows, f'rmse_{t}_{o}')
+            for j, m in enumerate(methods):
+                if m.name not in cv:
+                    continue
+                ns, mean, std = mean_curve(cv[m.name])
+                ax.errorbar(ns + 0.15 * (j - len(methods) / 2), mean, yerr=std, capsize=2, lw=1.2,
+                            marker='.', ms=4, label=m.label or m.name)
+            ax.set_yscale('log')
+            ax.set_title(f'{o} ({t})', fontsize=10)
+            ax.set_xlabel('number of training points')
+            ax.set_ylabel(f'RMSE [{u}]')
+            ax.grid(alpha=0.3, which='both')
+    axes[0, 0].legend(fontsize=7)
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def plot_points(kept: Dict[str, np.ndarray], n_init: int, path, names: Sequence[str], dims: Sequence[int],
+                methods: Sequence, title: str = '') -> None:
+    """Training points of one seed in 3 state-action dimensions: initial (squares), picked (asterisks)."""
+    shown = [m for m in methods if m.name in kept]
+    cols = min(3, len(shown))
+    rows = int(np.ceil(len(shown) / cols))
+    fig = plt.figure(figsize=(4.3 * cols, 4.0 * rows))
+    for k, m in enumerate(shown):
+        X = kept[m.name][:, list(dims)]
+        ax = fig.add_subplot(rows, cols, k + 1, projection='3d')
+        ax.scatter(*X[n_init:].T, marker='*', s=30, c='tab:blue', label='selected')
+        ax.scatter(*X[:n_init].T, marker='s', s=40, c='tab:red', label='initial')
+        ax.set_xlabel(names[dims[0]])
+        ax.set_ylabel(names[dims[1]])
+        ax.set_zlabel(names[dims[2]])
+        ax.set_title(f'{m.label or m.name} ({len(X)} points)', fontsize=9)
+    fig.axes[0].legend(fontsize=7, loc='upper left')
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

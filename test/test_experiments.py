@@ -1,0 +1,96 @@
+"""`blimp experiment`: smoke runs write their files, errors are clear, the report's statistics."""
+import csv
+import json
+import sys
+
+import numpy as np
+import pytest
+
+from blimp_learning.cli import main
+from blimp_learning.experiments.report import paired, points_to_reach, verdict
+
+PNG = b'\x89PNG\r\n\x1a\n'
+
+
+def read_csv(path):
+    with open(path, newline='') as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_blimp_smoke_run_writes_csv_pngs_and_summary(tmp_path, capsys):
+    out = tmp_path / 'blimp'
+    assert main(['experiment', 'blimp', '--quick', '--seeds', '1', '--budget', '6', '--max-iter', '20',
+                 '--out', str(out)]) == 0
+    assert 'seed 0 (1/1)' in capsys.readouterr().err         # the per-seed progress line
+    rows = read_csv(out / 'runs.csv')
+    methods = ('ig', 'random', 'indep-random')
+    assert {r['method'] for r in rows} == set(methods)
+    for name in methods:
+        ns = [int(r['n_points']) for r in rows if r['method'] == name]
+        assert ns[0] == 4 and ns[-1] == 6 and ns == sorted(ns)
+    for r in rows:
+        for key in ('rmse_test4_h', 'rmse_test4_hdot', 'rmse_test200_h', 'rmse_test200_hdot'):
+            assert 0 < float(r[key]) < 10
+    # The same initial points and model for the two MOGP rows: identical errors at 4 points.
+    first = {r['method']: r for r in rows if r['n_points'] == '4'}
+    assert first['ig']['rmse_test200_h'] == first['random']['rmse_test200_h']
+    assert first['ig']['rmse_test200_h'] != first['indep-random']['rmse_test200_h']
+    for png in ('rmse.png', 'rmse_all.png', 'points.png'):
+        assert (out / png).read_bytes()[:8] == PNG
+    text = (out / 'summary.md').read_text()
+    assert '## RMSE at 6 points' in text and '| MOGP + random |' in text and 'Wilcoxon' in text
+    assert 'Points needed to reach the reference error' in text
+    assert json.loads((out / 'run.json').read_text())['seeds'] == 1
+    # --report-only redraws the same summary from the files.
+    (out / 'summary.md').unlink()
+    assert main(['experiment', 'blimp', '--report-only', '--out', str(out)]) == 0
+    assert (out / 'summary.md').read_text() == text
+
+
+def test_cartpole_smoke_run_reports_in_the_papers_units(tmp_path):
+    out = tmp_path / 'cp'
+    assert main(['experiment', 'cartpole', '--quick', '--seeds', '1', '--budget', '9', '--max-iter', '10',
+                 '--methods', 'grid', '--out', str(out)]) == 0
+    rows = read_csv(out / 'runs.csv')
+    assert [int(r['n_points']) for r in rows] == [8, 9]
+    assert 'x [cm], xdot [cm/s], theta [rad], thetadot [rad/s]' in (out / 'summary.md').read_text()
+    # The grid pool is the lattice: the picked point sits on it (4 levels per axis of the box).
+    pts = read_csv(out / 'points.csv')
+    x = float(pts[-1]['x'])
+    assert min(abs(x - g) for g in np.linspace(-0.05, 0.05, 4)) < 1e-6
+
+
+def test_bad_method_and_experiment_names_are_clear_errors(tmp_path, capsys):
+    with pytest.raises(SystemExit, match=r"unknown methods \['nope'\]; choose from \['ig'"):
+        main(['experiment', 'blimp', '--methods', 'ig,nope', '--out', str(tmp_path)])
+    with pytest.raises(SystemExit) as exc:
+        main(['experiment', 'blimps'])
+    assert exc.value.code == 2 and "invalid choice: 'blimps'" in capsys.readouterr().err
+    with pytest.raises(SystemExit, match='--report-only needs'):
+        main(['experiment', 'cartpole', '--report-only', '--out', str(tmp_path / 'empty')])
+
+
+def test_online_is_dispatched_lazily(capsys):
+    sys.modules.pop('blimp_learning.experiments.online', None)
+    with pytest.raises(SystemExit) as exc:
+        main(['experiment', 'blimp', '--help'])
+    assert exc.value.code == 0 and 'blimp_learning.experiments.online' not in sys.modules
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        main(['experiment', 'online', '--help'])
+    assert exc.value.code == 0 and '--duration' in capsys.readouterr().out
+
+
+def test_points_to_reach_and_paired_statistics_on_known_numbers():
+    curve = {4: {0: 1.0, 1: 3.0}, 8: {0: 0.5, 1: 0.7}, 12: {0: 0.1, 1: 0.2}}
+    assert points_to_reach(curve, 0.6) == 8          # mean at 8 points is 0.6
+    assert points_to_reach(curve, 2.0) == 4
+    assert points_to_reach(curve, 0.1) is None
+    a = {s: 1.0 + 0.1 * s for s in range(10)}
+    b = {s: 2.0 * a[s] + 0.01 * s for s in range(10)}
+    ratio, p, p_t, wins, k = paired(a, b)
+    assert k == 10 and wins == 10 and ratio == pytest.approx(np.median([a[s] / b[s] for s in range(10)]))
+    assert p == pytest.approx(2 / 2 ** 10)           # exact two-sided signed-rank p, every sign alike
+    assert p_t < 1e-6
+    assert verdict(ratio, p) == 'lower' and verdict(1 / ratio, p) == 'higher'
+    assert verdict(0.5, 0.2) == 'no significant difference'
