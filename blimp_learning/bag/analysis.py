@@ -4,9 +4,11 @@ DESIGN.md section 5 (replay): from the state and command topics alone the run's 
 are rebuilt with the learner's own ``TransitionPairer`` (states and commands fed in recording
 order), then an ``OnlineLearner`` with the run's configuration is cycled at the recorded
 cycle times, each cycle observing exactly as many transitions as the recorded learner had
-(its /diagnostics ``transitions`` count). With the same seed and rule this reproduces the
-recorded targets bit for bit, which ``Reproduction.matched`` counts; the model the re-run
-holds at each active-set size gives the learning curve:
+(its /diagnostics ``transitions`` count). With the same seed and rule (``infer_seed`` and
+``infer_rule`` find them from the recorded targets when the bag does not say) and the same
+learner and GP code this reproduces the recorded targets bit for bit, which
+``Reproduction.matched`` counts; the model the re-run holds at each active-set size gives the
+learning curve:
 
 * against the run's own transitions that never entered the active set (measured s', so the
   error has a floor at the sensor noise), and
