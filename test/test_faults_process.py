@@ -134,7 +134,10 @@ def test_learner_killed_and_restarted_from_its_saved_model(localhost_graph, ros_
         assert any(a != SAFE for a in mon.commands[n_cmd:])           # LQR again, not the safe command
         assert ctrl.model_seq != seq_before or ctrl.model_stamp > detected_at
         assert sim.sim.k > steps_at_kill                              # the sim never stopped
-        second.send_signal(signal.SIGINT)
+        # SIGTERM, not SIGINT: Python raises KeyboardInterrupt wherever SIGINT lands, and landing
+        # inside rclpy's Future.__init__ prints an "Exception ignored in Future.__del__" traceback
+        # (seen here once; the exit is still clean). That noise is rclpy's, not this test's subject.
+        second.send_signal(signal.SIGTERM)
         assert second.wait(30) == 0
     finally:
         for p in procs:
