@@ -477,3 +477,23 @@ def test_disk_filling_up_under_a_running_recorder_process(process_graph, ros_dom
     np.testing.assert_array_equal(run.states.h, [state_of(i).pose.pose.position.z for i in range(n)])
     assert (bag_dir / 'bag.mcap').stat().st_size <= 150_000
     print(f'\nrecorder under a 150 kB file limit: {k} states published, {n} on disk; {err.strip()}')
+
+
+def test_disk_full_at_start_is_a_clear_error(ros_domain, tmp_path):
+    """No room for even the MCAP header (RLIMIT_FSIZE 0, EFBIG as from a full disk): exit 1, one line.
+
+    (FastDDS also complains: its shared-memory segments are files under the same limit.)
+    """
+    import resource
+
+    def no_room():
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (0, 0))
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_LOG_DIR=str(tmp_path / 'log'))
+    proc = subprocess.run([RECORDER, '--ros-args', '-p', f'output_dir:={tmp_path / "bag"}'], env=env,
+                          capture_output=True, text=True, timeout=60, preexec_fn=no_room)
+    assert proc.returncode == 1, proc.stderr
+    ours = [line for line in proc.stderr.splitlines() if line.startswith('blimp_recorder_node:')]
+    assert ours == [f'blimp_recorder_node: cannot create bag {tmp_path / "bag"}: File too large'], proc.stderr
+    assert 'Traceback' not in proc.stderr
