@@ -1,8 +1,12 @@
 """MOGP fit timing beside scikit-learn's independent GPs, and next- vs delta-target learning curves.
 
-Run: .venv/bin/python bench/bench_gp.py [--quick]. Prints tables; asserts nothing.
+Run: .venv/bin/python bench/bench_gp.py [--quick] [--blas-threads N]. Prints tables; asserts nothing.
 Targets: cold fit at n=100 ≤ 1.0 × sklearn; warm refit after adding 4 points ≤ 20 ms;
 one LML + gradient evaluation at n=100 ≤ 2 ms.
+
+Times are medians over repeats; each ratio divides medians measured in this run, on the same
+data. --blas-threads N limits BLAS threads for both peers (threadpoolctl): on a loaded 2-core
+machine OpenBLAS's own 2 threads slowed a 200×200 Cholesky ~10× (both peers suffer).
 """
 import sys
 import time
@@ -13,6 +17,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
+from threadpoolctl import threadpool_info, threadpool_limits
 
 from blimp_learning.gp import MOGP, DynamicsModel
 from blimp_learning.gp.likelihood import MarginalLikelihood
@@ -48,51 +53,78 @@ def synthetic(rng, n, m, D):
     return X, Y
 
 
-def sklearn_fit(X, Y):
+def sklearn_fit(X, Y, restarts=RESTARTS):
+    """Independent sklearn GPs, one per output (same kernel family as coupled=False)."""
     t0 = time.perf_counter()
     for i in range(Y.shape[1]):
         kernel = C() * RBF(np.ones(X.shape[1])) + WhiteKernel()
-        GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=RESTARTS,
+        GaussianProcessRegressor(kernel, normalize_y=True, n_restarts_optimizer=restarts,
                                  random_state=0).fit(X, Y[:, i])
     return time.perf_counter() - t0
 
 
-def timed(f, repeat=1):
-    best = np.inf
+def timed(f, repeat=1, cpu=False):
+    """Median wall time of f() over repeat calls; with cpu, (wall, process CPU time) medians."""
+    times, cpus = [], []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         f()
-        best = min(best, time.perf_counter() - t0)
-    return best
+        times.append(time.perf_counter() - t0)
+        cpus.append(time.process_time() - c0)
+    return (float(np.median(times)), float(np.median(cpus))) if cpu else float(np.median(times))
 
 
-def fit_table(sizes):
-    print(f'{"case":<22}{"MOGP cold":>11}{"evals":>7}{"indep cold":>11}{"warm-only":>11}{"full warm":>11}'
-          f'{"sklearn":>10}{"cold/sk":>9}{"indep/sk":>9}')
+def fit_table(sizes, repeat):
+    print(f'\nfit times, median of {repeat} (1 for K > 500 rows); r = restarts (MOGP restarts=r, '
+          'sklearn n_restarts_optimizer=r); MOGP default r=2, sklearn default r=0; ratios are MOGP/sklearn '
+          'wall times, "cpu r=2" the same ratio in process CPU time; warm-only: after adding 4 rows, '
+          'median of 5, wall and CPU')
+    print(f'{"case":<18}{"MOGP r=2":>10}{"evals":>7}{"sk r=2":>9}{"ratio":>7}{"MOGP r=0":>10}{"sk r=0":>9}'
+          f'{"ratio":>7}{"def/def":>8}{"indep r=2":>10}{"ratio":>7}{"cpu r=2":>8}{"warm-only":>11}'
+          f'{"cpu":>11}{"evals":>6}{"full warm":>10}')
     for m, D, n in sizes:
-        fit_case(m, D, n)
+        fit_case(m, D, n, repeat if m * n <= 500 else 1)
 
 
-def fit_case(m, D, n):
-    """One row: cold coupled and independent fits, warm refits after adding 4 rows, sklearn."""
+def round_robin(fns: dict, repeat: int) -> dict:
+    """Median wall and CPU time per named function, interleaved so load drift hits all alike."""
+    times = {k: [] for k in fns}
+    for _ in range(repeat):
+        for k, f in fns.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            f()
+            times[k].append((time.perf_counter() - t0, time.process_time() - c0))
+    return {k: float(np.median([w for w, _ in v])) for k, v in times.items()} | \
+        {k + '_cpu': float(np.median([c for _, c in v])) for k, v in times.items()}
+
+
+def fit_case(m, D, n, repeat):
+    """One row: cold coupled (r=2, r=0) and independent fits, sklearn r=2 and r=0, warm refits."""
     rng = np.random.default_rng(n)
     if (m, D) == (2, 3):
         S, A, S_next = blimp_data(rng, n + 4)
         X, Y = np.column_stack([S, A]), S_next - S
     else:
         X, Y = synthetic(rng, n + 4, m, D)
-    model = MOGP(n_outputs=m, restarts=RESTARTS, noise_floor=0.005)
-    t_cold = timed(lambda: model.fit(X[:n], Y[:n]))
+    fitted = []
+
+    def cold(restarts, coupled=True):
+        gp = MOGP(n_outputs=m, coupled=coupled, restarts=restarts, noise_floor=0.005)
+        fitted.append(gp.fit(X[:n], Y[:n]))
+    t = round_robin({'cold': lambda: cold(RESTARTS), 'sk': lambda: sklearn_fit(X[:n], Y[:n]),
+                     'cold0': lambda: cold(0), 'sk0': lambda: sklearn_fit(X[:n], Y[:n], 0),
+                     'indep': lambda: cold(RESTARTS, False)}, repeat)
+    model = fitted[0]
     evals = model.n_evals_
-    t_indep = timed(lambda: MOGP(n_outputs=m, coupled=False, restarts=RESTARTS,
-                                 noise_floor=0.005).fit(X[:n], Y[:n]))
     model.add(X[n:], Y[n:])
     snap = model.params
-    t_warm = timed(lambda: model.fit(X, Y, params=snap, warm_only=True), 3)
+    t_warm, c_warm = timed(lambda: model.fit(X, Y, params=snap, warm_only=True), 5, cpu=True)
+    warm_evals = model.n_evals_
     t_full = timed(lambda: model.fit(X, Y, params=snap))
-    t_sk = sklearn_fit(X[:n], Y[:n])
-    print(f'{f"m={m} D={D} n={n}":<22}{t_cold:>10.3f}s{evals:>7}{t_indep:>10.3f}s{t_warm * 1e3:>9.1f}ms'
-          f'{t_full:>10.3f}s{t_sk:>9.3f}s{t_cold / t_sk:>9.2f}{t_indep / t_sk:>9.2f}')
+    print(f'{f"m={m} D={D} n={n}":<18}{t["cold"]:>9.3f}s{evals:>7}{t["sk"]:>8.3f}s{t["cold"] / t["sk"]:>7.2f}'
+          f'{t["cold0"]:>9.3f}s{t["sk0"]:>8.3f}s{t["cold0"] / t["sk0"]:>7.2f}{t["cold"] / t["sk0"]:>8.2f}'
+          f'{t["indep"]:>9.3f}s{t["indep"] / t["sk"]:>7.2f}{t["cold_cpu"] / t["sk_cpu"]:>8.2f}'
+          f'{t_warm * 1e3:>9.1f}ms{c_warm * 1e3:>9.1f}ms{warm_evals:>6}{t_full:>9.3f}s', flush=True)
 
 
 def eval_timing():
@@ -107,14 +139,16 @@ def eval_timing():
     theta = np.zeros(ml.layout.size)
     reps = 200
     ml(theta, True)
-    times = []
+    times, cpus = [], []
     for _ in range(5):
-        t0 = time.perf_counter()
+        c0, t0 = time.process_time(), time.perf_counter()
         for _ in range(reps):
             ml(theta, True)
         times.append((time.perf_counter() - t0) / reps)
-    print(f'one LML + gradient, m=2 D=3 n=100 per output (K 200x200): {min(times) * 1e3:.2f} ms '
-          f'(median of 5 runs {np.median(times) * 1e3:.2f} ms)')
+        cpus.append((time.process_time() - c0) / reps)
+    print(f'one LML + gradient, m=2 D=3 n=100 per output (K 200x200): median of 5 runs '
+          f'{np.median(times) * 1e3:.2f} ms wall (best {min(times) * 1e3:.2f} ms), '
+          f'{np.median(cpus) * 1e3:.2f} ms CPU')
     model = MOGP(noise_floor=0.005).fit(X, S_next - S)
     cand = rng.uniform(-1, 1, (1000, 3)) * [5, 1, 1]
     t_pred = timed(lambda: model.predict(cand, full_cov=True), 5)
@@ -147,11 +181,17 @@ def learning_curves(seeds, sizes):
 
 def main():
     quick = '--quick' in sys.argv
+    limit = None
+    if '--blas-threads' in sys.argv:
+        limit = threadpool_limits(int(sys.argv[sys.argv.index('--blas-threads') + 1]), user_api='blas')
+    print('BLAS:', ', '.join(f'{i["internal_api"]} {i["num_threads"]} threads' for i in threadpool_info()
+                             if i['user_api'] == 'blas'))
     eval_timing()
     sizes = [(2, 3, 56), (2, 3, 100)] if quick else [(2, 3, 56), (2, 3, 100), (2, 3, 200), (2, 3, 400),
                                                      (4, 5, 200)]
-    fit_table(sizes)
+    fit_table(sizes, 3)
     learning_curves(range(3) if quick else range(8), [8, 16, 32, 56, 100])
+    del limit
 
 
 if __name__ == '__main__':
