@@ -249,7 +249,7 @@ class MOGP:
                 f, g = ml(theta, eval_gradient=True)
             except (LinAlgError, ValueError, FloatingPointError):
                 return 1e25, np.zeros_like(theta)
-            if not (np.isfinite(f) and np.all(np.isfinite(g))):
+            if not (np.isfinite(f) and np.isfinite(g).all()):
                 return 1e25, np.zeros_like(theta)
             if f > best[1]:
                 best[:] = theta.copy(), f
