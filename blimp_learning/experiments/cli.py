@@ -64,7 +64,7 @@ def _offline_arguments(parser: argparse.ArgumentParser, name: str) -> None:
     parser.add_argument('--max-iter', type=int, default=None,
                         help='L-BFGS-B iterations per start (default per experiment)')
     parser.add_argument('--refit-every', type=int, default=None,
-                        help='hyperparameter refit after this many added points (default per experiment)')
+                        help='refit after this many added points (replaces the default schedule)')
     parser.add_argument('--refit-at', default=None,
                         help='comma-separated training-set sizes to refit at instead (e.g. 8,16,32)')
 
@@ -102,8 +102,8 @@ def run(args: argparse.Namespace) -> int:
         setup.restarts = meta['restarts']
     if meta['max_iter'] is not None:
         setup.max_iter = meta['max_iter']
-    if meta.get('refit_every') is not None:
-        setup.refit_every = meta['refit_every']
+    if meta.get('refit_every') is not None:      # a cadence replaces the default schedule
+        setup.refit_every, setup.refit_at = meta['refit_every'], None
     if meta.get('refit_at'):
         setup.refit_at = tuple(int(n) for n in meta['refit_at'].split(','))
     by_name = {m.name: m for m in exp.METHODS}
@@ -145,12 +145,15 @@ def run(args: argparse.Namespace) -> int:
               f'candidates per seed, hyperparameters refit {refits} (else conditioned with them held), '
               f'{setup.restarts} seeded '
               f'restarts, max_iter {setup.max_iter}, MI/ALC reference set {setup.ref_size}, noise floor '
-              f'{list(setup.noise_floor)}. Wall time {meta.get("elapsed_min", "?")} min.')
+              f'{list(setup.noise_floor)}. Wall time {meta.get("elapsed_min", "?")} min'
+              + (f' ({meta["processes"]} processes over the seeds, niced, on a shared 2-core machine).'
+                 if meta.get('processes', 1) > 1 else '.'))
     text, best = summary(rows, tests, setup.output_names, setup.output_units, methods, exp.PAIRS,
                          exp.REFERENCE, header=header, default_group=exp.DEFAULT_GROUP)
     if best is not None:
         text += (f'\nFewest points to the reference error among {", ".join(exp.DEFAULT_GROUP)}: '
-                 f'**{best}** (ties broken by the final error relative to the reference).\n')
+                 f'**{best}** (ties broken by the count with medians, then by the final error relative to '
+                 'the reference).\n')
     (out / 'summary.md').write_text(text)
     print(f'[{args.name}] wrote {out}/runs.csv, points.csv, run.json, rmse.png, rmse_all.png, points.png, '
           'summary.md', file=sys.stderr)

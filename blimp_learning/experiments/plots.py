@@ -34,7 +34,7 @@ def plot_rmse(rows: List[dict], path, tests: Sequence[str], outputs: Sequence[st
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=80)
     plt.close(fig)
 
 
@@ -58,5 +58,5 @@ def plot_points(kept: Dict[str, np.ndarray], n_init: int, path, names: Sequence[
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=80)
     plt.close(fig)

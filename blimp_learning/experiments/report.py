@@ -21,10 +21,11 @@ def mean_curve(c: Dict[int, Dict[int, float]]) -> Tuple[np.ndarray, np.ndarray, 
     return ns, np.array([v.mean() for v in vals]), np.array([v.std() for v in vals])
 
 
-def points_to_reach(c: Dict[int, Dict[int, float]], level: float) -> Optional[int]:
-    """Fewest training points at which the mean over seeds is at or below level (None: never)."""
-    ns, mean, _ = mean_curve(c)
-    hit = np.flatnonzero(mean <= level)
+def points_to_reach(c: Dict[int, Dict[int, float]], level: float, stat=np.mean) -> Optional[int]:
+    """Fewest training points at which stat (mean) over seeds is at or below level (None: never)."""
+    ns = np.array(sorted(c))
+    curve = np.array([stat(list(c[n].values())) for n in ns])
+    hit = np.flatnonzero(curve <= level)
     return int(ns[hit[0]]) if hit.size else None
 
 
@@ -69,7 +70,8 @@ def summary(rows: List[dict], tests: Sequence[str], outputs: Sequence[str], unit
 
     reference: {method: the method whose mean error at the final budget (last test set) it must
     reach}. Points to reach are judged on the last (largest) test set; the fewest points take
-    the worst output (every output must reach its reference), ties broken by final error.
+    the worst output (every output must reach its reference), ties broken by the same count
+    with medians, then by the final error relative to the reference.
     The first pair is the headline claim; its verdict per output is spelled out.
     """
     present = {r['method'] for r in rows}
@@ -119,9 +121,10 @@ def summary(rows: List[dict], tests: Sequence[str], outputs: Sequence[str], unit
     lines += ['', f'## Points needed to reach the reference error ({big} test set)', '',
               'The reference error is the mean RMSE of the reference method at the final budget; points = '
               'fewest training points (initial ones included) at which the mean over seeds is at or below '
-              'it (— : not within the budget).', '',
-              '| method | reference | ' + ' | '.join(f'{o}' for o in outputs) + ' | all outputs |',
-              '|' + '---|' * (3 + len(outputs))]
+              'it (— : not within the budget). The last column does the same with medians over seeds '
+              '(one bad seed moves a mean).', '',
+              '| method | reference | ' + ' | '.join(f'{o}' for o in outputs) + ' | all outputs | medians |',
+              '|' + '---|' * (4 + len(outputs))]
     best, best_key = None, None
     for m in names:
         ref = reference.get(m)
@@ -129,12 +132,16 @@ def summary(rows: List[dict], tests: Sequence[str], outputs: Sequence[str], unit
             continue
         need = [points_to_reach(cv[(big, o)][m], _mean_at(cv[(big, o)][ref], n_final)) for o in outputs]
         worst = None if any(v is None for v in need) else max(need)
+        med = [points_to_reach(cv[(big, o)][m], float(np.median(list(cv[(big, o)][ref][n_final].values()))),
+                               np.median) for o in outputs]
+        worst_med = None if any(v is None for v in med) else max(med)
         lines.append(f'| {labels[m]} | {labels[ref]} | ' + ' | '.join(_fmt(v) for v in need)
-                     + f' | {_fmt(worst)} |')
+                     + f' | {_fmt(worst)} | {_fmt(worst_med)} |')
         if m in default_group:
             final = sum(_mean_at(cv[(big, o)][m], n_final) / _mean_at(cv[(big, o)][ref], n_final)
                         for o in outputs)
-            key = (worst if worst is not None else 10 ** 9, final)
+            never = 10 ** 9
+            key = (never if worst is None else worst, never if worst_med is None else worst_med, final)
             if best_key is None or key < best_key:
                 best, best_key = m, key
     return '\n'.join(lines) + '\n', best

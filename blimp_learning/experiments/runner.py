@@ -87,10 +87,16 @@ def run_method(setup: Setup, method: Method, seed: int, data: dict, index: int):
         row = {'seed': seed, 'method': method.name, 'n_points': rec['n_points']}
         for test, err in rec['rmse'].items():
             for name, e in zip(setup.output_names, err * scale, strict=True):
-                row[f'rmse_{test}_{name}'] = float(e)
-        row.update(max_gain=rec['max_gain'], fit_time=rec['fit_time'], refit=int(rec['refit']))
+                row[f'rmse_{test}_{name}'] = _round(e, 5)
+        row.update(max_gain=_round(rec['max_gain'], 5), fit_time=_round(rec['fit_time'], 3),
+                   refit=int(rec['refit']))
         rows.append(row)
     return rows, learner
+
+
+def _round(x: float, digits: int) -> float:
+    """Round to ``digits`` significant digits: the CSV stays small, the statistics unchanged."""
+    return float(f'{float(x):.{digits}g}')
 
 
 def columns(setup: Setup) -> List[str]:
