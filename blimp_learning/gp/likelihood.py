@@ -66,6 +66,7 @@ class MarginalLikelihood:
     Call with θ in the :class:`Layout` of (m, D, coupled); returns the value, or
     (value, gradient) with ``eval_gradient=True``. ``jitter`` is added to K's diagonal
     (escalated for one call when the Cholesky fails: the extra amount is ``self.extra_jitter``).
+    Work arrays are allocated once and reused by every call (one object, one thread).
     """
 
     def __init__(self, X: np.ndarray, t: np.ndarray, y: np.ndarray, m: int, coupled: bool,
@@ -82,28 +83,44 @@ class MarginalLikelihood:
         # Squared differences per dimension plus a row of ones, (D + 1, n_a·n_b), lower block
         # triangle only (a ≥ b). With [1/(2L²), −log v²] as the row vector, one product gives the
         # exponent of v² exp(−Σ d²/(2L²)); in the gradient, the ones row gives the block sum.
-        self.d2 = {}
+        # Outputs observed at the same inputs (the usual case) share one array: a smaller
+        # working set per evaluation.
+        self.d2, seen = {}, []
         for a in range(m):
             for b in (range(a + 1) if coupled else (a,)):
                 Xa, Xb = self.X[self.sl[a]], self.X[self.sl[b]]
+                same = [d for (xa, xb, d) in seen if np.array_equal(xa, Xa) and np.array_equal(xb, Xb)]
+                if same:
+                    self.d2[a, b] = same[0]
+                    continue
                 d2 = np.ones((self.D + 1, self.n[a] * self.n[b]))
                 d2[:self.D] = ((Xa[:, None, :] - Xb[None, :, :]) ** 2).reshape(-1, self.D).T
                 self.d2[a, b] = d2
+                seen.append((Xa, Xb, d2))
         # A sum over a symmetric diagonal block from its lower triangle: weight 2 below the
         # diagonal, 1 on it, 0 above (where potri leaves K's upper triangle, not K⁻¹'s).
-        self.wd2 = {a: self.d2[a, a] * (2.0 * np.tri(self.n[a], k=-1) + np.eye(self.n[a])).ravel()
-                    for a in range(m)}
+        self.wd2 = {}
+        for a in range(m):
+            same = [b for b in range(a) if self.d2[b, b] is self.d2[a, a]]
+            self.wd2[a] = self.wd2[same[0]] if same else \
+                self.d2[a, a] * (2.0 * np.tri(self.n[a], k=-1) + np.eye(self.n[a])).ravel()
         self.diag = np.arange(self.N)
+        rows = 2 if coupled else 1
+        # Fortran order, so LAPACK factors and inverts in place. Blocks above the diagonal
+        # are never written: zero (the independent model's K; finite for the weights above).
+        self._K = np.zeros((self.N, self.N), order='F')
+        self._C = np.zeros((self.N, self.N), order='F')
+        self._E = {a: np.empty((rows, self.n[a] ** 2)) for a in range(m)}
+        self._CU = {(a, b): np.empty(self.n[a] * self.n[b]) for a in range(m) for b in range(a)} \
+            if coupled else {}
 
     def _assemble(self, p: dict):
         """K's lower block triangle (N, N) and the kernel blocks needed for the gradient.
 
-        Diagonal blocks are written whole (so K⁻¹'s unused upper part stays finite);
-        blocks above the diagonal are left unset in the coupled case (LAPACK reads the lower
-        triangle only) and zero in the independent one.
+        Diagonal blocks are written whole (so K⁻¹'s unused upper part stays finite).
         """
-        m, N, sl, D = self.m, self.N, self.sl, self.D
-        K = np.empty((N, N)) if self.coupled else np.zeros((N, N))
+        m, sl, D = self.m, self.sl, self.D
+        K = self._K
         parts = {}
         rows = 2 if self.coupled else 1
         for a in range(m):
@@ -114,8 +131,10 @@ class MarginalLikelihood:
             if self.coupled:
                 coef[0, :D] = 0.5 / p['L'][a] ** 2       # first row: shared source
                 coef[0, D] = -2.0 * np.log(p['v'][a])
-            E = coef @ self.d2[a, a]
-            np.exp(-E, out=E)                             # (rows, n_a²): [C^U;] C^V
+            E = self._E[a]
+            np.matmul(coef, self.d2[a, a], out=E)
+            np.negative(E, out=E)
+            np.exp(E, out=E)                              # (rows, n_a²): [C^U;] C^V
             if self.coupled:
                 np.add(E[0].reshape(na, na), E[1].reshape(na, na), out=K[sl[a], sl[a]])
             else:
@@ -128,8 +147,10 @@ class MarginalLikelihood:
                 coef = np.empty(D + 1)
                 coef[:D] = 1.0 / S
                 coef[D] = -np.log(p['v'][a] * p['v'][b] * pref)
-                CU = coef @ self.d2[a, b]
-                np.exp(-CU, out=CU)
+                CU = self._CU[a, b]
+                np.matmul(coef, self.d2[a, b], out=CU)
+                np.negative(CU, out=CU)
+                np.exp(CU, out=CU)
                 K[sl[a], sl[b]] = CU.reshape(na, self.n[b])
                 parts[a, b] = (CU, S)
         K[self.diag, self.diag] += p['noise'][self.t] ** 2 + self.jitter
@@ -139,7 +160,11 @@ class MarginalLikelihood:
         """The value log p(y | θ), or (log p, ∂ log p/∂θ) when eval_gradient."""
         p = self.layout.unpack(theta)
         K, parts = self._assemble(p)
-        c, self.extra_jitter = cholesky(K)
+        np.copyto(self._C, K)
+        c, info = lapack.dpotrf(self._C, lower=1, clean=0, overwrite_a=1)
+        self.extra_jitter = 0.0
+        if info != 0 or not np.isfinite(np.sum(np.diagonal(c))):
+            c, self.extra_jitter = cholesky(K)           # escalates jitter, or raises
         alpha, info = lapack.dpotrs(c, self.y, lower=1)
         lml = (-0.5 * float(self.y @ alpha) - float(np.sum(np.log(np.diagonal(c))))
                - 0.5 * self.N * LOG_2PI)
