@@ -4,8 +4,9 @@
 with θ the logs of v, L, w, M, σ. The squared differences per input dimension between the
 training pairs are computed once per data set, so one evaluation costs a kernel assembly
 (one small matrix product and one exp per block), one Cholesky, one ``potri`` inverse and one
-contraction per block. The Cholesky and ``potri`` are most of it (at m=2, n=100 per output,
-about 70%): the rest is a fixed number of whole-block numpy operations, no per-parameter dK.
+contraction per block. The Cholesky and ``potri`` are more than half of it (at m=2, n=100 per
+output, ~0.55 of ~1.0 ms CPU): the rest is a fixed number of whole-block numpy operations on
+reused arrays, no per-parameter dK.
 """
 import numpy as np
 from scipy.linalg import LinAlgError, lapack
