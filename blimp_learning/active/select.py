@@ -25,7 +25,9 @@ import numpy as np
 from .gain import gp_of, joint_gain
 
 RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid')
-DEFAULT_RULE = 'mi'    # measured in docs/results (experiments issue): fewest points to random's error
+# Measured (docs/results/blimp/summary.md, 15 seeds, Δ targets): MI reaches random's 56-point
+# error on both outputs with 31 points (medians: 33), ALC 36 (44), joint 46 (37), paper 48 (56).
+DEFAULT_RULE = 'mi'
 DEFAULT_REF_SIZE = 200
 
 

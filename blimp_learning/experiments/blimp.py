@@ -5,15 +5,13 @@ hyperparameters refit after every 4 added points, 15 runs, a test set of 4 rando
 500-point test set is ours: 4 points cannot support a conclusion. Noise: the paper preset's
 process noise, std 0.01 on h' and ḣ', which is also the MOGP's noise floor (DESIGN.md §4).
 
-Cost (measured): with the paper's refit after every 4 points, 1 seeded restart and up to 300
-L-BFGS-B iterations, one seed took 70 s (MOGP + random) to 220 s (MI) per row, wall, at a
-fraction of a core: the machine's 2 cores were shared with other jobs, our niced processes got
-10–50 % of a core each, and 15 seeds × 9 rows would have taken hours. So the defaults refit the
-hyperparameters when the training set reaches 8, 16 and 32 points (a doubling schedule; in
-between and after 32 the new points are conditioned on with the hyperparameters held), from the
-warm, default and nested-independent starts with no seeded restarts, at most 60 iterations per
-start; every method gets the same schedule. ``--refit-every 4 --restarts 2 --max-iter 300``
-restores the paper's cadence.
+Fits (the run time): the hyperparameters are refit after every 4 added points as in the paper
+(in between, the new points are conditioned on with them held), each refit from the warm,
+default, nested-independent and 2 seeded random starts, at most 200 L-BFGS-B iterations per
+start. The committed run took 7 min wall with the seeds split over 3 niced processes
+(``--first-seed``) on this shared 2-core machine. A cheaper schedule (``--refit-at 8,16,32
+--restarts 0 --max-iter 60``) picked the same default rule (MI) but flattered information gain:
+3 of the 12 verdicts differ (docs/results/blimp/summary_cheap_schedule.md).
 """
 from blimp_sim.dynamics import BlimpHeave
 
@@ -51,7 +49,7 @@ def setup(quick: bool = False, budget: int = None) -> Setup:
     s = Setup(name='blimp', sim=sim, n_init=4, budget=56, n_candidates=1000,
               tests={'test4': 4, 'test500': 500}, noise_floor=list(sim.process_noise_std),
               output_names=('h', 'hdot'), output_units=('m', 'm/s'), output_scale=(1.0, 1.0),
-              refit_every=4, refit_at=(8, 16, 32), restarts=0, max_iter=60, ref_size=100)
+              refit_every=4, restarts=2, max_iter=200, ref_size=100)
     if quick:
         s.budget, s.n_candidates, s.restarts, s.max_iter = 12, 300, 0, 100
         s.tests = {'test4': 4, 'test200': 200}

@@ -6,9 +6,9 @@ errors in cm, cm/s, rad, rad/s. The grid baseline (MOGP-B) is the space-filling 
 from everything already observed, so the picks spread out over an equally spaced grid. Ours:
 a 500-point test set and a random row. The 52-hyperparameter fits dominate the run time (a
 fit at 48 points is ~200 pairs of a 4-output model), so the budget is 40 added points, the
-hyperparameters are refit when the training set reaches 16 and 32 points (held, the new points
-conditioned on, in between and after), each fit from the warm, default and nested-independent
-starts with no seeded restarts and at most 60 L-BFGS-B iterations per start.
+hyperparameters are refit after every 8 added points (held, the new points conditioned on, in
+between), each fit from the warm, default, nested-independent and 1 seeded random start, at
+most 100 L-BFGS-B iterations per start.
 """
 from blimp_learning.active import grid_design
 from blimp_sim.dynamics import CartPole
@@ -36,10 +36,11 @@ def setup(quick: bool = False, budget: int = None) -> Setup:
     s = Setup(name='cartpole', sim=sim, n_init=8, budget=48, n_candidates=1000,
               tests={'test10': 10, 'test500': 500}, noise_floor=list(sim.process_noise_std),
               output_names=('x', 'xdot', 'theta', 'thetadot'), output_units=('cm', 'cm/s', 'rad', 'rad/s'),
-              output_scale=(100.0, 100.0, 1.0, 1.0), refit_every=8, refit_at=(16, 32), restarts=0,
-              max_iter=60, ref_size=100, lattice=grid_design(box.low, box.high, 1000))
+              output_scale=(100.0, 100.0, 1.0, 1.0), refit_every=8, restarts=1,
+              max_iter=100, ref_size=100, lattice=grid_design(box.low, box.high, 1000))
     if quick:
-        s.budget, s.n_candidates, s.tests, s.max_iter = 16, 300, {'test10': 10, 'test200': 200}, 60
+        s.budget, s.n_candidates, s.restarts, s.max_iter = 16, 300, 0, 60
+        s.tests = {'test10': 10, 'test200': 200}
     if budget is not None:
         s.budget = int(budget)
     return s

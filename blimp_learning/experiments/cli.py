@@ -134,7 +134,8 @@ def run(args: argparse.Namespace) -> int:
               title=f'{args.name}: mean RMSE ± std over {n_seeds} seeds')
     big = [tests[-1]]
     plot_rmse(rows, out / 'rmse_all.png', big, setup.output_names, setup.output_units, methods,
-              title=f'{args.name}: every row, {tests[-1]}')
+              title=f'{args.name}: every row, mean RMSE over {n_seeds} seeds, {tests[-1]}', errorbars=False,
+              x_from=2 * setup.n_init)
     plot_points(kept, setup.n_init, out / 'points.png', setup.sim.box.names, exp.PLOT_DIMS, methods,
                 title=f'{args.name}: training points, seed 0 (squares: initial, asterisks: selected)')
     refits = (f'every {setup.refit_every} added points' if setup.refit_at is None
@@ -154,6 +155,9 @@ def run(args: argparse.Namespace) -> int:
         text += (f'\nFewest points to the reference error among {", ".join(exp.DEFAULT_GROUP)}: '
                  f'**{best}** (ties broken by the count with medians, then by the final error relative to '
                  'the reference).\n')
+    text += ('\n## Figures\n\n![mean RMSE ± std vs training points, the paper\'s rows](rmse.png)\n\n'
+             '![every row, mean RMSE on the large test set](rmse_all.png)\n\n'
+             '![training points of seed 0 per method](points.png)\n')
     (out / 'summary.md').write_text(text)
     print(f'[{args.name}] wrote {out}/runs.csv, points.csv, run.json, rmse.png, rmse_all.png, points.png, '
           'summary.md', file=sys.stderr)

@@ -11,9 +11,12 @@ from .report import curves, mean_curve  # noqa: E402
 
 
 def plot_rmse(rows: List[dict], path, tests: Sequence[str], outputs: Sequence[str], units: Sequence[str],
-              methods: Sequence, title: str = '') -> None:
-    """Mean RMSE ± std over seeds vs training points: one row per test set, one panel per output."""
-    fig, axes = plt.subplots(len(tests), len(outputs), figsize=(4.2 * len(outputs), 3.3 * len(tests)),
+              methods: Sequence, title: str = '', errorbars: bool = True, x_from: int = 0) -> None:
+    """Mean RMSE (± std with errorbars) over seeds vs training points: a row per test set, a panel per output.
+
+    Points from x_from on; many rows read better as mean lines without bars (Δ rows dashed).
+    """
+    fig, axes = plt.subplots(len(tests), len(outputs), figsize=(4.8 * len(outputs), 3.6 * len(tests)),
                              squeeze=False)
     for r, t in enumerate(tests):
         for c, (o, u) in enumerate(zip(outputs, units, strict=True)):
@@ -23,8 +26,14 @@ def plot_rmse(rows: List[dict], path, tests: Sequence[str], outputs: Sequence[st
                 if m.name not in cv:
                     continue
                 ns, mean, std = mean_curve(cv[m.name])
-                ax.errorbar(ns + 0.15 * (j - len(methods) / 2), mean, yerr=std, capsize=2, lw=1.2,
-                            marker='.', ms=4, label=m.label or m.name)
+                keep = ns >= x_from
+                ns, mean, std = ns[keep], mean[keep], std[keep]
+                style = '--' if m.label.startswith('Δ') else '-'
+                if errorbars:
+                    ax.errorbar(ns + 0.15 * (j - len(methods) / 2), mean, yerr=std, capsize=2, lw=1.2,
+                                marker='.', ms=4, label=m.label or m.name)
+                else:
+                    ax.plot(ns, mean, style, lw=1.3, label=m.label or m.name)
             ax.set_yscale('log')
             ax.set_title(f'{o} ({t})', fontsize=10)
             ax.set_xlabel('number of training points')
