@@ -5,7 +5,8 @@ retrain period the node calls ``cycle(t)``, which
 
 1. adds to the active set the transition that reached the current target (within a tolerance
    scaled by the box), or, when the target timed out, the transition that came closest;
-2. refits the model (a full hyperparameter fit every ``refit_every`` points, otherwise the
+2. refits the model (a hyperparameter fit every ``refit_every`` points — with restarts when the
+   active set grew ``full_fit_growth``-fold since the last such fit, else warm-only —, otherwise the
    new rows are conditioned on with fixed hyperparameters);
 3. scores a candidate set over the box and picks the next target(s) by the configured rule;
 4. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there.
@@ -56,6 +57,7 @@ class LearnerConfig:
     n_candidates: int = 2000
     n_initial: int = 4
     refit_every: int = 4
+    full_fit_growth: float = 2.0
     gain_threshold: float = 0.0
     reach_tolerance: float = 0.1
     target_timeout: float = 15.0
@@ -81,6 +83,7 @@ class LearnerConfig:
             ('n_candidates', self.n_candidates >= 1, 'must be at least 1'),
             ('n_initial', self.n_initial >= 2, 'must be at least 2'),
             ('refit_every', self.refit_every >= 1, 'must be at least 1'),
+            ('full_fit_growth', self.full_fit_growth >= 1, 'must be at least 1'),
             ('gain_threshold', self.gain_threshold >= 0, 'must be non-negative'),
             ('reach_tolerance', 0 < self.reach_tolerance <= 1, 'must be in (0, 1]'),
             ('target_timeout', self.target_timeout > 0, 'must be positive'),
@@ -152,6 +155,7 @@ class CycleReport:
     nll: float = float('nan')
     best_gain: float = float('nan')
     refit: bool = False
+    full_fit: bool = False
     converged: bool = False
     reason: str = ''
     model_ok: bool = True
@@ -181,6 +185,7 @@ class OnlineLearner:
         self.converged = False
         self.counts: Counter = Counter()
         self._since_refit = 0
+        self._full_fit_size = 0   # active-set size at the last fit with restarts (0: none yet)
         self._grid_used = 0
 
     # --- data --------------------------------------------------------------------------------
@@ -254,9 +259,14 @@ class OnlineLearner:
             if not self.fitted or self._since_refit >= self.config.refit_every:
                 if self.model is None:
                     self.model = self._new_model()
-                self.model.fit(S, A, S1)
+                # Restarts only when the set has grown by full_fit_growth since the last such fit
+                # (at 4, 8, 16, ... points): a warm-only refit costs a fraction of one (bench_loop).
+                full = not self.fitted or len(S) >= self.config.full_fit_growth * self._full_fit_size
+                self.model.fit(S, A, S1, warm_only=not full)
                 self._since_refit = 0
-                report.refit = True
+                if full:
+                    self._full_fit_size = len(S)
+                report.refit, report.full_fit = True, full
                 if not getattr(self.model.gp, 'last_fit_ok_', True):
                     # Every optimiser start failed: the GP kept its previous hyperparameters.
                     self.counts['optimiser_failed'] += 1
@@ -273,6 +283,7 @@ class OnlineLearner:
         except Exception as exc:  # noqa: BLE001 -- any failure of the model keeps the last good one
             self.model, self.fitted = last_good, was_fitted
             self._since_refit = max(self._since_refit, self.config.refit_every)  # next: a full fit
+            self._full_fit_size = 0
             report.model_ok = False
             report.reason = f'fit failed: {exc}; kept the last good model'
             self.counts['fit_failed'] += 1

@@ -13,7 +13,8 @@ blimp_learner_node:
     targets_per_cycle: 1         # targets asked per round (the paper rule asks one per output)
     n_candidates: 2000           # uniform candidates scored per selection
     n_initial: 4                 # points before the first GP fit (random targets, prior model)
-    refit_every: 4               # full hyperparameter fit every k new points (paper: 4)
+    refit_every: 4               # hyperparameter refit every k new points (paper: 4), warm-started
+    full_fit_growth: 2.0         # ...with seeded restarts when the set doubled since the last one
     gain_threshold: 0.0          # stop asking for targets below this best gain (0: never)
     reach_tolerance: 0.1         # a transition within 10 % of each box side reached the target
     target_timeout: 15.0         # s; then the closest transition seen is taken instead

@@ -111,3 +111,30 @@ def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():
     np.testing.assert_array_equal(pub.B, B0)
     np.testing.assert_array_equal(pub.A, A0)
     assert learner.counts['jacobian_fallback'] == before + 1
+
+
+def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
+    a = loop(seed=1)
+    calls = []
+    make = a.learner._new_model
+
+    def recording_model():
+        model = make()
+        fit = model.fit
+
+        def recorded(S, A, S1, **kw):
+            calls.append((len(S), kw.get('warm_only', False)))
+            return fit(S, A, S1, **kw)
+        model.fit = recorded
+        return model
+    a.learner._new_model = recording_model
+    a.run(250.0)
+    sizes = [n for n, _ in calls]
+    assert len(sizes) >= 4 and sizes == sorted(sizes)
+    expected_full, last = [], 0
+    for n in sizes:
+        if n >= 2 * last:
+            expected_full.append(n)
+            last = n
+    assert [n for n, warm in calls if not warm] == expected_full
+    assert any(warm for _, warm in calls)
