@@ -23,7 +23,10 @@ OUTPUTS = ('h', 'hdot')
 
 
 def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: int = 500):
-    """One closed-loop run; rows (active-set size, t, rmse_h, rmse_hdot, reached, abandoned)."""
+    """One closed-loop run: its rows and the nominal prior model's RMSE on the same test set.
+
+    A row is (active-set size, t, rmse_h, rmse_hdot, reached, abandoned).
+    """
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -37,6 +40,10 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
             executor.add_node(node)
         sim, learner = nodes[0], nodes[1]
         test = held_out_set(sim.sim.model, n_test, seed=10_000 + seed)
+        A0, B0 = learner.learner.config.prior()
+        X, S1 = test
+        ns = A0.shape[0]
+        prior_err = np.sqrt(np.mean((X[:, :ns] @ A0.T + X[:, ns:] @ B0.T - S1) ** 2, axis=0))
         rows, seen_cycles = [], 0
         while sim.sim.t < duration:
             executor.spin_once(timeout_sec=0.05)
@@ -47,7 +54,7 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
                     err = rmse(learner.learner.model, *test)
                     c = learner.learner.counts
                     rows.append((n, sim.sim.t, *err, c['reached'], c['abandoned']))
-        return rows
+        return rows, prior_err
     finally:
         executor.shutdown()
         for node in nodes:
@@ -66,7 +73,7 @@ def summarise(rows: list, rules: list, seeds: list) -> str:
     from scipy.stats import wilcoxon
     runs = {(r, s): [row for row in rows if row[0] == s and row[1] == r] for r in rules for s in seeds}
     n_common = min(run[-1][2] for run in runs.values() if run)
-    sizes = sorted({n for n in (5, 10, 15, 20, 30, 40, 60, 80) if n < n_common} | {n_common})
+    sizes = sorted({n for n in (5, 10, 20, 30, 40, 60, 80, 100, 120) if n < n_common} | {n_common})
     lines = ['| rule | active set | RMSE h [mm] | RMSE ḣ [mm/s] |', '|---|---|---|---|']
     final = {}
     for r in rules:
@@ -77,18 +84,21 @@ def summarise(rows: list, rules: list, seeds: list) -> str:
                 lines.append(f'| {r} | {n} | {m[0]:.2f} ± {sd[0]:.2f} | {m[1]:.2f} ± {sd[1]:.2f} |')
         final[r] = np.array([_at(runs[r, s], n_common) for s in seeds])
     out = '\n'.join(lines)
-    if len(rules) == 2:
-        a, b = final[rules[0]], final[rules[1]]
-        out += f'\n\nPaired over {len(seeds)} seeds at {n_common} points ({rules[0]} vs {rules[1]}):\n'
+    base = 'random' if 'random' in rules else rules[-1]
+    for r in rules:
+        if r == base:
+            continue
+        a, b = final[r], final[base]
+        out += f'\n\nPaired over {len(seeds)} seeds at {n_common} points ({r} vs {base}):\n'
         for j, name in enumerate(OUTPUTS):
             wins = int(np.sum(a[:, j] < b[:, j]))
             p = wilcoxon(a[:, j], b[:, j]).pvalue if len(seeds) > 1 and np.any(a[:, j] != b[:, j]) else 1.0
             out += (f'- {name}: ratio of means {a[:, j].mean() / b[:, j].mean():.2f}, '
-                    f'{rules[0]} better in {wins}/{len(seeds)} seeds, Wilcoxon p = {p:.3f}\n')
+                    f'{r} better in {wins}/{len(seeds)} seeds, Wilcoxon p = {p:.3f}\n')
     return out
 
 
-def plot(rows: list, rules: list, path: Path) -> None:
+def plot(rows: list, rules: list, path: Path, prior=None) -> None:
     """Mean RMSE ± std against active-set size, one panel per output (Fig. 4 layout)."""
     import matplotlib
     matplotlib.use('Agg')
@@ -104,7 +114,10 @@ def plot(rows: list, rules: list, path: Path) -> None:
             x = np.array(sizes)[keep]
             ax.plot(x, mean * 1e3, label=r)
             ax.fill_between(x, (mean - sd) * 1e3, (mean + sd) * 1e3, alpha=0.2)
-    for ax, name in zip(axes, ('RMSE of next h [mm]', 'RMSE of next ḣ [mm/s]'), strict=True):
+    if prior is not None:
+        for j, ax in enumerate(axes):
+            ax.axhline(prior[j] * 1e3, color='k', ls='--', lw=1, label='nominal prior alone')
+    for ax, name in zip(axes, ('RMSE of next $h$ [mm]', r'RMSE of next $\dot h$ [mm/s]'), strict=True):
         ax.set_xlabel('active-set size')
         ax.set_ylabel(name)
         ax.grid(alpha=0.3)
@@ -132,11 +145,12 @@ def run(args) -> int:
     duration = 60.0 if args.quick else args.duration
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
+    rows, priors = [], []
     for s in seeds:
         for r in args.rules:
             t0 = time.monotonic()
-            got = run_once(s, r, duration, Path(args.config_dir))
+            got, prior_err = run_once(s, r, duration, Path(args.config_dir))
+            priors.append(prior_err)
             rows += [(s, r, *row) for row in got]
             last = got[-1] if got else (0, 0, np.nan, np.nan, 0, 0)
             print(f'seed {s} {r:8s}: {last[0]} points, RMSE h {last[2] * 1e3:.2f} mm, ḣ {last[3] * 1e3:.2f} '
@@ -146,8 +160,11 @@ def run(args) -> int:
         w = csv.writer(f)
         w.writerow(['seed', 'rule', 'active_set', 't', 'rmse_h', 'rmse_hdot', 'reached', 'abandoned'])
         w.writerows(rows)
-    plot(rows, args.rules, out / 'learning_curve.png')
+    prior = np.mean(priors, axis=0)
+    plot(rows, args.rules, out / 'learning_curve.png', prior)
     summary = summarise(rows, args.rules, seeds)
+    summary += (f'\nThe nominal prior model alone (s\' = A0 s + B0 a of config/learner.yaml, the GP\'s '
+                f'prior mean): RMSE h {prior[0] * 1e3:.2f} mm, ḣ {prior[1] * 1e3:.2f} mm/s.\n')
     (out / 'summary.md').write_text(
         f'# Online learning through the closed loop\n\n{len(seeds)} seeds, {duration:.0f} simulated s per '
         f'run, realistic blimp preset (config/sim.yaml), learner config/learner.yaml, RMSE of the '
