@@ -186,6 +186,7 @@ class OnlineLearner:
         self.counts: Counter = Counter()
         self._since_refit = 0
         self._full_fit_size = 0   # active-set size at the last fit with restarts (0: none yet)
+        self._hold_pub: Optional[Publication] = None
         self._grid_used = 0
 
     # --- data --------------------------------------------------------------------------------
@@ -228,8 +229,8 @@ class OnlineLearner:
         report.converged = self.converged
         report.counts = self.counts.copy()
         if self.target is None:
-            return None, report
-        return self._publication(), report
+            return (self._hold() if self.converged else None), report
+        return self._publication(self.target), report
 
     def _collect(self, t: float) -> bool:
         """Move the transition that reached (or came closest to) the target into the active set."""
@@ -327,8 +328,29 @@ class OnlineLearner:
             return []
         return [cand[i] for i in idx]
 
-    def _publication(self) -> Publication:
-        s_star, a_star = self.target[:self.n_states], self.target[self.n_states:]
+    def _hold(self) -> Publication:
+        """Hover at the centre of the box, at the model's trim action, once no target is asked for.
+
+        Without it a converged or capped learner went silent: the soak's controller then fell
+        back to the safe command (8209 of 28800 states) and the blimp drifted out of the box.
+        """
+        if self._hold_pub is None:
+            n = self.n_states
+            s_c = (self.lo[:n] + self.hi[:n]) / 2
+            a = np.linspace(self.lo[n:], self.hi[n:], 201)
+            S = np.repeat(s_c[None], len(a), axis=0)
+            if self.fitted:
+                mean = self.model.predict(S, a)[0]
+            else:
+                A0, B0 = self.config.prior()
+                mean = S @ A0.T + a @ B0.T
+            trim = a[int(np.argmin(np.sum((mean - s_c) ** 2, axis=1)))]
+            self.model_seq += 1
+            self._hold_pub = self._publication(np.concatenate([s_c, trim]))
+        return self._hold_pub
+
+    def _publication(self, x: np.ndarray) -> Publication:
+        s_star, a_star = x[:self.n_states], x[self.n_states:]
         A0, B0 = self.config.prior()
         if not self.fitted:
             return Publication(self.model_seq, s_star.copy(), a_star.copy(), A0, B0,

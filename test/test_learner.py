@@ -107,7 +107,7 @@ def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():
     real = learner.model.linearize
     learner.model.linearize = lambda s, x: (lambda A, B, f: (A, -np.abs(B) - 1.0, f))(*real(s, x))
     before = learner.counts['jacobian_fallback']
-    pub = learner._publication()
+    pub = learner._publication(learner.target)
     np.testing.assert_array_equal(pub.B, B0)
     np.testing.assert_array_equal(pub.A, A0)
     assert learner.counts['jacobian_fallback'] == before + 1
@@ -138,3 +138,20 @@ def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
             last = n
     assert [n for n, warm in calls if not warm] == expected_full
     assert any(warm for _, warm in calls)
+
+
+def test_a_capped_learner_holds_the_blimp_at_the_centre_of_the_box():
+    lp = loop(seed=0, max_active=5)
+    lp.run(120.0)
+    assert lp.learner.converged
+    pub, _ = lp.learner.cycle(lp.sim.t)
+    np.testing.assert_array_equal(pub.s_star, [0.0, 0.0])
+    # the trim action: the model predicts the centre stays put under it
+    mean, _ = lp.learner.model.predict(pub.s_star, pub.a_star)
+    assert np.all(np.abs(mean - pub.s_star) < [0.01, 0.01])
+    heights = []
+    for _ in range(240):                      # 60 s more, the controller tracking the hold
+        lp.step()
+        heights.append(lp.sim.state[0])
+    assert lp.learner.cycle(lp.sim.t)[0].model_seq == pub.model_seq   # the same hold, republished
+    assert np.max(np.abs(heights[-80:])) < 0.2
