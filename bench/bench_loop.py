@@ -57,11 +57,11 @@ def numpy_loop_speed(duration: float) -> float:
     return duration / (time.perf_counter() - t0)
 
 
-def learner_with(n: int, seed: int = 0) -> OnlineLearner:
+def learner_with(n: int, seed: int = 0, **changes) -> OnlineLearner:
     """A fitted learner whose active set is n random transitions of the simulated blimp."""
     model = BlimpHeave.realistic()
     rng = np.random.default_rng(seed)
-    config = learner_config(seed=seed, max_active=max(400, n + 50))
+    config = learner_config(**{'seed': seed, 'max_active': max(400, n + 50), **changes})
     learner = OnlineLearner(config)
     X = rng.uniform(config.x_lo, config.x_hi, size=(n + 40, 3))
     S1 = model.transitions(X, rng=rng)
@@ -69,15 +69,18 @@ def learner_with(n: int, seed: int = 0) -> OnlineLearner:
     learner.active = trs[:n - 1]
     learner.spare = trs[n:]
     learner.spare.append(trs[n - 1])
-    timed_cycle(learner, refit=True, keep_size=False)   # the first fit
+    timed_cycle(learner, 'full', keep_size=False)   # the first fit
     return learner
 
 
-def timed_cycle(learner: OnlineLearner, refit: bool, keep_size: bool = True) -> dict:
-    """One cycle in which a target was reached: add (warm) or refit, score, linearise, convert."""
+def timed_cycle(learner: OnlineLearner, kind: str, keep_size: bool = True) -> dict:
+    """One cycle in which a target was reached: the new point conditioned on ('add'), a warm-only
+    ('warm') or a restarts ('full') refit; then scoring, linearisation, message conversion."""
     tr = learner.spare.pop()
+    learner.queue = []                               # every cycle scores (the paper rule queues m)
     learner.target, learner.best, learner.reached_best = tr.x, tr, True
-    learner._since_refit = learner.config.refit_every if refit else 0
+    learner._since_refit = 0 if kind == 'add' else learner.config.refit_every
+    learner._full_fit_size = 0 if kind == 'full' else len(learner.active)
     if keep_size:
         learner.active.pop(0)
     t0 = time.perf_counter()
@@ -95,14 +98,19 @@ def main(quick: bool) -> None:
           f'(budget {BUDGET} s; target at 100 points: ≤ {0.05 * BUDGET * 1e3:.0f} ms)')
     print(f'{"n":>5} {"kind":>6} {"total ms":>9} {"fit ms":>8} {"score ms":>9} {"publish ms":>11} '
           f'{"% of 2.5 s":>11}')
-    for n in (50, 100, 200):
-        learner = learner_with(n)
-        for refit in (False, True):
-            runs = [timed_cycle(learner, refit) for _ in range(2 if quick else 5)]
-            med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
-            ms = {k: v * 1e3 for k, v in med.items()}
-            print(f'{n:5d} {"refit" if refit else "add":>6} {ms["total"]:9.1f} {ms["fit"]:8.1f} '
-                  f'{ms["score"]:9.1f} {ms["publish"]:11.2f} {100 * med["total"] / BUDGET:10.1f}%')
+    rows = [(n, kind, {}) for n in (50, 100, 200) for kind in ('add', 'warm', 'full')]
+    rows += [(100, 'add', {'rule': 'paper'}), (100, 'add', {'n_candidates': 2000})]
+    learners = {}
+    for n, kind, changes in rows:
+        key = (n, tuple(sorted(changes.items())))
+        if key not in learners:
+            learners[key] = learner_with(n, **changes)
+        runs = [timed_cycle(learners[key], kind) for _ in range(2 if quick else 5)]
+        med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
+        ms = {k: v * 1e3 for k, v in med.items()}
+        label = ', '.join(f'{k} {v}' for k, v in changes.items())
+        print(f'{n:5d} {kind:>6} {ms["total"]:9.1f} {ms["fit"]:8.1f} {ms["score"]:9.1f} '
+              f'{ms["publish"]:11.2f} {100 * med["total"] / BUDGET:10.1f}%  {label}')
     duration = 60.0 if quick else 300.0
     print(f'\nclosed loop, {duration:.0f} simulated s (target ≥ 20x real time)')
     sys.path.insert(0, str(ROOT / 'bench'))

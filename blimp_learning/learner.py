@@ -54,7 +54,7 @@ class LearnerConfig:
     n_actions: int = 1
     rule: str = 'default'
     targets_per_cycle: int = 1
-    n_candidates: int = 2000
+    n_candidates: int = 1000
     n_initial: int = 4
     refit_every: int = 4
     full_fit_growth: float = 2.0

@@ -11,7 +11,7 @@ blimp_learner_node:
     inline_cycle: false          # true: run the cycle in the timer callback (lockstep, tests)
     rule: default                # default (measured best), paper, joint, alc, mi, random, grid
     targets_per_cycle: 1         # targets asked per round (the paper rule asks one per output)
-    n_candidates: 2000           # uniform candidates scored per selection
+    n_candidates: 1000           # uniform candidates scored per selection (MI: ~100 ms at 100 points)
     n_initial: 4                 # points before the first GP fit (random targets, prior model)
     refit_every: 4               # hyperparameter refit every k new points (paper: 4), warm-started
     full_fit_growth: 2.0         # ...with seeded restarts when the set doubled since the last one
