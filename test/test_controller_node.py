@@ -101,6 +101,26 @@ def test_bad_state_and_target_outside_box_are_counted(graph):
     assert peer.commands == []
 
 
+def test_target_at_speed_is_run_up_to_and_far_outside_the_box_recovers(graph):
+    ctrl, peer = start(graph, runup_scale=2.0, recover_margin=[1.0, 0.5])
+    assert ctrl.tracker.runup_scale == 2.0 and list(ctrl.tracker.recover_margin) == [1.0, 0.5]
+    peer.send_model(4, np.array([-0.28, -0.56]), np.array([0.0]))
+    assert graph.spin_until(lambda: ctrl.model_seq == 4, 10)
+    assert ctrl.tracker.law.s_runup[0] > -0.28          # ḣ* < 0: the run-up point is above h*
+    assert step(graph, peer, [-0.8, 0.0]) > 0            # below h*: climb to the run-up point first
+    assert ctrl.tracker.phase == 'runup'
+    assert step(graph, peer, [-2.5, 0.0]) > 0            # far below the box: recover upwards
+    assert ctrl.tracker.phase == 'recover'
+
+
+def test_runup_off_gives_the_plain_law(graph):
+    ctrl, peer = start(graph, runup=False)
+    peer.send_model(4, np.array([-0.28, -0.56]), np.array([0.0]))
+    assert graph.spin_until(lambda: ctrl.model_seq == 4, 10)
+    assert ctrl.tracker.law.s_runup is None
+    assert step(graph, peer, [-0.8, 0.0]) < 0            # the ill-posed push towards ḣ*
+
+
 def test_stalled_state_stream_gets_one_safe_command(graph):
     ctrl, peer = start(graph, state_timeout=0.3, safe_command=0.05)
     step(graph, peer, [0.0, 0.0])
@@ -115,6 +135,9 @@ def test_stalled_state_stream_gets_one_safe_command(graph):
     ('R', [0.0], 'R must be symmetric positive definite'),
     ('x_hi', [-2.0, 0.6, 1.0], 'x_hi'),
     ('model_timeout', -1.0, 'model_timeout'),
+    ('runup_scale', 0.0, 'runup_scale'),
+    ('recover_margin', [0.2, 0.4], 'recover_margin'),
+    ('runup_tolerance', [0.1], 'runup_tolerance'),
 ])
 def test_bad_parameters_fail_fast_and_are_rejected_at_run_time(graph, name, value, match):
     with pytest.raises(ConfigError, match=match):

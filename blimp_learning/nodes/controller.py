@@ -4,7 +4,9 @@ Subscribes /blimp/state, /blimp/learner/target and /blimp/learner/jacobians; pai
 Jacobians by model_seq, computes the law with ``control.lqr.LQRTracker`` and publishes
 /blimp/motor_cmd on every state message. A missing, stale, non-finite or uncontrollable model
 gives the safe command and a WARN on /diagnostics; so does a stalled state stream (watched on
-the steady clock, since under sim time a stalled sim also stops the clock).
+the steady clock, since under sim time a stalled sim also stops the clock). Targets at speed are
+approached from a run-up point and a state far outside the box is steered back (``runup`` and
+the parameters after it; the law is ``control.lqr``'s); the phase is on /diagnostics.
 """
 from collections import Counter, OrderedDict
 from dataclasses import dataclass
@@ -55,6 +57,27 @@ class ControllerConfig:
     state_timeout: float = 1.0
     diagnostics_period: float = 1.0
     warn_period: float = 5.0
+    # Targets at speed and recovery (control.lqr.LQRTracker); the box is x_lo/x_hi's state part.
+    runup: bool = True
+    dt: float = 0.25
+    runup_min_speed: float = 0.1
+    runup_scale: float = 1.5
+    runup_margin: float = 0.25
+    runup_tolerance: tuple = (0.15, 0.1)
+    overshoot: float = 0.2
+    recover_margin: tuple = (0.5, 0.4)
+    recover_inset: float = 0.2
+    hold_limit: float = 0.3
+    nominal_authority: float = 0.04
+
+    def tracker_kwargs(self) -> dict:
+        """The LQRTracker arguments beyond Q, R and tolerance."""
+        return dict(runup=self.runup, dt=self.dt, box_lo=tuple(self.x_lo[:N_STATES]),
+                    box_hi=tuple(self.x_hi[:N_STATES]), runup_min_speed=self.runup_min_speed,
+                    runup_scale=self.runup_scale, runup_margin=self.runup_margin,
+                    runup_tolerance=self.runup_tolerance, overshoot=self.overshoot,
+                    recover_margin=self.recover_margin, recover_inset=self.recover_inset,
+                    hold_limit=self.hold_limit, nominal_authority=self.nominal_authority)
 
     def validate(self) -> 'ControllerConfig':
         """Raise ValueError naming the first bad parameter; return self."""
@@ -74,10 +97,30 @@ class ControllerConfig:
             ('state_timeout', self.state_timeout > 0, 'must be positive'),
             ('diagnostics_period', self.diagnostics_period > 0, 'must be positive'),
             ('warn_period', self.warn_period >= 0, 'must be non-negative'),
+            ('dt', self.dt > 0, 'must be positive'),
+            ('runup_min_speed', self.runup_min_speed >= 0, 'must be non-negative'),
+            ('runup_scale', self.runup_scale > 0, 'must be positive'),
+            ('runup_margin', self.runup_margin >= 0, 'must be non-negative'),
+            ('runup_tolerance', len(self.runup_tolerance) == N_STATES and min(self.runup_tolerance) > 0,
+             f'must be {N_STATES} positive values'),
+            ('overshoot', self.overshoot >= 0, 'must be non-negative'),
+            ('recover_margin', len(self.recover_margin) == N_STATES and min(self.recover_margin) >= 0,
+             f'must be {N_STATES} non-negative values'),
+            ('recover_margin', len(self.recover_margin) != N_STATES
+             or self.recover_margin[0] > self.runup_margin, 'its h entry must exceed runup_margin'),
+            ('recover_inset', 0 <= self.recover_inset and (min(lo.size, hi.size) == 0
+                                                           or 2 * self.recover_inset < hi[0] - lo[0]),
+             'must be in [0, half the box height)'),
+            ('hold_limit', self.hold_limit >= 0, 'must be non-negative'),
+            ('nominal_authority', self.nominal_authority > 0, 'must be positive'),
         ]
         for name, ok, why in checks:
             if not ok:
                 raise ValueError(f'parameter {name}: {why}')
+        try:
+            LQRTracker(Qm, Rm, self.tolerance, **self.tracker_kwargs())
+        except ValueError as exc:   # anything the checks above missed
+            raise ValueError(f'parameter {exc}') from exc
         return self
 
 
@@ -113,7 +156,7 @@ class ControllerNode(Node):
     def _apply(self, config: ControllerConfig) -> None:
         self.config = config
         self.tracker = LQRTracker(_square(config.Q, N_STATES, 'Q'), _square(config.R, N_ACTIONS, 'R'),
-                                  config.tolerance)
+                                  config.tolerance, **config.tracker_kwargs())
         self.lo, self.hi = np.asarray(config.x_lo), np.asarray(config.x_hi)
         if hasattr(self, 'log'):
             self.log.period = config.warn_period
@@ -241,7 +284,8 @@ class ControllerNode(Node):
         """Controller health on /diagnostics."""
         problem = 'state_stalled' if self._stalled else self.fallback
         level = 'WARN' if problem else 'OK'
-        values = {'model_seq': self.model_seq, 'fallback': problem or 'none', **self.counts}
+        values = {'model_seq': self.model_seq, 'fallback': problem or 'none', 'phase': self.tracker.phase,
+                  **self.counts, **{f'phase_{k}': v for k, v in self.tracker.phase_counts.items()}}
         self.diag_pub.publish(diagnostic_array(
             self, status('blimp_learning/controller', level, problem or 'tracking', values)))
 
