@@ -214,10 +214,25 @@ def test_bad_input_in_a_process_has_no_traceback(tmp_path):
         assert 'Traceback' not in proc.stderr and proc.stderr.count('\n') == 1, (case, proc.stderr)
 
 
+def first_chunk_end(src: Path) -> float:
+    """Where the sample's first MCAP chunk ends, as a fraction of the file (chunks are committed
+    every flush_period of wall time, so their number depends on how fast the run went)."""
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+    mcap = next(src.glob('*.mcap'))
+    with open(mcap, 'rb') as f:
+        for record in StreamReader(f, emit_chunks=True).records:
+            if isinstance(record, Chunk):
+                return f.tell() / mcap.stat().st_size
+    raise AssertionError(f'{mcap} has no chunk')
+
+
 def test_killed_recording_evaluates_the_recovered_prefix(tmp_path, capsys):
-    # Cut well before the first GP fit: the recovered part is the run's first random targets.
+    # Cut just past the first committed chunk: the recovered part is the start of the run.
     src = sample(RANDOM)
-    cut = truncated_copy(src, tmp_path / 'killed', 0.25)
+    end = first_chunk_end(src)
+    assert end < 0.9
+    cut = truncated_copy(src, tmp_path / 'killed', end + 0.01)
     code, out = eval_cli(cut, '--allow-truncated', '--out', tmp_path, '--no-plot')
     assert code == 0, capsys.readouterr().err
     n_targets = open_bag(cut).topics['/blimp/learner/target'].count
