@@ -83,6 +83,11 @@ def summarise(rows: list, rules: list, seeds: list) -> str:
                 m, sd = vals.mean(axis=0) * 1e3, vals.std(axis=0) * 1e3
                 lines.append(f'| {r} | {n} | {m[0]:.2f} ± {sd[0]:.2f} | {m[1]:.2f} ± {sd[1]:.2f} |')
         final[r] = np.array([_at(runs[r, s], n_common) for s in seeds])
+    lines += ['', '| rule | final active set | targets reached | abandoned (closest transition taken) |',
+              '|---|---|---|---|']
+    for r in rules:
+        last = np.array([runs[r, s][-1][2:] for s in seeds if runs[r, s]], dtype=float)
+        lines.append(f'| {r} | {last[:, 0].mean():.1f} | {last[:, 4].mean():.1f} | {last[:, 5].mean():.1f} |')
     out = '\n'.join(lines)
     base = 'random' if 'random' in rules else rules[-1]
     for r in rules:
