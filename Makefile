@@ -34,13 +34,13 @@ clean:
 	rm -rf $(VENV) build *.egg-info
 
 # Sample bags for the replay and eval tests (bags/README.md): a closed-loop sim run with the
-# default information-gain rule and one with random targets, same seed and length.
+# information-gain rule of config/learner.yaml (paper) and one with random targets, same seed and length.
 .PHONY: samples
 SAMPLES := bags/samples
 samples: $(STAMP)
 	rm -rf $(SAMPLES)/sim_ig $(SAMPLES)/sim_random
 	mkdir -p $(SAMPLES)
-	$(BIN)/blimp demo --duration 120 --rule default --seed 2 --output $(SAMPLES)/sim_ig
+	$(BIN)/blimp demo --duration 120 --rule paper --seed 2 --output $(SAMPLES)/sim_ig
 	$(BIN)/blimp demo --duration 120 --rule random --seed 2 --output $(SAMPLES)/sim_random
 	rm -f $(SAMPLES)/sim_ig_learning_curve.png $(SAMPLES)/sim_random_learning_curve.png
 	$(BIN)/blimp eval $(SAMPLES)/sim_ig --out $(SAMPLES)
