@@ -99,7 +99,7 @@ def main(quick: bool) -> None:
     print(f'{"n":>5} {"kind":>6} {"total ms":>9} {"fit ms":>8} {"score ms":>9} {"publish ms":>11} '
           f'{"% of 2.5 s":>11}')
     rows = [(n, kind, {}) for n in (50, 100, 200) for kind in ('add', 'warm', 'full')]
-    rows += [(100, 'add', {'rule': 'paper'}), (100, 'add', {'n_candidates': 2000})]
+    rows += [(100, 'add', {'rule': 'mi'}), (100, 'add', {'n_candidates': 2000})]
     learners = {}
     for n, kind, changes in rows:
         key = (n, tuple(sorted(changes.items())))
