@@ -16,7 +16,7 @@ from the box (seeded, so every method starts from the same points) and the Jacob
 the nominal linear model ``prior_A``, ``prior_B`` of the configuration. With ``target='prior'``
 (the default) that model is also the GP's prior mean: measured in the closed loop, a zero-mean
 GP's Jacobians at 4-10 points drove the blimp out of its box (344 of 800 transitions), the
-prior-mean model's kept it flying (docs/results/online.md).
+prior-mean model's kept it flying (measured in session 1, before docs/results/online/).
 """
 import copy
 import io
