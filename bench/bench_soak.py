@@ -34,6 +34,7 @@ def main() -> int:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import Float64MultiArray
 
     from blimp_learning.demo import CONFIG, build_graph
 
@@ -54,7 +55,7 @@ def main() -> int:
 
     learner.learner.cycle = timed
     commands = []
-    controller.create_subscription(_cmd_type(),
+    controller.create_subscription(Float64MultiArray,
                                    '/blimp/motor_cmd', lambda m: commands.append(m.data[0]), 10)
     for node in nodes:
         executor.add_node(node)
@@ -110,11 +111,6 @@ def main() -> int:
     print(f'commands {len(commands)}, range [{commands.min():.3f}, {commands.max():.3f}]')
     print('FAIL: ' + '; '.join(bad) if bad else 'OK: bounded, finite, nothing raised')
     return 1 if bad else 0
-
-
-def _cmd_type():
-    from std_msgs.msg import Float64MultiArray
-    return Float64MultiArray
 
 
 def _size(path) -> str:

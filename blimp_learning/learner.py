@@ -106,6 +106,11 @@ class LearnerConfig:
         return (np.reshape(np.asarray(self.prior_A, float), (n, n)),
                 np.reshape(np.asarray(self.prior_B, float), (n, self.n_actions)))
 
+    def nominal(self, S, A) -> np.ndarray:
+        """The nominal model's next state A0 s + B0 a for rows S (N, n), A (N, m), or one s, a."""
+        A0, B0 = self.prior()
+        return np.asarray(S, float) @ A0.T + np.asarray(A, float) @ B0.T
+
 
 def _non_finite(gp, nll: float) -> str:
     """What of a fitted GP's state is non-finite ('' if nothing): the LML, params or weights."""
@@ -155,7 +160,6 @@ class CycleReport:
     nll: float = float('nan')
     best_gain: float = float('nan')
     refit: bool = False
-    full_fit: bool = False
     converged: bool = False
     reason: str = ''
     model_ok: bool = True
@@ -267,7 +271,7 @@ class OnlineLearner:
                 self._since_refit = 0
                 if full:
                     self._full_fit_size = len(S)
-                report.refit, report.full_fit = True, full
+                report.refit = True
                 if not getattr(self.model.gp, 'last_fit_ok_', True):
                     # Every optimiser start failed: the GP kept its previous hyperparameters.
                     self.counts['optimiser_failed'] += 1
@@ -339,11 +343,7 @@ class OnlineLearner:
             s_c = (self.lo[:n] + self.hi[:n]) / 2
             a = np.linspace(self.lo[n:], self.hi[n:], 201)
             S = np.repeat(s_c[None], len(a), axis=0)
-            if self.fitted:
-                mean = self.model.predict(S, a)[0]
-            else:
-                A0, B0 = self.config.prior()
-                mean = S @ A0.T + a @ B0.T
+            mean = self.model.predict(S, a)[0] if self.fitted else self.config.nominal(S, a)
             trim = a[int(np.argmin(np.sum((mean - s_c) ** 2, axis=1)))]
             self.model_seq += 1
             self._hold_pub = self._publication(np.concatenate([s_c, trim]))
@@ -354,14 +354,14 @@ class OnlineLearner:
         A0, B0 = self.config.prior()
         if not self.fitted:
             return Publication(self.model_seq, s_star.copy(), a_star.copy(), A0, B0,
-                               A0 @ s_star + B0 @ a_star)
+                               self.config.nominal(s_star, a_star))
         try:
             A, B, f = self.model.linearize(s_star, a_star)
         except Exception:  # noqa: BLE001 -- the nominal model below is always usable
             A, B, f = np.full_like(A0, np.nan), np.full_like(B0, np.nan), np.full(self.n_states, np.nan)
         if not np.all(np.isfinite(f)):
             self.counts['prediction_fallback'] += 1
-            f = A0 @ s_star + B0 @ a_star
+            f = self.config.nominal(s_star, a_star)
         if not plausible(A, B, B0):
             # A few points can give the GP's derivatives the wrong sign (measured: K flipped and
             # the blimp flew to 12 m): steer with the nominal derivatives, keep the GP's f*.

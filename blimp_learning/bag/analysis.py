@@ -315,12 +315,11 @@ def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: 
             point.heldout = _rmse(mean[keep], S1_all[keep])
             out.curve.append(point)
         if c.target == 'prior':   # the nominal model the learner starts from: the curve's origin
-            A0, B0 = c.prior()
-            prior_mean = X_all[:, :n] @ A0.T + X_all[:, n:] @ B0.T
+            prior_mean = c.nominal(X_all[:, :n], X_all[:, n:])
             sim = None
             if sim_test is not None:
                 X, S1 = sim_test
-                sim = _rmse(X[:, :n] @ A0.T + X[:, n:] @ B0.T, S1)
+                sim = _rmse(c.nominal(X[:, :n], X[:, n:]), S1)
             out.prior_error = (_rmse(prior_mean[keep], S1_all[keep]), sim)
     return out
 

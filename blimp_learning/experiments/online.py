@@ -40,10 +40,9 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
             executor.add_node(node)
         sim, learner = nodes[0], nodes[1]
         test = held_out_set(sim.sim.model, n_test, seed=10_000 + seed)
-        A0, B0 = learner.learner.config.prior()
         X, S1 = test
-        ns = A0.shape[0]
-        prior_err = np.sqrt(np.mean((X[:, :ns] @ A0.T + X[:, ns:] @ B0.T - S1) ** 2, axis=0))
+        ns = learner.learner.n_states
+        prior_err = np.sqrt(np.mean((learner.learner.config.nominal(X[:, :ns], X[:, ns:]) - S1) ** 2, axis=0))
         rows, seen_cycles = [], 0
         while sim.sim.t < duration:
             executor.spin_once(timeout_sec=0.05)
