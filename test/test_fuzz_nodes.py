@@ -82,18 +82,25 @@ def state(rng, k, bad=None):
     return msgs.state_to_msg(DT * k, s)
 
 
+def corrupted(rng, data, kind, pad, max_extra):
+    """The corruptions targets and Jacobians share: one non-finite value, or a wrong size."""
+    if kind == 'non_finite':
+        data[rng.integers(len(data))] = rng.choice(BAD_VALUES)
+    elif kind == 'size':
+        if rng.random() < 0.5:
+            data = data[:rng.integers(0, len(data))]
+        else:
+            data = data + [pad] * int(rng.integers(1, max_extra + 1))
+    return data
+
+
 def target(rng, seq, kind=None):
     x = rng.uniform(LO, HI)
     if kind == 'outside':
         x[rng.integers(3)] = rng.choice([-1.0, 1.0]) * rng.uniform(1.5, 1e6)
     msg = msgs.target_to_msg(1.0, seq, x[:2], x[2:])
-    data = list(msg.data)
-    if kind == 'non_finite':
-        data[rng.integers(len(data))] = rng.choice(BAD_VALUES)
-    elif kind == 'size':
-        cut = rng.random() < 0.5
-        data = data[:rng.integers(0, len(data))] if cut else data + [0.0] * int(rng.integers(1, 5))
-    elif kind == 'offset':
+    data = corrupted(rng, list(msg.data), kind, pad=0.0, max_extra=4)
+    if kind == 'offset':
         msg.layout.data_offset = int(rng.choice([0, 1, 2, 4, 7, 1000]))
     elif kind == 'dims':
         msg.layout.dim = [MultiArrayDimension(label='x', size=int(rng.integers(0, 9)), stride=1)
@@ -111,13 +118,8 @@ def jacobians(rng, seq, kind=None):
     if kind == 'uncontrollable':
         A, B = (A, np.zeros((2, 1))) if rng.random() < 0.5 else (np.eye(2), np.array([[1.0], [0.0]]))
     msg = msgs.jacobians_to_msg(1.0, seq, DT, A, B, rng.uniform(-1, 1, 2))
-    data = list(msg.data)
-    if kind == 'non_finite':
-        data[rng.integers(len(data))] = rng.choice(BAD_VALUES)
-    elif kind == 'size':
-        cut = rng.random() < 0.5
-        data = data[:rng.integers(0, len(data))] if cut else data + [1.0] * int(rng.integers(1, 9))
-    elif kind == 'dims':
+    data = corrupted(rng, list(msg.data), kind, pad=1.0, max_extra=8)
+    if kind == 'dims':
         dims = msg.layout.dim
         choice = rng.integers(5)
         if choice == 0:
