@@ -43,7 +43,7 @@ DEFAULT_GROUP = ('ig-delta', 'joint-delta', 'alc-delta', 'mi-delta')
 PLOT_DIMS = (0, 1, 2)
 
 
-def setup(quick: bool = False, budget: int = None) -> Setup:
+def setup(quick: bool = False) -> Setup:
     """The Fig. 2 setup; quick = a smoke run of a minute or two (12 points, smaller pool and test set)."""
     sim = BlimpHeave.paper()
     s = Setup(name='blimp', sim=sim, n_init=4, budget=56, n_candidates=1000,
@@ -53,6 +53,4 @@ def setup(quick: bool = False, budget: int = None) -> Setup:
     if quick:
         s.budget, s.n_candidates, s.restarts, s.max_iter = 12, 300, 0, 100
         s.tests = {'test4': 4, 'test200': 200}
-    if budget is not None:
-        s.budget = int(budget)
     return s

@@ -29,7 +29,7 @@ DEFAULT_GROUP = ()
 PLOT_DIMS = (2, 3, 4)
 
 
-def setup(quick: bool = False, budget: int = None) -> Setup:
+def setup(quick: bool = False) -> Setup:
     """The Fig. 3 setup; quick = a smoke run (16 points, small pool and test set)."""
     sim = CartPole.paper()
     box = sim.box
@@ -41,7 +41,5 @@ def setup(quick: bool = False, budget: int = None) -> Setup:
     if quick:
         s.budget, s.n_candidates, s.restarts, s.max_iter = 16, 300, 0, 60
         s.tests = {'test10': 10, 'test200': 200}
-    if budget is not None:
-        s.budget = int(budget)
     return s
 

@@ -97,7 +97,9 @@ def run(args: argparse.Namespace) -> int:
                 'max_iter': args.max_iter, 'refit_every': args.refit_every,
                 'refit_at': args.refit_at, 'methods': args.methods,
                 'seeds': args.seeds, 'first_seed': args.first_seed}
-    setup = exp.setup(quick=meta['quick'], budget=meta['budget'])
+    setup = exp.setup(quick=meta['quick'])
+    if meta['budget'] is not None:
+        setup.budget = int(meta['budget'])
     if meta['restarts'] is not None:
         setup.restarts = meta['restarts']
     if meta['max_iter'] is not None:
