@@ -8,7 +8,8 @@ from sklearn.gaussian_process.kernels import RBF
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 
 from blimp_learning.gp import MOGP
-from blimp_learning.gp.kernel import cross_cov
+from blimp_learning.gp import mogp as mogp_module
+from blimp_learning.gp.kernel import TrainCovariance, cross_cov
 from blimp_learning.gp.linalg import cholesky
 from blimp_learning.gp.mogp import WARM_MAX_ITER
 
@@ -26,21 +27,25 @@ def heterotopic(rng, n, m, D, frac_missing=0.3):
     return X, Y
 
 
-def formula_K(p, X, Y):
-    """K of DESIGN.md section 4 for the observed entries, written out term by term."""
-    pairs = [(r, i) for i in range(Y.shape[1]) for r in range(len(X)) if np.isfinite(Y[r, i])]
-    K = np.zeros((len(pairs), len(pairs)))
-    for a, (r, i) in enumerate(pairs):
-        for b, (s, j) in enumerate(pairs):
-            d = X[r] - X[s]
+def pair_cov(p, A, B):
+    """Noise-free covariance of DESIGN.md section 4 between lists of (x, output) pairs, term by term."""
+    K = np.zeros((len(A), len(B)))
+    for a, (x, i) in enumerate(A):
+        for b, (z, j) in enumerate(B):
+            d = x - z
             S = p['L'][i] ** 2 + p['L'][j] ** 2
             pref = np.prod(np.sqrt(2 * p['L'][i] * p['L'][j] / S))
-            k = p['v'][i] * p['v'][j] * pref * np.exp(-np.sum(d ** 2 / S))
+            K[a, b] = p['v'][i] * p['v'][j] * pref * np.exp(-np.sum(d ** 2 / S))
             if i == j:
-                k += p['w'][i] ** 2 * np.exp(-0.5 * np.sum(d ** 2 / p['M'][i] ** 2))
-                if r == s:
-                    k += p['noise'][i] ** 2
-            K[a, b] = k
+                K[a, b] += p['w'][i] ** 2 * np.exp(-0.5 * np.sum(d ** 2 / p['M'][i] ** 2))
+    return K
+
+
+def formula_K(p, X, Y):
+    """K of DESIGN.md section 4 (noise included) for the observed entries, and their values."""
+    pairs = [(r, i) for i in range(Y.shape[1]) for r in range(len(X)) if np.isfinite(Y[r, i])]
+    K = pair_cov(p, [(X[r], i) for r, i in pairs], [(X[r], i) for r, i in pairs])
+    K[np.diag_indices_from(K)] += [p['noise'][i] ** 2 for _, i in pairs]
     return K, np.array([Y[r, i] for r, i in pairs])
 
 
@@ -170,6 +175,48 @@ def test_prior_variance_and_positive_definiteness():
         np.testing.assert_allclose(np.diagonal(cov, axis1=1, axis2=2), model.predict(X[:5])[1], atol=1e-12)
 
 
+def test_train_covariance_equals_cross_cov():
+    """The GEMM-expanded cross-covariance prediction uses, against cross_cov's distance matrices."""
+    rng = np.random.default_rng(21)
+    m, D = 4, 5
+    X, t = rng.uniform(-2, 2, (40, D)), rng.permutation(np.arange(40) % m)   # pairs not grouped
+    Z = np.vstack([rng.uniform(-3, 3, (30, D)), X[:5], np.full((1, D), 50.0)])
+    for case in range(4):
+        p = random_params(rng, m, D, coupled=case != 1)
+        p['L'] = np.exp(rng.uniform(-2, 2, (m, D)))
+        if case == 2:
+            p['w'][1] = 0.0
+        if case == 3:
+            p['v'][2] = 0.0
+        ref = cross_cov(p, np.tile(Z, (m, 1)), np.repeat(np.arange(m), len(Z)), X, t)
+        K = TrainCovariance(p, X, t)(Z).reshape(m * len(Z), len(X))
+        np.testing.assert_allclose(K, ref, rtol=1e-11, atol=1e-300)
+
+
+def test_predict_equals_the_formula_across_blocks(monkeypatch):
+    """Mean, variance and cross-covariance against K⁻¹ written out, over several predict blocks."""
+    monkeypatch.setattr(mogp_module, 'PREDICT_BLOCK', 7)
+    rng = np.random.default_rng(22)
+    m, D = 3, 2
+    X, Y = heterotopic(rng, 24, m, D)
+    p = random_params(rng, m, D)
+    p['w'][2], p['v'][1] = 0.0, 0.0
+    model = MOGP(n_outputs=m, normalize=False).fit(X[:16], Y[:16], params=p, optimize=False)
+    model.add(X[16:], Y[16:])                     # added pairs follow in arrival order
+    K, y = formula_K(p, X, Y)
+    pairs = [(X[r], i) for i in range(m) for r in range(len(X)) if np.isfinite(Y[r, i])]
+    Xs = np.vstack([rng.uniform(-2.5, 2.5, (19, D)), [[40.0, -40.0]]])   # 3 blocks, the last partial
+    mean, cov = model.predict(Xs, full_cov=True)
+    _, var = model.predict(Xs)
+    for n, x in enumerate(Xs):
+        ks = pair_cov(p, [(x, i) for i in range(m)], pairs)
+        kss = pair_cov(p, [(x, i) for i in range(m)], [(x, i) for i in range(m)])
+        np.testing.assert_allclose(mean[n], ks @ np.linalg.solve(K, y), atol=1e-9)
+        np.testing.assert_allclose(cov[n], kss - ks @ np.linalg.solve(K, ks.T), atol=1e-9)
+        np.testing.assert_allclose(var[n], np.diag(cov[n]), atol=1e-12)
+    np.testing.assert_allclose(var[-1], p['v'] ** 2 + p['w'] ** 2, rtol=1e-12)   # far: the prior
+
+
 def test_posterior_cov_agrees_with_predict():
     rng = np.random.default_rng(9)
     X, Y = heterotopic(rng, 30, 2, 3)
@@ -233,7 +280,6 @@ def test_failed_optimisation_keeps_last_good_params(monkeypatch):
     X, Y = heterotopic(rng, 30, 2, 2)
     model = MOGP(restarts=0).fit(X, Y)
     good = model.params
-    import blimp_learning.gp.mogp as mogp_module
     monkeypatch.setattr(mogp_module.MarginalLikelihood, '__call__',
                         lambda self, theta, eval_gradient=False: (np.nan, theta * np.nan) if eval_gradient
                         else np.nan)

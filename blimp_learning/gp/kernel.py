@@ -80,6 +80,68 @@ def cross_cov(p: dict, Xa: np.ndarray, ta: np.ndarray, Xb: np.ndarray, tb: np.nd
     return K
 
 
+# Exponents are clipped here before exp: below about −708 numpy's exp leaves its fast path
+# (measured 6–13× slower per element), and exp(−700) ≈ 1e-304 is nothing beside any σ². It is
+# also the exponent of a covariance term at the columns it does not reach.
+EXP_FLOOR = -700.0
+
+
+def se_exponent_coeffs(X: np.ndarray, inv_s2: np.ndarray, log_c: np.ndarray) -> np.ndarray:
+    """A (2D+1, P) with [z², z, 1] @ A = log_c_p − Σ_k inv_s2_pk (z_k − x_pk)² for each column p.
+
+    X (P, D), inv_s2 (P, D), log_c (P,). Expanding the square turns squared-exponential
+    covariances against all P columns, with a scale per column, into one GEMM.
+    """
+    return np.vstack([-inv_s2.T, 2.0 * (X * inv_s2).T, (log_c - np.sum(X * X * inv_s2, axis=1))[None]])
+
+
+class TrainCovariance:
+    """Noise-free covariances k_i(z, ·) against fixed training pairs (X (P, D), t (P,)).
+
+    What prediction needs at many candidates. Built once per conditioning: per output i the
+    exponent coefficients of its shared term (every column, scale S_i,t_p) and of its own term
+    (output i's columns; the others get EXP_FLOOR). Evaluating then costs one GEMM and one exp
+    per term, with no distance matrices and no scatter of blocks into place (cross_cov's cost).
+    Values below exp(EXP_FLOOR) come out as exp(EXP_FLOOR), not 0.
+    """
+
+    def __init__(self, p: dict, X: np.ndarray, t: np.ndarray):
+        m = p['v'].shape[0]
+        P, D = X.shape
+        self.P = P
+        self.terms = []   # per output: coefficient matrices whose exps add up to k_i(z, ·)
+        for i in range(m):
+            terms = []
+            inv, log_c = np.zeros((P, D)), np.full(P, EXP_FLOOR)
+            for b in range(m):
+                if p['v'][i] != 0.0 and p['v'][b] != 0.0:
+                    S, pref = shared_scale(p['L'][i], p['L'][b])
+                    inv[t == b], log_c[t == b] = 1.0 / S, np.log(p['v'][i] * p['v'][b] * pref)
+            if np.any(log_c > EXP_FLOOR):
+                terms.append(se_exponent_coeffs(X, inv, log_c))
+            own = t == i
+            if p['w'][i] != 0.0 and np.any(own):
+                inv = np.where(own[:, None], 0.5 / p['M'][i] ** 2, 0.0)
+                log_c = np.where(own, 2.0 * np.log(p['w'][i]), EXP_FLOOR)
+                terms.append(se_exponent_coeffs(X, inv, log_c))
+            self.terms.append(terms)
+
+    def __call__(self, Z: np.ndarray) -> np.ndarray:
+        """(m, n, P): k_i(z, x_p) for output i, each row z of Z (n, D) and each training pair p."""
+        n = Z.shape[0]
+        F = np.hstack([Z * Z, Z, np.ones((n, 1))])
+        K = np.zeros((len(self.terms), n, self.P))
+        buf = np.empty((n, self.P))
+        for Ki, terms in zip(K, self.terms, strict=True):
+            for j, A in enumerate(terms):
+                E = Ki if j == 0 else buf   # the first term is written in place, the rest added
+                np.matmul(F, A, out=E)
+                np.exp(np.maximum(E, EXP_FLOOR, out=E), out=E)
+                if j:
+                    Ki += E
+        return K
+
+
 def prior_cov(p: dict) -> np.ndarray:
     """Noise-free prior cross-covariance of the m outputs at one input, K(x, x): (m, m)."""
     m = p['v'].shape[0]
