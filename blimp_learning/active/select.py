@@ -21,6 +21,7 @@ grid    space filling: the candidate farthest (box-scaled, max-min) from the tra
 from typing import Optional
 
 import numpy as np
+from scipy.linalg import solve_triangular
 
 from .gain import gp_of, joint_gain
 
@@ -75,7 +76,7 @@ class _Posterior:
         K = self.C_rr.reshape(r * m, r * m) + np.kron(np.eye(r), self.noise)
         C = self.C_rc.reshape(r * m, -1)                                  # (r·m, n·m)
         Lk = np.linalg.cholesky(K)
-        V = np.linalg.solve(Lk, C).reshape(r * m, -1, m)                  # (r·m, n, m)
+        V = solve_triangular(Lk, C, lower=True, check_finite=False).reshape(r * m, -1, m)   # (r·m, n, m)
         explained = np.einsum('pci,pcj->cij', V, V)
         before = np.linalg.slogdet(self.cov + self.noise)[1]
         after = np.linalg.slogdet(self.cov - explained + self.noise)[1]
