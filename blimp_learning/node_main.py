@@ -1,38 +1,60 @@
 """The one ``main()`` body every entry point of the suite shares (sim node included)."""
+import signal
 import sys
+from contextlib import contextmanager
 from typing import Callable, Tuple, Type
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+STOP_POLL_S = 0.1   # how often the spin loop looks for a stop request [wall s]
+
+
+@contextmanager
+def stop_requests():
+    """Within: SIGINT and SIGTERM append to the yielded list instead of raising.
+
+    A stop then ends the spin loop between callbacks. Python's KeyboardInterrupt lands wherever
+    the main thread is; inside rclpy's ``Future.__init__`` it printed an "Exception ignored"
+    traceback. Pair with ``rclpy.init(signal_handler_options=SignalHandlerOptions.NO)``.
+    """
+    stop = []
+    previous = {s: signal.signal(s, lambda signum, frame: stop.append(signum))
+                for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield stop
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 def run_node(node_factory: Callable, args=None, prog: str = '',
              config_errors: Tuple[Type[Exception], ...] = (ValueError,)) -> int:
-    """Create the node and spin it until Ctrl-C or SIGTERM; a bad parameter exits 1 quietly.
-
-    rclpy 7.1.6 (these wheels) returns None from ``init()``, so no ``with rclpy.init():``.
-    """
-    rclpy.init(args=args)
-    try:
+    """Create the node and spin it until SIGINT or SIGTERM; a bad parameter exits 1 quietly."""
+    with stop_requests() as stop:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        executor = SingleThreadedExecutor()
+        node = None
         try:
-            node = node_factory()
-        except config_errors as exc:
-            print(f'{prog}: {exc}', file=sys.stderr)
-            return 1
-        try:
-            rclpy.spin(node)
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except _rclpy.RCLError:
-            # SIGTERM can shut the context down between two waits: a clean exit too.
-            if rclpy.ok():
-                raise
+            try:
+                node = node_factory()
+            except config_errors as exc:
+                print(f'{prog}: {exc}', file=sys.stderr)
+                return 1
+            executor.add_node(node)
+            try:
+                while not stop and rclpy.ok():
+                    executor.spin_once(timeout_sec=STOP_POLL_S)
+            except ExternalShutdownException:
+                pass
+            finally:
+                close = getattr(node, 'close', None)
+                if close is not None:
+                    close()
         finally:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-            node.destroy_node()
-    finally:
-        rclpy.try_shutdown()
+            executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return 0

@@ -5,7 +5,6 @@ the node's clock (sim time under ``use_sim_time``) to the BagWriter. SIGINT and 
 spinning, drain what DDS already delivered, and close the bag (summary and metadata.yaml).
 """
 import importlib
-import signal
 import sys
 import time
 from pathlib import Path
@@ -20,6 +19,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from blimp_learning.bag.contract import CONTRACT, TopicSpec, topic_spec
 from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, BagWriteError, BagWriter
+from blimp_learning.node_main import STOP_POLL_S, stop_requests
 
 
 def message_class(msgtype: str):
@@ -131,40 +131,33 @@ def _drain(executor, limit: int = 100000) -> None:
 
 def main(args=None) -> int:
     """Run the recorder until SIGINT/SIGTERM or a write failure; return the exit code."""
-    stop = []
-
-    def request_stop(signum, frame):
-        stop.append(signum)
-
-    # Our own handlers (not rclpy's): the context must stay alive to drain and close the bag.
-    previous = {s: signal.signal(s, request_stop) for s in (signal.SIGINT, signal.SIGTERM)}
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    node = None
-    executor = SingleThreadedExecutor()
-    try:
+    # Our own stop handling (not rclpy's): the context must stay alive to drain and close the bag.
+    with stop_requests() as stop:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        node = None
+        executor = SingleThreadedExecutor()
         try:
-            node = RecorderNode()
-        except BagWriteError as exc:
-            print(f'blimp_recorder_node: {exc}', file=sys.stderr)
-            return 1
-        executor.add_node(node)
-        while not stop and not node.failed:
-            executor.spin_once(timeout_sec=0.1)
-        if not node.failed:
-            _drain(executor)
-        node.close_bag()
-        return 1 if node.failed else 0
-    except (KeyboardInterrupt, ExternalShutdownException):
-        if node is not None:
+            try:
+                node = RecorderNode()
+            except BagWriteError as exc:
+                print(f'blimp_recorder_node: {exc}', file=sys.stderr)
+                return 1
+            executor.add_node(node)
+            while not stop and not node.failed:
+                executor.spin_once(timeout_sec=STOP_POLL_S)
+            if not node.failed:
+                _drain(executor)
             node.close_bag()
-        return 0
-    finally:
-        executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+            return 1 if node.failed else 0
+        except ExternalShutdownException:
+            if node is not None:
+                node.close_bag()
+            return 0
+        finally:
+            executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
 
 
 if __name__ == '__main__':
