@@ -65,6 +65,7 @@ class LearnerConfig:
     buffer_size: int = 20000
     target: str = 'prior'
     noise_floor: float = 1e-3
+    length_floor: float = 0.0   # GP length scales ≥ this fraction of each box side (0: the GP's own)
     restarts: int = 2
     seed: int = 0
     prior_A: tuple = (1.0, 0.25, 0.0, 1.0)   # row-major n×n
@@ -91,6 +92,7 @@ class LearnerConfig:
             ('buffer_size', self.buffer_size >= 1, 'must be at least 1'),
             ('target', self.target in TARGETS, f'must be one of {", ".join(TARGETS)}'),
             ('noise_floor', self.noise_floor > 0, 'must be positive'),
+            ('length_floor', 0 <= self.length_floor <= 10, 'must be in [0, 10] (fraction of a box side)'),
             ('prior_A', np.size(self.prior_A) == n * n, f'must have {n * n} values (row-major {n}x{n})'),
             ('prior_B', np.size(self.prior_B) == n * self.n_actions,
              f'must have {n * self.n_actions} values (row-major {n}x{self.n_actions})'),
@@ -297,7 +299,9 @@ class OnlineLearner:
 
     def _new_model(self):
         c = self.config
-        gp_kwargs = dict(restarts=c.restarts, seed=c.seed, noise_floor=c.noise_floor)
+        length_floor = c.length_floor * (self.hi - self.lo) if c.length_floor > 0 else None
+        gp_kwargs = dict(restarts=c.restarts, seed=c.seed, noise_floor=c.noise_floor,
+                         length_floor=length_floor)
         if c.target == 'prior':
             return PriorMeanModel(*c.prior(), **gp_kwargs)
         return DynamicsModel(n_state=self.n_states, n_action=c.n_actions, target=c.target, **gp_kwargs)

@@ -275,6 +275,23 @@ def test_noise_floor_is_respected():
     assert np.all(model.params['noise'] >= np.array([0.01, 0.02]) * (1 - 1e-9))
 
 
+def test_length_floor_bounds_every_length_scale():
+    """Few noisy points of a smooth function: without the floor ML fits length scales far below
+    the data's spacing; with it, every L and M stays at or above the floor (data units)."""
+    rng = np.random.default_rng(23)
+    X = rng.uniform([-1, -0.6, -1], [1, 0.6, 1], (40, 3))
+    Y = np.column_stack([0.005 * X[:, 2], -0.03 * X[:, 1] * np.abs(X[:, 1])]) + rng.normal(0, 0.015, (40, 2))
+    floor = np.array([1.0, 0.6, 1.0])
+    free = MOGP(noise_floor=0.01, restarts=1).fit(X, Y)
+    held = MOGP(noise_floor=0.01, restarts=1, length_floor=floor).fit(X, Y)
+    shortest = [min(np.min(m.params['L'] / floor), np.min(m.params['M'] / floor)) for m in (free, held)]
+    assert shortest[0] < 0.5            # the failure the floor is for (measured: 0.07)
+    assert shortest[1] >= 1 - 1e-9
+    assert held.log_marginal_likelihood() <= free.log_marginal_likelihood() + 1e-6   # a constraint
+    with pytest.raises(ValueError, match='length_floor'):
+        MOGP(length_floor=[-1.0, 0.0, 0.0]).fit(X, Y)
+
+
 def test_failed_optimisation_keeps_last_good_params(monkeypatch):
     rng = np.random.default_rng(13)
     X, Y = heterotopic(rng, 30, 2, 2)
@@ -377,7 +394,7 @@ def test_bad_params_and_queries_raise():
 def test_save_load_round_trip(tmp_path):
     rng = np.random.default_rng(15)
     X, Y = heterotopic(rng, 30, 2, 3)
-    model = MOGP(noise_floor=0.01, restarts=0).fit(X[:25], Y[:25]).add(X[25:], Y[25:])
+    model = MOGP(noise_floor=0.01, restarts=0, length_floor=0.3).fit(X[:25], Y[:25]).add(X[25:], Y[25:])
     path = tmp_path / 'model.npz'
     model.save(path)
     loaded = MOGP.load(path)
@@ -385,6 +402,8 @@ def test_save_load_round_trip(tmp_path):
     for a, b in zip(model.predict(Xs, full_cov=True), loaded.predict(Xs, full_cov=True), strict=True):
         np.testing.assert_allclose(a, b, atol=1e-10)
     assert loaded.noise_floor is not None and loaded.coupled and loaded.restarts == 0
+    np.testing.assert_array_equal(loaded.length_floor, [0.3, 0.3, 0.3])
+    np.testing.assert_array_equal(loaded.length_floor_, model.length_floor_)
     assert np.isclose(loaded.log_marginal_likelihood(), model.log_marginal_likelihood())
     loaded.fit(loaded.X_, loaded.Y_)   # still a working model
 

@@ -85,11 +85,21 @@ def test_timed_out_target_takes_the_closest_transition():
 @pytest.mark.parametrize('field,value,match', [
     ('rule', 'best', 'parameter rule'), ('x_hi', (-2.0, 0.6, 1.0), 'parameter x_hi'),
     ('dt', -0.1, 'parameter dt'), ('target', 'other', 'parameter target'),
-    ('prior_B', (1.0,), 'parameter prior_B'),
+    ('prior_B', (1.0,), 'parameter prior_B'), ('length_floor', -0.5, 'parameter length_floor'),
 ])
 def test_config_errors_name_the_parameter(field, value, match):
     with pytest.raises(ValueError, match=match):
         LearnerConfig(**{field: value}).validate()
+
+
+def test_length_floor_is_a_fraction_of_each_box_side():
+    learner = OnlineLearner(LearnerConfig(length_floor=0.5, noise_floor=0.01, n_candidates=100))
+    rng = np.random.default_rng(3)
+    X = learner.lo + rng.random((12, 3)) * (learner.hi - learner.lo)
+    S1 = X[:, :2] + 0.01 * rng.normal(size=(12, 2))
+    gp = learner._new_model().fit(X[:, :2], X[:, 2:], S1).gp
+    np.testing.assert_allclose(gp.length_floor_, 0.5 * (learner.hi - learner.lo))
+    assert np.all(gp.params['M'] >= gp.length_floor_ * (1 - 1e-9))
 
 
 def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():

@@ -135,6 +135,7 @@ def plot(rows: list, rules: list, path: Path, prior=None) -> None:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `blimp experiment online`."""
     parser.add_argument('--seeds', type=int, default=10)
+    parser.add_argument('--first-seed', type=int, default=0, help='seeds first-seed … first-seed + seeds − 1')
     parser.add_argument('--rules', nargs='+', default=['default', 'random'])
     parser.add_argument('--duration', type=float, default=400.0, help='simulated seconds per run')
     parser.add_argument('--quick', action='store_true', help='2 seeds, 60 s: a smoke run')
@@ -145,7 +146,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args) -> int:
     """Run every (seed, rule), write CSV, PNG and summary.md under --out."""
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'   # in-process only: no crosstalk
-    seeds = list(range(2 if args.quick else args.seeds))
+    seeds = list(range(args.first_seed, args.first_seed + (2 if args.quick else args.seeds)))
     duration = 60.0 if args.quick else args.duration
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

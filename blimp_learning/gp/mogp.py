@@ -66,10 +66,15 @@ class MOGP:
     noise_floor: lower bound of the noise std σ in data units, scalar or (m,); None means
     1e-3 × each output's std. Set it to the sensor noise: fitted noise runs to its bound.
     max_iter: L-BFGS-B iterations per start.
+    length_floor: lower bound of the length scales L and M in data units, scalar or (D,); None
+    means 1e-2 × each input's std. Set it to the scale below which the function is known not to
+    vary: with few noisy points, maximum likelihood otherwise explains noise by length scales
+    shorter than the spacing of the data, and the mean overfits.
     """
 
     def __init__(self, n_outputs: int = 2, normalize: bool = True, coupled: bool = True,
-                 restarts: int = 2, seed: int = 0, noise_floor=None, max_iter: int = 500):
+                 restarts: int = 2, seed: int = 0, noise_floor=None, max_iter: int = 500,
+                 length_floor=None):
         if int(n_outputs) < 1:
             raise ValueError(f'n_outputs must be at least 1, got {n_outputs}')
         if int(restarts) < 0:
@@ -81,6 +86,7 @@ class MOGP:
         self.seed = int(seed)
         self.noise_floor = noise_floor
         self.max_iter = int(max_iter)
+        self.length_floor = length_floor
 
     # ------------------------------------------------------------------ state helpers
     @property
@@ -144,6 +150,13 @@ class MOGP:
         if not np.all(np.isfinite(floor)) or np.any(floor <= 0):
             raise ValueError(f'noise_floor must be positive and finite, got {self.noise_floor}')
         self.noise_floor_ = np.array(floor, dtype=float)
+        length = LENGTH_BOUNDS[0] * x_std
+        if self.length_floor is not None:
+            given = np.broadcast_to(np.asarray(self.length_floor, dtype=float), x_std.shape)
+            if not np.all(np.isfinite(given)) or np.any(given < 0):
+                raise ValueError(f'length_floor must be non-negative and finite, got {self.length_floor}')
+            length = np.maximum(length, given)
+        self.length_floor_ = length   # data units, (D,)
 
     def _pairs(self, X: np.ndarray, Y: np.ndarray):
         """Observed (input, output) pairs ordered by output: Z (P, D), t (P,), y (P,), standardised."""
@@ -207,8 +220,9 @@ class MOGP:
     def _bounds(self, layout: Layout, floor: np.ndarray, uy: np.ndarray) -> list:
         """L-BFGS-B bounds on θ (log space): floor, the noise lower bounds; uy, output units."""
         ux = np.tile(self._unit_x, layout.m)
+        lx = np.tile(self.length_floor_ / self.x_scale_, layout.m)
         lo = {'v': AMPLITUDE_BOUNDS[0] * uy, 'w': AMPLITUDE_BOUNDS[0] * uy,
-              'L': LENGTH_BOUNDS[0] * ux, 'M': LENGTH_BOUNDS[0] * ux, 'noise': floor}
+              'L': lx, 'M': lx, 'noise': floor}
         hi = {'v': AMPLITUDE_BOUNDS[1] * uy, 'w': AMPLITUDE_BOUNDS[1] * uy,
               'L': LENGTH_BOUNDS[1] * ux, 'M': LENGTH_BOUNDS[1] * ux,
               'noise': np.maximum(NOISE_MAX * uy, 10.0 * floor)}
@@ -521,9 +535,11 @@ class MOGP:
                                         self.seed, self.max_iter], dtype=np.int64),
                   'noise_floor': np.array([] if self.noise_floor is None else
                                           np.broadcast_to(self.noise_floor, (self.n_outputs,)), float),
+                  'length_floor': np.array([] if self.length_floor is None else
+                                           np.broadcast_to(self.length_floor, (self.n_inputs,)), float),
                   'jitter': np.array(self.jitter_), 'last_fit_ok': np.array(self.last_fit_ok_)}
         for k in ('X_', 'Y_', 'Xt_', 't_', 'yt_', 'x_mean_', 'x_scale_', 'y_mean_', 'y_scale_',
-                  'noise_floor_', '_unit_x', '_unit_y'):
+                  'noise_floor_', 'length_floor_', '_unit_x', '_unit_y'):
             arrays['state' + k] = getattr(self, k)
         for k in PARAM_KEYS:
             arrays['param_' + k] = self.params_[k]
@@ -543,11 +559,14 @@ class MOGP:
         try:
             n_out, normalize, coupled, restarts, seed, max_iter = (int(s) for s in data['settings'])
             floor = data['noise_floor']
+            length = data.get('length_floor', np.array([]))   # files before length_floor: none
             model = cls(n_out, bool(normalize), bool(coupled), restarts, seed,
-                        None if floor.size == 0 else floor, max_iter)
+                        None if floor.size == 0 else floor, max_iter,
+                        None if length.size == 0 else length)
             for k in ('X_', 'Y_', 'Xt_', 't_', 'yt_', 'x_mean_', 'x_scale_', 'y_mean_', 'y_scale_',
                       'noise_floor_', '_unit_x', '_unit_y'):
                 setattr(model, k, data['state' + k])
+            model.length_floor_ = data.get('statelength_floor_', LENGTH_BOUNDS[0] * model.X_.std(axis=0))
             D = model.Xt_.shape[1]
             model.params_ = check_params({k: data['param_' + k] for k in PARAM_KEYS}, n_out, D)
             model.jitter_ = float(data['jitter'])
