@@ -223,8 +223,9 @@ class MOGP:
         lx = np.tile(self.length_floor_ / self.x_scale_, layout.m)
         lo = {'v': AMPLITUDE_BOUNDS[0] * uy, 'w': AMPLITUDE_BOUNDS[0] * uy,
               'L': lx, 'M': lx, 'noise': floor}
+        lx_hi = np.maximum(LENGTH_BOUNDS[1] * ux, lx)   # a floor above the data's 1e3 spreads wins
         hi = {'v': AMPLITUDE_BOUNDS[1] * uy, 'w': AMPLITUDE_BOUNDS[1] * uy,
-              'L': LENGTH_BOUNDS[1] * ux, 'M': LENGTH_BOUNDS[1] * ux,
+              'L': lx_hi, 'M': lx_hi,
               'noise': np.maximum(NOISE_MAX * uy, 10.0 * floor)}
         return list(zip(np.log(layout.pack_grad(lo)), np.log(layout.pack_grad(hi)), strict=True))
 
