@@ -151,6 +151,26 @@ def test_information_gain_ends_with_a_lower_height_error_than_random(evaluated):
     assert float(ig['sim_rmse_h']) < float(rnd['sim_rmse_h']), (ig, rnd)
 
 
+def test_the_recorded_learner_settings_are_used_unless_a_params_file_is_given(evaluated, tmp_path):
+    """The learner's /diagnostics carry its settings: eval reproduces the run from them, not from
+    config/learner.yaml as it is today. Given a params file, eval uses that and infers the seed."""
+    rec = recorded(sample(IG))
+    assert yaml.safe_load(rec['status']['config'])['rule'] == RUNS[IG]['rule']   # JSON is YAML
+    assert 'learner settings: the learner settings recorded in the bag' in evaluated[IG]['out']
+    assert f'rule {RUNS[IG]["rule"]} [recorded], seed {RUNS[IG]["seed"]} [recorded]' in evaluated[IG]['out']
+    doc = yaml.safe_load((ROOT / 'config' / 'learner.yaml').read_text())
+    params = doc['blimp_learner_node']['ros__parameters']
+    n_targets = len(rec['targets'])
+    for n_candidates, reproduced in ((params['n_candidates'], True), (params['n_candidates'] // 2, False)):
+        params['n_candidates'] = n_candidates
+        path = tmp_path / f'learner_{n_candidates}.yaml'
+        path.write_text(yaml.safe_dump(doc))
+        code, out = eval_cli(sample(IG), '--learner-config', path, '--no-plot', '--out', tmp_path)
+        assert code == 0, out
+        assert f'learner settings: {path}' in out and '[inferred from the first target]' in out
+        assert (f'{n_targets} of {n_targets} recorded targets reproduced' in out) == reproduced, out
+
+
 # --- bad input -------------------------------------------------------------------------------
 
 def write_bag(path, topics, state_msg=state_of, n=20):

@@ -19,6 +19,7 @@ learning curve:
 stamp to the first state within the controller's tolerance of s*.
 """
 import copy
+import json
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -75,9 +76,14 @@ def _ros_parameters(path: Union[str, Path], node: str) -> dict:
 
 
 def load_settings(learner_yaml, controller_yaml=None, rule: Optional[str] = None,
-                  seed: Optional[int] = None) -> RunSettings:
-    """RunSettings from the learner's (and controller's) params files, ``rule``/``seed`` overriding."""
-    values = _ros_parameters(learner_yaml, 'blimp_learner_node')
+                  seed: Optional[int] = None, recorded: Optional[dict] = None) -> RunSettings:
+    """RunSettings from the learner's (and controller's) params files, ``rule``/``seed`` overriding.
+
+    ``recorded``: the learner's settings as its /diagnostics carried them (``recorded_config``),
+    used instead of ``learner_yaml``.
+    """
+    values = _ros_parameters(learner_yaml, 'blimp_learner_node') if recorded is None else recorded
+    source = learner_yaml if recorded is None else 'the recorded learner config'
     fields = LearnerConfig.__dataclass_fields__
     kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in fields}
     if rule is not None:
@@ -87,7 +93,7 @@ def load_settings(learner_yaml, controller_yaml=None, rule: Optional[str] = None
     try:
         config = LearnerConfig(**kwargs).validate()
     except (TypeError, ValueError) as exc:
-        raise EvalError(f'{learner_yaml}: {exc}') from None
+        raise EvalError(f'{source}: {exc}') from None
     settings = RunSettings(config, float(values.get('retrain_period', 2.5)),
                            float(values.get('dt_tolerance', 0.2)))
     if controller_yaml is not None:
@@ -478,6 +484,20 @@ def learner_status(run: Run) -> Dict[str, str]:
         if name == LEARNER_STATUS:
             return dict(values)
     return {}
+
+
+def recorded_config(run: Run) -> Optional[dict]:
+    """The learner node's settings from its last /diagnostics status, or None.
+
+    The status carries them as JSON under ``config``; bags from before it, or a value that does
+    not parse, give None.
+    """
+    text = learner_status(run).get('config')
+    try:
+        values = json.loads(text) if text else None
+    except ValueError:
+        return None
+    return values if isinstance(values, dict) else None
 
 
 def learner_counts(run: Run) -> Dict[str, int]:

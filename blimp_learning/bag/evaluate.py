@@ -28,8 +28,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('bag', help='bag directory (or its .mcap file)')
     parser.add_argument('--out', default=None, metavar='DIR',
                         help='folder for the CSV and PNG (default: beside the bag)')
-    parser.add_argument('--learner-config', default=str(CONFIG / 'learner.yaml'), metavar='YAML',
-                        help='learner params file the run used (default config/learner.yaml)')
+    parser.add_argument('--learner-config', default=None, metavar='YAML',
+                        help='learner params file the run used (default: the settings the learner '
+                             'recorded in /diagnostics, else config/learner.yaml)')
     parser.add_argument('--controller-config', default=str(CONFIG / 'controller.yaml'), metavar='YAML',
                         help='controller params file, for the tracking tolerance')
     parser.add_argument('--sim-config', default=None, metavar='YAML',
@@ -91,7 +92,10 @@ def run(args) -> int:
 
 def evaluate(bag, run_, args) -> dict:
     """All the numbers of the report, as a dict (``rep``: the analysis.Reproduction)."""
-    settings = an.load_settings(args.learner_config, args.controller_config, args.rule, args.seed)
+    # The learner's settings as the run recorded them (its /diagnostics), else the params file.
+    recorded = None if args.learner_config else an.recorded_config(run_)
+    settings = an.load_settings(args.learner_config or CONFIG / 'learner.yaml', args.controller_config,
+                                args.rule, args.seed, recorded)
     tr = an.rebuild_transitions(bag, run_, settings)
     if not len(tr):
         raise an.EvalError(f'{bag.path}: no usable transitions (pairing rejected {tr.rejected or "all"})')
@@ -109,17 +113,14 @@ def evaluate(bag, run_, args) -> dict:
             sim_path = None
     # Rule and seed: given, else as the learner reported them in /diagnostics, else inferred
     # from the recorded targets (the config's first).
-    status = an.learner_status(run_)
     seed_note = 'given' if args.seed is not None else 'config'
-    if args.seed is None and status.get('seed', '').lstrip('-').isdigit():
-        settings.learner.seed, seed_note = int(status['seed']), 'recorded'
+    if args.seed is None and recorded is not None:
+        seed_note = 'recorded'
     elif args.seed is None:
         seed = an.infer_seed(settings, run_)
         if seed is not None and seed != settings.learner.seed:
             settings.learner.seed, seed_note = seed, 'inferred from the first target'
-    recorded_rule = args.rule is None and status.get('rule') in RULES
-    if recorded_rule:
-        settings.learner.rule = status['rule']
+    recorded_rule = args.rule is None and recorded is not None
     configured = settings.learner.rule
     infer = args.rule is None and not recorded_rule and len(run_.targets.t) > 0
     # Inferring, the configured rule goes first and every re-run stops at its first target
@@ -141,6 +142,8 @@ def evaluate(bag, run_, args) -> dict:
     settings.learner.rule = rule
     return {'bag': bag, 'run': run_, 'settings': settings, 'transitions': tr, 'cycles_from': cycles_from,
             'rule_note': rule_note, 'seed_note': seed_note, 'sim_path': sim_path, 'rep': rep,
+            'settings_from': ('the learner settings recorded in the bag' if recorded is not None
+                              else _shown(args.learner_config or CONFIG / 'learner.yaml')),
             'tracking': an.tracking(run_, settings.tolerance), 'counts': an.learner_counts(run_)}
 
 
@@ -166,6 +169,7 @@ def print_report(r: dict, out) -> None:
       f'{len(run_.targets.t)} recorded targets\n')
     rejected = ', '.join(f'{k} {v}' for k, v in sorted(tr.rejected.items())) or 'none'
     w(f'transitions: {len(tr)} accepted, rejected: {rejected}\n')
+    w(f'learner settings: {r["settings_from"]}\n')
     status = ('reproduced' if rep.complete else 'NOT reproduced') if rep.compared else '(none to compare)'
     w(f'learner re-run (rule {c.rule} [{r["rule_note"]}], seed {c.seed} [{r["seed_note"]}], '
       f'{rep.cycles} cycles at {r["cycles_from"]}): {rep.matched} of {rep.compared} recorded targets {status}'

@@ -8,11 +8,12 @@ cycle runs on a worker thread so state callbacks keep flowing during a fit; with
 reproducible. The learner state (active set and params) is saved to ``model_path`` on shutdown
 and every ``save_period``; ``load_path`` resumes from such a file.
 """
+import json
 import threading
 import time
 from collections import Counter, deque
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -199,6 +200,8 @@ class LearnerNode(Node):
             'transitions_accepted': self.pairer.accepted, 'buffer_size': len(self.learner.buffer),
             **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},
             **report.counts,
+            # The settings in effect, so that a bag says how its run was configured (blimp eval).
+            'config': json.dumps(asdict(self.config)),
         }
         message = report.reason or ('converged' if report.converged else 'learning')
         return status('blimp_learning/learner', level, message, values)
