@@ -47,6 +47,20 @@ def test_blimp_smoke_run_writes_csv_pngs_and_summary(tmp_path, capsys):
     assert (out / 'summary.md').read_text() == text
 
 
+def test_length_floor_reaches_the_fits_and_the_report(tmp_path):
+    finals = {}
+    for floor in (None, 0.5):
+        out = tmp_path / f'floor_{floor}'
+        argv = ['experiment', 'blimp', '--quick', '--seeds', '1', '--budget', '8', '--max-iter', '20',
+                '--methods', 'random', '--out', str(out)]
+        argv += [] if floor is None else ['--length-floor', str(floor)]
+        assert main(argv) == 0
+        finals[floor] = read_csv(out / 'runs.csv')[-1]['rmse_test200_h']
+        assert json.loads((out / 'run.json').read_text())['length_floor'] == floor
+        assert ('length floor 0.5 of each box side' in (out / 'summary.md').read_text()) == (floor == 0.5)
+    assert finals[None] != finals[0.5]     # the same points, other fits
+
+
 def test_cartpole_smoke_run_reports_in_the_papers_units(tmp_path):
     out = tmp_path / 'cp'
     assert main(['experiment', 'cartpole', '--quick', '--seeds', '1', '--budget', '9', '--max-iter', '10',

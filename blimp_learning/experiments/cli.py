@@ -63,6 +63,8 @@ def _offline_arguments(parser: argparse.ArgumentParser, name: str) -> None:
                         help='redraw the plots and summary from runs.csv, points.csv and run.json in --out')
     parser.add_argument('--max-iter', type=int, default=None,
                         help='L-BFGS-B iterations per start (default per experiment)')
+    parser.add_argument('--length-floor', type=float, default=None,
+                        help="GP length scales ≥ this fraction of each box side (default 0: the GP's own)")
     parser.add_argument('--refit-every', type=int, default=None,
                         help='refit after this many added points (replaces the default schedule)')
     parser.add_argument('--refit-at', default=None,
@@ -94,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
         meta = json.loads(meta_path.read_text())
     else:
         meta = {'quick': args.quick, 'budget': args.budget, 'restarts': args.restarts,
-                'max_iter': args.max_iter, 'refit_every': args.refit_every,
+                'max_iter': args.max_iter, 'length_floor': args.length_floor,
+                'refit_every': args.refit_every,
                 'refit_at': args.refit_at, 'methods': args.methods,
                 'seeds': args.seeds, 'first_seed': args.first_seed}
     setup = exp.setup(quick=meta['quick'])
@@ -104,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
         setup.restarts = meta['restarts']
     if meta['max_iter'] is not None:
         setup.max_iter = meta['max_iter']
+    if meta.get('length_floor') is not None:
+        setup.length_floor = meta['length_floor']
     if meta.get('refit_every') is not None:      # a cadence replaces the default schedule
         setup.refit_every, setup.refit_at = meta['refit_every'], None
     if meta.get('refit_at'):
@@ -148,7 +153,9 @@ def run(args: argparse.Namespace) -> int:
               f'candidates per seed, hyperparameters refit {refits} (else conditioned with them held), '
               f'{setup.restarts} seeded '
               f'restarts, max_iter {setup.max_iter}, MI/ALC reference set {setup.ref_size}, noise floor '
-              f'{list(setup.noise_floor)}. Wall time {meta.get("elapsed_min", "?")} min'
+              f'{list(setup.noise_floor)}'
+              + (f', length floor {setup.length_floor} of each box side' if setup.length_floor else '')
+              + f'. Wall time {meta.get("elapsed_min", "?")} min'
               + (f' ({meta["processes"]} processes over the seeds, niced, on a shared 2-core machine).'
                  if meta.get('processes', 1) > 1 else '.'))
     text, best = summary(rows, tests, setup.output_names, setup.output_units, methods, exp.PAIRS,

@@ -46,6 +46,7 @@ class Setup:
     refit_at: Optional[Sequence[int]] = None   # refit sizes; overrides refit_every
     restarts: int = 2
     max_iter: int = 500
+    length_floor: float = 0.0             # GP length scales ≥ this fraction of each box side (0: none)
     ref_size: int = 200
     lattice: Optional[np.ndarray] = None  # candidates of the 'lattice' pool
     extra: dict = field(default_factory=dict)
@@ -67,9 +68,10 @@ def seed_data(setup: Setup, seed: int) -> dict:
 def run_method(setup: Setup, method: Method, seed: int, data: dict, index: int):
     """One learning curve: (rows of the CSV, the ActiveLearner after the run)."""
     box = setup.sim.box
+    length_floor = setup.length_floor * (box.high - box.low) if setup.length_floor > 0 else None
     model = DynamicsModel(box.n_states, box.n_actions, target=method.target, coupled=method.coupled,
                           restarts=setup.restarts, seed=seed, noise_floor=list(setup.noise_floor),
-                          max_iter=setup.max_iter)
+                          max_iter=setup.max_iter, length_floor=length_floor)
     candidates = data['uniform'] if method.pool == 'uniform' else setup.lattice
 
     def observe(X, rng):
