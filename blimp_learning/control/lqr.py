@@ -88,7 +88,7 @@ class TrackingLaw:
 def _vector(v, n: int, name: str) -> np.ndarray:
     v = np.ravel(np.asarray(v, dtype=float))
     if v.size != n or not np.all(np.isfinite(v)):
-        raise ValueError(f'{name} must be {n} finite values')
+        raise ValueError(f'{name}: must be {n} finite values')
     return v
 
 
@@ -131,31 +131,36 @@ class LQRTracker:
         n = self.tolerance.size
         self.Q, self.R = validate_weights(Q, R, n, np.atleast_2d(R).shape[0])
         if not np.all(self.tolerance > 0):
-            raise ValueError('tolerance must be positive')
+            raise ValueError('tolerance: must be positive')
         if not a_min < a_max:
-            raise ValueError('a_min must be below a_max')
+            raise ValueError('a_min: must be below a_max')
         self.a_min, self.a_max = float(a_min), float(a_max)
         self.runup = bool(runup) and n == 2
         if self.runup:
             self.box_lo, self.box_hi = _vector(box_lo, n, 'box_lo'), _vector(box_hi, n, 'box_hi')
             self.runup_tolerance = _vector(runup_tolerance, n, 'runup_tolerance')
             self.recover_margin = _vector(recover_margin, n, 'recover_margin')
-            scalars = {'dt': dt, 'runup_min_speed': runup_min_speed, 'runup_scale': runup_scale,
-                       'runup_margin': runup_margin, 'overshoot': overshoot, 'recover_inset': recover_inset,
-                       'hold_limit': hold_limit, 'nominal_authority': nominal_authority}
-            for name, value in scalars.items():
-                if not np.isfinite(value) or value < 0:
-                    raise ValueError(f'{name} must be finite and non-negative')
-            if not np.all(self.box_hi > self.box_lo):
-                raise ValueError('box_hi must exceed box_lo in every entry')
-            if dt <= 0 or runup_scale <= 0 or nominal_authority <= 0:
-                raise ValueError('dt, runup_scale and nominal_authority must be positive')
-            if not np.all(self.runup_tolerance > 0) or not np.all(self.recover_margin >= 0):
-                raise ValueError('runup_tolerance must be positive and recover_margin non-negative')
-            if 2 * recover_inset >= self.box_hi[0] - self.box_lo[0]:
-                raise ValueError('recover_inset must be below half the box height')
-            if recover_margin[0] <= runup_margin:
-                raise ValueError('recover_margin[0] must exceed runup_margin (run-ups would recover)')
+            # One check per setting, named as the controller node's parameter is (it prefixes them).
+            finite = {'dt': dt, 'runup_min_speed': runup_min_speed, 'runup_scale': runup_scale,
+                      'runup_margin': runup_margin, 'overshoot': overshoot, 'recover_inset': recover_inset,
+                      'hold_limit': hold_limit, 'nominal_authority': nominal_authority}
+            checks = [(name, np.isfinite(v) and v >= 0, 'must be finite and non-negative')
+                      for name, v in finite.items()]
+            checks += [
+                ('box_hi', bool(np.all(self.box_hi > self.box_lo)), 'must exceed box_lo in every entry'),
+                ('dt', dt > 0, 'must be positive'),
+                ('runup_scale', runup_scale > 0, 'must be positive'),
+                ('nominal_authority', nominal_authority > 0, 'must be positive'),
+                ('runup_tolerance', bool(np.all(self.runup_tolerance > 0)), 'must be positive'),
+                ('recover_margin', bool(np.all(self.recover_margin >= 0)), 'must be non-negative'),
+                ('recover_margin', self.recover_margin[0] > runup_margin,
+                 'its h entry must exceed runup_margin (run-ups would recover)'),
+                ('recover_inset', 2 * recover_inset < self.box_hi[0] - self.box_lo[0],
+                 'must be in [0, half the box height)'),
+            ]
+            for name, ok, why in checks:
+                if not ok:
+                    raise ValueError(f'{name}: {why}')
             self.dt, self.runup_min_speed = float(dt), float(runup_min_speed)
             self.runup_scale = float(runup_scale)
             self.runup_margin, self.overshoot = float(runup_margin), float(overshoot)

@@ -97,29 +97,13 @@ class ControllerConfig:
             ('state_timeout', self.state_timeout > 0, 'must be positive'),
             ('diagnostics_period', self.diagnostics_period > 0, 'must be positive'),
             ('warn_period', self.warn_period >= 0, 'must be non-negative'),
-            ('dt', self.dt > 0, 'must be positive'),
-            ('runup_min_speed', self.runup_min_speed >= 0, 'must be non-negative'),
-            ('runup_scale', self.runup_scale > 0, 'must be positive'),
-            ('runup_margin', self.runup_margin >= 0, 'must be non-negative'),
-            ('runup_tolerance', len(self.runup_tolerance) == N_STATES and min(self.runup_tolerance) > 0,
-             f'must be {N_STATES} positive values'),
-            ('overshoot', self.overshoot >= 0, 'must be non-negative'),
-            ('recover_margin', len(self.recover_margin) == N_STATES and min(self.recover_margin) >= 0,
-             f'must be {N_STATES} non-negative values'),
-            ('recover_margin', len(self.recover_margin) != N_STATES
-             or self.recover_margin[0] > self.runup_margin, 'its h entry must exceed runup_margin'),
-            ('recover_inset', 0 <= self.recover_inset and (min(lo.size, hi.size) == 0
-                                                           or 2 * self.recover_inset < hi[0] - lo[0]),
-             'must be in [0, half the box height)'),
-            ('hold_limit', self.hold_limit >= 0, 'must be non-negative'),
-            ('nominal_authority', self.nominal_authority > 0, 'must be positive'),
         ]
         for name, ok, why in checks:
             if not ok:
                 raise ValueError(f'parameter {name}: {why}')
-        try:
-            LQRTracker(Qm, Rm, self.tolerance, **self.tracker_kwargs())
-        except ValueError as exc:   # anything the checks above missed
+        try:   # the tracking settings (all of them, run-up on or off): the core names the one at fault
+            LQRTracker(Qm, Rm, self.tolerance, **{**self.tracker_kwargs(), 'runup': True})
+        except ValueError as exc:
             raise ValueError(f'parameter {exc}') from exc
         return self
 
