@@ -408,6 +408,20 @@ def test_save_load_round_trip(tmp_path):
     loaded.fit(loaded.X_, loaded.Y_)   # still a working model
 
 
+def test_load_reads_files_written_before_length_floor(tmp_path):
+    rng = np.random.default_rng(24)
+    X, Y = heterotopic(rng, 20, 2, 3)
+    model = MOGP(restarts=0).fit(X, Y)
+    model.save(tmp_path / 'new.npz')
+    with np.load(tmp_path / 'new.npz') as f:
+        old = {k: f[k] for k in f.files if k not in ('length_floor', 'statelength_floor_')}
+    np.savez(tmp_path / 'old.npz', **old)
+    loaded = MOGP.load(tmp_path / 'old.npz')
+    assert loaded.length_floor is None
+    np.testing.assert_allclose(loaded.length_floor_, model.length_floor_)
+    np.testing.assert_allclose(loaded.predict(X)[0], model.predict(X)[0], atol=1e-10)
+
+
 def test_load_rejects_corrupt_and_foreign_files(tmp_path):
     bad = tmp_path / 'bad.npz'
     bad.write_bytes(b'not a zip file at all')
