@@ -94,8 +94,8 @@ def evaluate(bag, run_, args) -> dict:
     """All the numbers of the report, as a dict (``rep``: the analysis.Reproduction)."""
     # The learner's settings as the run recorded them (its /diagnostics), else the params file.
     recorded = None if args.learner_config else an.recorded_config(run_)
-    settings = an.load_settings(args.learner_config or CONFIG / 'learner.yaml', args.controller_config,
-                                args.rule, args.seed, recorded)
+    learner_yaml = args.learner_config or CONFIG / 'learner.yaml'
+    settings = an.load_settings(learner_yaml, args.controller_config, args.rule, args.seed, recorded)
     tr = an.rebuild_transitions(bag, run_, settings)
     if not len(tr):
         raise an.EvalError(f'{bag.path}: no usable transitions (pairing rejected {tr.rejected or "all"})')
@@ -143,7 +143,7 @@ def evaluate(bag, run_, args) -> dict:
     return {'bag': bag, 'run': run_, 'settings': settings, 'transitions': tr, 'cycles_from': cycles_from,
             'rule_note': rule_note, 'seed_note': seed_note, 'sim_path': sim_path, 'rep': rep,
             'settings_from': ('the learner settings recorded in the bag' if recorded is not None
-                              else _shown(args.learner_config or CONFIG / 'learner.yaml')),
+                              else _shown(learner_yaml)),
             'tracking': an.tracking(run_, settings.tolerance), 'counts': an.learner_counts(run_)}
 
 
