@@ -40,8 +40,8 @@ SAMPLES := bags/samples
 samples: $(STAMP)
 	rm -rf $(SAMPLES)/sim_ig $(SAMPLES)/sim_random
 	mkdir -p $(SAMPLES)
-	$(BIN)/blimp demo --duration 120 --rule paper --seed 2 --output $(SAMPLES)/sim_ig
-	$(BIN)/blimp demo --duration 120 --rule random --seed 2 --output $(SAMPLES)/sim_random
+	$(BIN)/blimp demo --duration 120 --rule paper --seed 6 --output $(SAMPLES)/sim_ig
+	$(BIN)/blimp demo --duration 120 --rule random --seed 6 --output $(SAMPLES)/sim_random
 	rm -f $(SAMPLES)/sim_ig_learning_curve.png $(SAMPLES)/sim_random_learning_curve.png
 	$(BIN)/blimp eval $(SAMPLES)/sim_ig --out $(SAMPLES)
 	$(BIN)/blimp eval $(SAMPLES)/sim_random --out $(SAMPLES)

@@ -69,7 +69,7 @@ class LearnerConfig:
     restarts: int = 2
     seed: int = 0
     prior_A: tuple = (1.0, 0.25, 0.0, 1.0)   # row-major n×n
-    prior_B: tuple = (0.0, 0.04)             # row-major n×m
+    prior_B: tuple = (0.0049, 0.04)          # row-major n×m (zero-order hold, config/learner.yaml)
 
     def validate(self) -> 'LearnerConfig':
         """Raise ValueError naming the first bad setting; return self."""

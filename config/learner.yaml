@@ -22,7 +22,7 @@ blimp_learner_node:
     buffer_size: 20000           # transitions kept (a ring buffer: the oldest go first)
     target: prior                # prior (GP on the residual of the model below), delta or next
     prior_A: [1.0, 0.25, 0.0, 1.0]   # nominal discrete model s' = A0 s + B0 a (row-major)
-    prior_B: [0.0, 0.04]             # dt * k_T / m_eff = 0.25 * 0.3 / 1.9
+    prior_B: [0.0049, 0.04]          # zero-order hold of k_T / m_eff = 0.3 / 1.9: [dt²/2, dt] times it
     noise_floor: 0.01            # lower bound of the fitted noise std: the sensor's noise
     length_floor: 0.3            # GP length scales >= 0.3 x each box side (docs/results/online); 0: none
     restarts: 2                  # seeded optimiser restarts besides warm, default and nested

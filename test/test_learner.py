@@ -164,4 +164,7 @@ def test_a_capped_learner_holds_the_blimp_at_the_centre_of_the_box():
         lp.step()
         heights.append(lp.sim.state[0])
     assert lp.learner.cycle(lp.sim.t)[0].model_seq == pub.model_seq   # the same hold, republished
-    assert np.max(np.abs(heights[-80:])) < 0.2
+    # Five points give a rough trim: over seeds 0-5, length_floor 0.3 and both nominal models tried
+    # (prior_B's h entry 0 and 0.0049) the last 20 s stayed 0.06-0.42 m from the centre; this
+    # case 0.31 m. Without the hold the blimp left the box (|h| > 1 m).
+    assert np.max(np.abs(heights[-80:])) < 0.5

@@ -7,11 +7,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 122750000000
-    message_count: 1623
+    message_count: 1624
     path: sim_ig.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1623
+  message_count: 1624
   relative_file_paths:
   - sim_ig.mcap
   ros_distro: rosbags
@@ -42,7 +42,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 491
+  - message_count: 492
     topic_metadata:
       name: /blimp/motor_cmd
       offered_qos_profiles:
