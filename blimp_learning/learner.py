@@ -311,10 +311,11 @@ class OnlineLearner:
         return self.lo + u * (self.hi - self.lo)
 
     def _next_target(self, t: float, report: CycleReport) -> None:
+        if len(self.active) >= self.config.max_active:   # queued targets too (paper: m per round)
+            self.queue = []
+            self.converged, report.reason = True, 'active set at max_active'
+            return
         if not self.queue:
-            if len(self.active) >= self.config.max_active:
-                self.converged, report.reason = True, 'active set at max_active'
-                return
             self.queue = self._select(report)
         if self.queue:
             self.target, self.target_since = self.queue.pop(0), t

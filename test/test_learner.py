@@ -62,8 +62,9 @@ def test_gain_threshold_stops_asking_for_targets():
     assert any(r.reason == 'best information gain below threshold' for r in lp.record.reports)
 
 
-def test_max_active_caps_the_active_set():
-    lp = loop(seed=0, max_active=5)
+@pytest.mark.parametrize('rule', ['default', 'paper'])   # paper queues one target per output
+def test_max_active_caps_the_active_set(rule):
+    lp = loop(seed=0, max_active=5, rule=rule)
     lp.run(120.0)
     assert len(lp.learner.active) == 5 and lp.learner.converged
 
