@@ -16,15 +16,27 @@ def ros_domain():
         yield int(did)
 
 
-@pytest.fixture
-def ros_context(ros_domain):
-    """A fresh rclpy Context initialised on a private domain, shut down afterwards."""
+def _context(domain: int):
+    """A fresh rclpy Context initialised on ``domain``, shut down afterwards (a generator)."""
     import rclpy
     from rclpy.context import Context
     context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
+    rclpy.init(context=context, domain_id=domain)
     yield context
     context.try_shutdown()
+
+
+@pytest.fixture
+def ros_context(ros_domain):
+    """A fresh rclpy Context initialised on a private domain, shut down afterwards."""
+    yield from _context(ros_domain)
+
+
+@pytest.fixture
+def localhost_context(ros_domain, monkeypatch):
+    """A Context that discovers other processes on this host (subprocess tests)."""
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    yield from _context(ros_domain)
 
 
 class Graph:
@@ -60,5 +72,13 @@ class Graph:
 def graph(ros_context):
     """A Graph bound to this test's context."""
     g = Graph(ros_context)
+    yield g
+    g.close()
+
+
+@pytest.fixture
+def localhost_graph(localhost_context):
+    """A Graph in this process that discovers the subprocesses (LOCALHOST, their domain)."""
+    g = Graph(localhost_context)
     yield g
     g.close()

@@ -15,7 +15,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -29,20 +28,6 @@ ROOT = Path(__file__).resolve().parents[1]
 LEARNER = str(Path(sys.executable).parent / 'blimp_learner_node')
 SAFE = 0.07
 MODEL_TIMEOUT = 4.0     # sim seconds
-
-
-@pytest.fixture
-def localhost_graph(ros_domain, monkeypatch):
-    import rclpy
-    from conftest import Graph
-    from rclpy.context import Context
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
-    g = Graph(context)
-    yield g
-    g.close()
-    context.try_shutdown()
 
 
 def start_learner(domain, log_path, model_path, *extra):

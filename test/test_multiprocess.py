@@ -5,7 +5,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -14,21 +13,6 @@ from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent
-
-
-@pytest.fixture
-def localhost_graph(ros_domain, monkeypatch):
-    """A Graph in this process that discovers the subprocesses (LOCALHOST, their domain)."""
-    import rclpy
-    from conftest import Graph
-    from rclpy.context import Context
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
-    g = Graph(context)
-    yield g
-    g.close()
-    context.try_shutdown()
 
 
 def test_entry_points_run_the_loop_and_exit_cleanly_on_a_signal(localhost_graph, ros_domain, tmp_path):

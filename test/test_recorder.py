@@ -258,18 +258,6 @@ def test_persistent_write_failure_leaves_a_recoverable_file(tmp_path, monkeypatc
 
 # --- the recorder as a process ------------------------------------------------------------
 
-@pytest.fixture
-def localhost_context(ros_domain, monkeypatch):
-    """A Context that discovers other processes on this host (the recorder subprocess)."""
-    import rclpy
-    from rclpy.context import Context
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    context = Context()
-    rclpy.init(context=context, domain_id=ros_domain)
-    yield context
-    context.try_shutdown()
-
-
 def start_recorder(domain, output_dir, *params):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     argv = [RECORDER, '--ros-args', '-p', f'output_dir:={output_dir}',
@@ -302,21 +290,13 @@ def talker_matched(graph, topics=(STATE, COMMAND, TARGET)):
     return pubs
 
 
-@pytest.fixture
-def process_graph(localhost_context):
-    from conftest import Graph
-    g = Graph(localhost_context)
-    yield g
-    g.close()
-
-
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
-def test_signal_closes_the_bag_with_every_received_message(process_graph, ros_domain, tmp_path, signum):
+def test_signal_closes_the_bag_with_every_received_message(localhost_graph, ros_domain, tmp_path, signum):
     bag_dir = tmp_path / 'bag'
     # No periodic flush, huge chunks: everything is still in memory when the signal comes.
     proc = start_recorder(ros_domain, bag_dir, 'flush_period:=0.0', 'chunk_size:=100000000')
     try:
-        pubs = talker_matched(process_graph)
+        pubs = talker_matched(localhost_graph)
         publish_acked(pubs, [(TARGET, [TARGET_MSG]), (STATE, [state_of(k) for k in range(200)]),
                              (COMMAND, [command_of(k) for k in range(100)])])
         proc.send_signal(signum)
@@ -333,11 +313,11 @@ def test_signal_closes_the_bag_with_every_received_message(process_graph, ros_do
     np.testing.assert_array_equal(run.commands.a[:, 0], [command_of(k).data[0] for k in range(100)])
 
 
-def test_kill_9_leaves_a_readable_prefix(process_graph, ros_domain, tmp_path):
+def test_kill_9_leaves_a_readable_prefix(localhost_graph, ros_domain, tmp_path):
     bag_dir = tmp_path / 'bag'
     proc = start_recorder(ros_domain, bag_dir, 'flush_period:=0.1')
     try:
-        pubs = talker_matched(process_graph)
+        pubs = talker_matched(localhost_graph)
         for k in range(100):
             pubs[STATE].publish(state_of(k))
             time.sleep(0.0005)
@@ -441,7 +421,7 @@ def test_node_write_failure_warns_and_closes_the_bag_with_what_it_had(graph, tmp
     assert meta['rosbag2_bagfile_information']['message_count'] == 40
 
 
-def test_disk_filling_up_under_a_running_recorder_process(process_graph, ros_domain, tmp_path):
+def test_disk_filling_up_under_a_running_recorder_process(localhost_graph, ros_domain, tmp_path):
     """A real write limit (RLIMIT_FSIZE, EFBIG like a full disk): WARN, exit 1, a readable prefix."""
     import resource
 
@@ -458,7 +438,7 @@ def test_disk_filling_up_under_a_running_recorder_process(process_graph, ros_dom
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=limit_file_size)
     try:
-        pubs = talker_matched(process_graph, (STATE,))
+        pubs = talker_matched(localhost_graph, (STATE,))
         k = 0
         while proc.poll() is None and k < 5000:     # ~ 1.5 MB of states against a 150 kB limit
             pubs[STATE].publish(state_of(k))
