@@ -29,32 +29,42 @@ def stop_requests():
             signal.signal(s, handler)
 
 
-def run_node(node_factory: Callable, args=None, prog: str = '',
-             config_errors: Tuple[Type[Exception], ...] = (ValueError,)) -> int:
-    """Create the node and spin it until SIGINT or SIGTERM; a bad parameter exits 1 quietly."""
+@contextmanager
+def ros_session(args=None):
+    """Initialise rclpy with the stop handling above; yields (stop requests, executor).
+
+    Leaving it shuts the executor down, destroys every node added to it and shuts rclpy down.
+    """
     with stop_requests() as stop:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         executor = SingleThreadedExecutor()
-        node = None
         try:
-            try:
-                node = node_factory()
-            except config_errors as exc:
-                print(f'{prog}: {exc}', file=sys.stderr)
-                return 1
-            executor.add_node(node)
-            try:
-                while not stop and rclpy.ok():
-                    executor.spin_once(timeout_sec=STOP_POLL_S)
-            except ExternalShutdownException:
-                pass
-            finally:
-                close = getattr(node, 'close', None)
-                if close is not None:
-                    close()
+            yield stop, executor
         finally:
+            nodes = executor.get_nodes()
             executor.shutdown()
-            if node is not None:
+            for node in nodes:
                 node.destroy_node()
             rclpy.try_shutdown()
+
+
+def run_node(node_factory: Callable, args=None, prog: str = '',
+             config_errors: Tuple[Type[Exception], ...] = (ValueError,)) -> int:
+    """Create the node and spin it until SIGINT or SIGTERM; a bad parameter exits 1 quietly."""
+    with ros_session(args) as (stop, executor):
+        try:
+            node = node_factory()
+        except config_errors as exc:
+            print(f'{prog}: {exc}', file=sys.stderr)
+            return 1
+        executor.add_node(node)
+        try:
+            while not stop and rclpy.ok():
+                executor.spin_once(timeout_sec=STOP_POLL_S)
+        except ExternalShutdownException:
+            pass
+        finally:
+            close = getattr(node, 'close', None)
+            if close is not None:
+                close()
     return 0

@@ -9,17 +9,15 @@ import sys
 import time
 from pathlib import Path
 
-import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutException
+from rclpy.executors import ExternalShutdownException, TimeoutException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.signals import SignalHandlerOptions
 
 from blimp_learning.bag.contract import CONTRACT, TopicSpec, topic_spec
 from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, BagWriteError, BagWriter
-from blimp_learning.node_main import STOP_POLL_S, stop_requests
+from blimp_learning.node_main import STOP_POLL_S, ros_session
 
 
 def message_class(msgtype: str):
@@ -132,17 +130,14 @@ def _drain(executor, limit: int = 100000) -> None:
 def main(args=None) -> int:
     """Run the recorder until SIGINT/SIGTERM or a write failure; return the exit code."""
     # Our own stop handling (not rclpy's): the context must stay alive to drain and close the bag.
-    with stop_requests() as stop:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-        node = None
-        executor = SingleThreadedExecutor()
+    with ros_session(args) as (stop, executor):
         try:
-            try:
-                node = RecorderNode()
-            except BagWriteError as exc:
-                print(f'blimp_recorder_node: {exc}', file=sys.stderr)
-                return 1
-            executor.add_node(node)
+            node = RecorderNode()
+        except BagWriteError as exc:
+            print(f'blimp_recorder_node: {exc}', file=sys.stderr)
+            return 1
+        executor.add_node(node)
+        try:
             while not stop and not node.failed:
                 executor.spin_once(timeout_sec=STOP_POLL_S)
             if not node.failed:
@@ -150,14 +145,8 @@ def main(args=None) -> int:
             node.close_bag()
             return 1 if node.failed else 0
         except ExternalShutdownException:
-            if node is not None:
-                node.close_bag()
+            node.close_bag()
             return 0
-        finally:
-            executor.shutdown()
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
 
 
 if __name__ == '__main__':
