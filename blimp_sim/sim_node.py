@@ -37,6 +37,7 @@ from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
 from blimp_learning.node_main import run_node
+from blimp_learning.source_watch import SourceWatch
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.model import ModelError
 from blimp_sim.simulation import CommandHold, Simulation
@@ -61,8 +62,9 @@ NODE_DEFAULTS: Dict[str, Any] = {
     'safe_action': [0.0],          # applied with no command or a stale one
     'wait_for_subscribers': 0,     # hold the first state until this many state subscribers match
     'warn_period': 5.0,            # wall s between repeated warnings of one kind
+    'source_check_period': 1.0,    # wall s between looks at the command's publishers; 0: off
 }
-READ_ONLY = ('preset', 'seed', 'initial_state', 'publish_clock', 'start_time')
+READ_ONLY = ('preset', 'seed', 'initial_state', 'publish_clock', 'start_time', 'source_check_period')
 
 
 class SimConfigError(ValueError):
@@ -109,7 +111,8 @@ def build_config(values: Dict[str, Any]) -> Dict[str, Any]:
         if not isinstance(values[name], bool):
             raise SimConfigError(f"parameter '{name}': expected true or false, got {values[name]!r}")
         cfg[name] = values[name]
-    for name in ('start_time', 'real_time_factor', 'lockstep_timeout', 'command_timeout', 'warn_period'):
+    for name in ('start_time', 'real_time_factor', 'lockstep_timeout', 'command_timeout', 'warn_period',
+                 'source_check_period'):
         cfg[name] = _number(name, values[name])
         if math.isnan(cfg[name]) or cfg[name] < 0 or (math.isinf(cfg[name]) and name != 'real_time_factor'):
             raise SimConfigError(f"parameter '{name}': must be finite and >= 0, got {values[name]!r}")
@@ -158,6 +161,8 @@ class BlimpSimNode(Node):
         self.sim = Simulation(self.cfg['model'], self.cfg['initial_state'], seed,
                               CommandHold(self.cfg['safe_action'], self.cfg['command_timeout']), start_ns)
         self.lockstep_timeouts = 0
+        self.held_steps = 0            # steps taken with the safe action: more than one commander
+        self.commands_ignored = 0      # good commands not applied for that reason
         self._last_warn: Dict[str, float] = {}
         self.warned: Dict[str, int] = {}        # warnings written per kind (rate-limited)
         self._published_first = False
@@ -168,7 +173,12 @@ class BlimpSimNode(Node):
         self.state_pub = self.create_publisher(Odometry, STATE_TOPIC, CONTRACT_QOS)
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
                           if self.cfg['publish_clock'] else None)
-        self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command, CONTRACT_QOS)
+        command_sub = self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
+                                               CONTRACT_QOS)
+        # One commander (docs/driver_contract.md): with more, hold the safe action.
+        self.sources = (SourceWatch(self, [command_sub], 'blimp_sim/sources', self.cfg['source_check_period'],
+                                    on_check=self._on_sources)
+                        if self.cfg['source_check_period'] > 0 else None)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = None
         if start_timer:
@@ -253,6 +263,9 @@ class BlimpSimNode(Node):
         if not self._published_first:
             self._publish()
         stale_before = self.sim.stale_steps
+        if action is None and self._holding():
+            action = self.sim.hold.safe_action
+            self.held_steps += 1
         self.sim.step(action)
         if self.sim.stale_steps > stale_before and self.sim.hold.action_ is not None:
             self._warn('stale', f"command older than {self.cfg['command_timeout']} s; "
@@ -280,10 +293,21 @@ class BlimpSimNode(Node):
             self._warn('rejected', f'{exc} (rejected so far: {self.sim.hold.rejected}); '
                        'keeping the held command')
             return
-        self.sim.hold.accept(a, self.sim.t)
+        if self._holding():
+            self.commands_ignored += 1
+        else:
+            self.sim.hold.accept(a, self.sim.t)
         if self.cfg['lockstep'] and self._published_first:
             self._command_since_publish = True
             self._maybe_step(time.monotonic())
+
+    def _holding(self) -> bool:
+        return self.sources is not None and self.sources.guard.holding
+
+    def _on_sources(self, guard, changes) -> None:
+        # A command that arrived before the look at the graph may be the intruder's: drop it.
+        if changes and guard.holding:
+            self.sim.hold.clear()
 
     def _warn(self, kind: str, text: str) -> None:
         now = time.monotonic()
@@ -296,10 +320,16 @@ class BlimpSimNode(Node):
 
     @property
     def stats(self) -> Dict[str, int]:
-        """Counters: steps, commands accepted/rejected, stale steps, lockstep timeouts."""
+        """Counters: steps, commands, stale steps, lockstep timeouts, holds for extra commanders.
+
+        ``held_steps`` and ``commands_ignored`` count the steps with the safe action and the
+        good commands not applied while more than one node published commands.
+        """
         return {'steps': self.sim.k, 'commands_accepted': self.sim.hold.accepted,
                 'commands_rejected': self.sim.hold.rejected, 'stale_steps': self.sim.stale_steps,
-                'lockstep_timeouts': self.lockstep_timeouts}
+                'lockstep_timeouts': self.lockstep_timeouts, 'held_steps': self.held_steps,
+                'commands_ignored': self.commands_ignored,
+                'commander_intrusions': self.sources.guard.counts['intrusions'] if self.sources else 0}
 
 
 def main(args: Optional[list] = None) -> int:

@@ -33,6 +33,10 @@ class CommandHold:
         self.t_ = float(t)
         self.accepted += 1
 
+    def clear(self) -> None:
+        """Forget the held command: the safe action applies until the next one is accepted."""
+        self.action_, self.t_ = None, None
+
     def reject(self) -> None:
         """Count a command that broke the contract; the held one stays."""
         self.rejected += 1

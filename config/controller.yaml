@@ -24,3 +24,4 @@ blimp_controller_node:
     recover_inset: 0.2        # m, the recovery hold lies this far inside the box
     hold_limit: 0.3           # |feed-forward| cap at the run-up and recovery holds (near hover)
     nominal_authority: 0.04   # hdot change per period at a = 1 (dt*k_T/m_eff): gain of the holds
+    source_check_period: 1.0  # wall s between looks at the state's and learner topics' publishers; > 1: safe command; 0: off

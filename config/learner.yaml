@@ -30,3 +30,4 @@ blimp_learner_node:
     model_path: ''               # learner state (.npz) written here on shutdown and every save_period
     save_period: 60.0            # s (wall)
     load_path: ''                # resume from a saved learner state
+    source_check_period: 1.0     # wall s between looks at the state's and command's publishers; > 1: pair nothing; 0: off

@@ -30,3 +30,4 @@ blimp_sim_node:
     safe_action: [0.0]        # applied with no command or a stale one
     wait_for_subscribers: 0   # hold the first state until this many state subscribers
     warn_period: 5.0          # wall s between repeated warnings of one kind
+    source_check_period: 1.0  # wall s between looks at /blimp/motor_cmd's publishers; > 1: safe action; 0: off

@@ -37,6 +37,11 @@ def index_of(h):
     return int(round((h + 0.9) / 0.01))
 
 
+# The driver also stands in for the learner's target and Jacobians beside the real learner:
+# two publishers there, so the controller's one-learner check is off in these tests.
+NO_SOURCE_CHECK = Parameter('source_check_period', value=0.0)
+
+
 class Driver:
     """The hardware driver's stand-in: states (and /clock), hears commands and diagnostics."""
 
@@ -89,7 +94,7 @@ def assert_no_transition_spans(learner, last_before_gap):
 def test_driver_stall_gives_the_safe_command_and_no_transition_across_the_gap(graph):
     learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[
         Parameter('inline_cycle', value=True), Parameter('retrain_period', value=1000.0)]))
-    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=[
+    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=[NO_SOURCE_CHECK,
         Parameter('state_timeout', value=0.8), Parameter('safe_command', value=0.05),
         Parameter('diagnostics_period', value=0.1), Parameter('model_timeout', value=1e12)]))
     drv = Driver(graph)
@@ -128,7 +133,7 @@ def test_a_stalled_sim_freezes_its_time_and_applies_the_safe_command_it_was_sent
     sim = graph.add(BlimpSimNode(context=graph.context, start_timer=False))
     learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[
         Parameter('inline_cycle', value=True), Parameter('retrain_period', value=1000.0)]))
-    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=[
+    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=[NO_SOURCE_CHECK,
         Parameter('state_timeout', value=0.5), Parameter('safe_command', value=0.05),
         Parameter('model_timeout', value=1e12)]))
     drv = Driver(graph)
@@ -161,7 +166,7 @@ def test_clock_jumps_reset_pairing_and_timers_keep_firing(graph):
     learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[
         sim_time, Parameter('inline_cycle', value=True), Parameter('retrain_period', value=1.0),
         Parameter('n_candidates', value=100)]))
-    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=[sim_time]))
+    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=[NO_SOURCE_CHECK, sim_time]))
     drv = Driver(graph)
     assert graph.spin_until(lambda: drv.state.get_subscription_count() >= 2
                             and drv.clock.get_subscription_count() >= 2, 10)

@@ -264,9 +264,11 @@ def test_fuzz_learner_and_sim(second_graph, capfd, tmp_path):
     from blimp_learning.bag.reader import open_bag
     from blimp_learning.nodes.recorder import RecorderNode
     graph = second_graph
+    # The fuzzer's states reach the learner beside the sim's publisher: its one-source check is off.
     learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[
         Parameter('warn_period', value=1e6), Parameter('inline_cycle', value=True),
-        Parameter('retrain_period', value=0.3), Parameter('n_candidates', value=100)]))
+        Parameter('retrain_period', value=0.3), Parameter('n_candidates', value=100),
+        Parameter('source_check_period', value=0.0)]))
     sim = graph.add(BlimpSimNode(context=graph.context, start_timer=False, parameter_overrides=[
         Parameter('warn_period', value=1e6)]))
     rec = graph.add(RecorderNode(context=graph.context, parameter_overrides=[

@@ -29,6 +29,7 @@ from blimp_learning.nodes.common import (
     run,
     status,
 )
+from blimp_learning.source_watch import SourceWatch
 
 N_STATES, N_ACTIONS = 2, 1
 
@@ -69,6 +70,8 @@ class ControllerConfig:
     recover_inset: float = 0.2
     hold_limit: float = 0.3
     nominal_authority: float = 0.04
+    # Wall s between looks at the publishers of the state and the learner's topics; 0: off.
+    source_check_period: float = 1.0
 
     def tracker_kwargs(self) -> dict:
         """The LQRTracker arguments beyond Q, R and tolerance."""
@@ -97,6 +100,7 @@ class ControllerConfig:
             ('state_timeout', self.state_timeout > 0, 'must be positive'),
             ('diagnostics_period', self.diagnostics_period > 0, 'must be positive'),
             ('warn_period', self.warn_period >= 0, 'must be non-negative'),
+            ('source_check_period', self.source_check_period >= 0, 'must be non-negative (0 = off)'),
         ]
         for name, ok, why in checks:
             if not ok:
@@ -114,7 +118,7 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('blimp_controller_node', **kwargs)
         self.config = declare_config(self, ControllerConfig, on_change=self._apply,
-                                     fixed=('diagnostics_period',))
+                                     fixed=('diagnostics_period', 'source_check_period'))
         self.counts: Counter = Counter()
         self.log = RateLimitedLog(self.get_logger(), self.config.warn_period)
         self._targets: OrderedDict = OrderedDict()     # model_seq -> (t, s*, a*)
@@ -129,10 +133,16 @@ class ControllerNode(Node):
         self._apply(self.config)
         self.cmd_pub = self.create_publisher(Float64MultiArray, '/blimp/motor_cmd', STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Odometry, '/blimp/state', self.on_state, STATE_QOS)
-        self.create_subscription(Float64MultiArray, '/blimp/learner/target', self.on_target, LATCHED_QOS)
-        self.create_subscription(Float64MultiArray, '/blimp/learner/jacobians', self.on_jacobians,
-                                 LATCHED_QOS)
+        self.state_sub = self.create_subscription(Odometry, '/blimp/state', self.on_state, STATE_QOS)
+        learner_subs = [
+            self.create_subscription(Float64MultiArray, '/blimp/learner/target', self.on_target, LATCHED_QOS),
+            self.create_subscription(Float64MultiArray, '/blimp/learner/jacobians', self.on_jacobians,
+                                     LATCHED_QOS)]
+        # One state source and one learner: with more, the safe command (docs/security.md).
+        self.sources = (SourceWatch(self, [self.state_sub, *learner_subs],
+                                    'blimp_learning/controller/sources', self.config.source_check_period,
+                                    self._on_sources, self.diag_pub)
+                        if self.config.source_check_period > 0 else None)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(0.1, self.watch_state, clock=steady)
         self.create_timer(self.config.diagnostics_period, self.publish_diagnostics, clock=steady)
@@ -146,6 +156,24 @@ class ControllerNode(Node):
             self.log.period = config.warn_period
         if self.model_seq is not None:
             self._try_pair(self.model_seq)
+
+    def _on_sources(self, guard, changes) -> None:
+        # Targets and Jacobians that came before the look at the graph may be the other learner's:
+        # forget them and the model; the learner republishes its target every cycle.
+        if changes and self._learner_intruded():
+            self._targets.clear()
+            self._jacobians.clear()
+            self.model_seq, self.model_stamp = None, None
+
+    def _learner_intruded(self) -> bool:
+        return self.sources is not None and any(
+            t != self.state_sub.topic_name for t in self.sources.guard.intrusions)
+
+    def _sources_problem(self) -> str:
+        """'state_sources' or 'learner_sources' while that input has more than one publisher."""
+        if self.sources is not None and self.sources.guard.intruded(self.state_sub.topic_name):
+            return 'state_sources'
+        return 'learner_sources' if self._learner_intruded() else ''
 
     def _reject(self, kind: str, exc) -> None:
         self.counts[f'rejected_{kind}'] += 1
@@ -164,6 +192,9 @@ class ControllerNode(Node):
         except ValueError as exc:
             self._reject('target', exc)
             return
+        if self._learner_intruded():
+            self.counts['ignored_target'] += 1
+            return
         self._remember(self._targets, seq, (t, s_star, a_star), 'target')
         self._try_pair(seq)
 
@@ -174,6 +205,9 @@ class ControllerNode(Node):
             t, seq, _, A, B, f = msgs.jacobians_from_msg(msg, N_STATES, N_ACTIONS)
         except ValueError as exc:
             self._reject('jacobians', exc)
+            return
+        if self._learner_intruded():
+            self.counts['ignored_jacobians'] += 1
             return
         self._remember(self._jacobians, seq, (t, A, B, f), 'jacobians')
         self._try_pair(seq)
@@ -236,7 +270,10 @@ class ControllerNode(Node):
             # The clock went back past the model's stamp (a sim reset, a replay): age it from now,
             # or a dead learner's model would look fresh until the clock caught up.
             self.model_stamp = now
-        if self.tracker.law is None or self.model_seq is None:
+        sources = self._sources_problem()
+        if sources:
+            self.fallback = sources
+        elif self.tracker.law is None or self.model_seq is None:
             self.fallback = self.fallback if self.fallback == 'rejected_model' else 'no_model'
         elif now - self.model_stamp > self.config.model_timeout:
             self.fallback = 'stale_model'

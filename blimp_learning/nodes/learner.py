@@ -34,6 +34,7 @@ from blimp_learning.nodes.common import (
     run,
     status,
 )
+from blimp_learning.source_watch import SourceWatch
 from blimp_learning.transitions import TransitionPairer
 
 
@@ -48,6 +49,7 @@ class LearnerNodeConfig(LearnerConfig):
     save_period: float = 60.0
     load_path: str = ''
     warn_period: float = 5.0
+    source_check_period: float = 1.0   # wall s between looks at the state's and command's publishers; 0: off
 
     def validate(self) -> 'LearnerNodeConfig':
         """Raise ValueError naming the first bad parameter; return self."""
@@ -55,15 +57,16 @@ class LearnerNodeConfig(LearnerConfig):
         for name in ('retrain_period', 'dt_tolerance', 'save_period'):
             if not getattr(self, name) > 0:
                 raise ValueError(f'parameter {name}: must be positive')
-        if not self.warn_period >= 0:
-            raise ValueError('parameter warn_period: must be non-negative')
+        for name in ('warn_period', 'source_check_period'):
+            if not getattr(self, name) >= 0:
+                raise ValueError(f'parameter {name}: must be non-negative')
         return self
 
 
 #: Read once at start-up (the pairer, buffers, model and timers are built from them).
 FIXED_AT_START = ('dt', 'x_lo', 'x_hi', 'n_actions', 'max_active', 'buffer_size', 'target', 'noise_floor',
                   'length_floor', 'restarts', 'seed', 'prior_A', 'prior_B', 'retrain_period', 'dt_tolerance',
-                  'inline_cycle', 'load_path')
+                  'inline_cycle', 'load_path', 'source_check_period')
 
 
 class LearnerNode(Node):
@@ -97,8 +100,14 @@ class LearnerNode(Node):
         self.target_pub = self.create_publisher(Float64MultiArray, '/blimp/learner/target', LATCHED_QOS)
         self.jac_pub = self.create_publisher(Float64MultiArray, '/blimp/learner/jacobians', LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.create_subscription(Odometry, '/blimp/state', self.on_state, STATE_QOS)
-        self.create_subscription(Float64MultiArray, '/blimp/motor_cmd', self.on_command, STATE_QOS)
+        subs = [self.create_subscription(Odometry, '/blimp/state', self.on_state, STATE_QOS),
+                self.create_subscription(Float64MultiArray, '/blimp/motor_cmd', self.on_command, STATE_QOS)]
+        # One state source and one commander, or the transitions would mix two vehicles: pair nothing.
+        self.sources = (SourceWatch(self, subs, 'blimp_learning/learner/sources', c.source_check_period,
+                                    self._on_sources, self.diag_pub)
+                        if c.source_check_period > 0 else None)
+        self._queued = 0                       # transitions ever queued
+        self._queued_at_clean_check = 0        # of them, queued before the last look with one source each
         self.create_timer(c.retrain_period, self.on_timer)
         self.create_timer(1.0, self.maybe_save, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -113,9 +122,31 @@ class LearnerNode(Node):
 
     # --- callbacks ---------------------------------------------------------------------------
 
+    def _holding(self) -> bool:
+        return self.sources is not None and self.sources.guard.holding
+
+    def _on_sources(self, guard, changes) -> None:
+        """On an intrusion, drop the transitions queued since the last clean look; pair afresh after.
+
+        Those still pending only: a cycle that ran in between (up to one check period) has them.
+        """
+        if changes:
+            self.pairer.reset()
+        if not guard.holding:
+            self._queued_at_clean_check = self._queued
+        elif changes:
+            suspect = min(self._queued - self._queued_at_clean_check, len(self.pending))
+            for _ in range(suspect):
+                self.pending.pop()
+            self.pairer.rejected['sources'] += suspect
+            self._queued_at_clean_check = self._queued
+
     def on_command(self, msg: Float64MultiArray) -> None:
         """Hold the command applied from now on (zero-order hold)."""
         self.received['command'] += 1
+        if self._holding():
+            self.pairer.rejected['sources'] += 1
+            return
         try:
             a = msgs.command_from_msg(msg, self.config.n_actions)
         except ValueError as exc:
@@ -134,10 +165,14 @@ class LearnerNode(Node):
             self.pairer.reset()
             self.log.warn('bad_state', str(exc))
             return
+        if self._holding():
+            self.pairer.rejected['sources'] += 1
+            return
         before = sum(self.pairer.rejected.values())
         tr = self.pairer.on_state(t, s)
         if tr is not None:
             self.pending.append(tr)
+            self._queued += 1
         elif sum(self.pairer.rejected.values()) > before:
             reason = max(self.pairer.rejected, key=self.pairer.rejected.get)
             self.log.warn('rejected_transition', f'rejected so far: {dict(self.pairer.rejected)} '
