@@ -13,3 +13,4 @@ blimp_recorder_node:
     flush_period: 1.0        # s of wall time between commits (bounds the loss at kill -9); 0 = off
     fsync: false             # also fsync each commit (only power loss needs it)
     queue_depth: 1000        # subscription depth: a recorder that falls behind must not drop
+    source_check_period: 1.0 # wall s between looks at each topic's publishers (kept in metadata.yaml); 0 = off

@@ -5,6 +5,7 @@ import numpy as np
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
+from blimp_learning.bag.provenance import LOOP_TOPICS
 from blimp_learning.demo import build_graph
 from blimp_learning.loop import held_out_set, rmse
 from blimp_learning.nodes.common import STATE_QOS
@@ -38,6 +39,10 @@ def test_closed_loop_learns_reaches_targets_and_is_reproducible(graph, tmp_path)
     err = rmse(learner.learner.model, *held_out_set(sim.sim.model, 300, seed=99))
     assert err[0] < 0.02 and err[1] < 0.05, err       # thresholds: measured 0.004 / 0.013
     assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
+    # The normal loop has one source per topic: no node held, the recorder saw one of each.
+    assert all(n.sources.guard.counts['intrusions'] == 0 for n in (sim, learner, controller))
+    log = nodes[-1].sources
+    assert all(log.most[t] == 1 and len(log.nodes[t]) == 1 for t in LOOP_TOPICS), (log.most, log.nodes)
 
     graph.close()
     from conftest import Graph

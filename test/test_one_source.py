@@ -7,7 +7,11 @@ publisher leaves. The graph is looked at every 0.05 s here (1 s by default).
 State values carry their index (h = −0.9 + 0.01·i), so a transition's ends tell which two
 states it joined; the intruder's states have h = 0.77.
 """
+import argparse
+from pathlib import Path
+
 import numpy as np
+import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -15,11 +19,16 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
+from blimp_learning.bag import evaluate
+from blimp_learning.bag.reader import open_bag
+from blimp_learning.demo import build_graph
 from blimp_learning.nodes.common import STATE_QOS
 from blimp_learning.nodes.controller import ControllerNode
 from blimp_learning.nodes.learner import LearnerNode
+from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
 from blimp_sim.sim_node import COMMAND_TOPIC, CONTRACT_QOS, BlimpSimNode
 
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
 DT = 0.25
 CHECK = Parameter('source_check_period', value=0.05)
 INTRUDER_H = 0.77
@@ -128,3 +137,50 @@ def test_a_second_state_source_gives_the_safe_command_and_no_transitions_until_i
         assert graph.spin_until(lambda name=name: monitor.heard(name, DiagnosticStatus.ERROR, 'extra /replay')
                                 and monitor.heard(name, DiagnosticStatus.OK))
 
+
+def _fast_check_configs(tmp_path):
+    """config/*.yaml with every node looking at the graph every 0.05 s."""
+    out = tmp_path / 'config'
+    out.mkdir()
+    for path in CONFIG.glob('*.yaml'):
+        doc = yaml.safe_load(path.read_text())
+        for section in doc.values():
+            section['ros__parameters']['source_check_period'] = 0.05
+        (out / path.name).write_text(yaml.safe_dump(doc))
+    return out
+
+
+def test_a_bag_recorded_with_a_second_commander_is_flagged_by_blimp_eval(graph, tmp_path, capsys):
+    bag = tmp_path / 'bag'
+    nodes = build_graph(graph.context, _fast_check_configs(tmp_path), bag, seed=1)
+    for node in nodes:
+        graph.add(node)
+    sim, learner, ctrl, rec = nodes
+    assert graph.spin_until(lambda: sim.sim.t >= 20.0, 60)
+    assert sim.sources.guard.counts['checks'] > 0 and not sim.sources.guard.holding
+    teleop = graph.add(Node('teleop', context=graph.context))
+    intruder = teleop.create_publisher(Float64MultiArray, COMMAND_TOPIC, CONTRACT_QOS)
+    assert graph.spin_until(lambda: sim.sources.guard.holding and learner.sources.guard.holding, 10)
+    t_trip = sim.sim.t
+    assert graph.spin_until(lambda: sim.sim.t >= t_trip + 5.0, 30)   # the loop goes on, held
+    teleop.destroy_publisher(intruder)
+    assert graph.spin_until(lambda: not sim.sources.guard.holding, 10)
+    t_resume = sim.sim.t
+    assert graph.spin_until(lambda: sim.sim.t >= t_resume + 10.0, 30)
+    rec.close_bag()
+    assert sim.stats['held_steps'] >= 20 and sim.stats['commander_intrusions'] == 1
+    assert learner.pairer.rejected['sources'] > 0
+    assert not ctrl.sources.guard.counts['intrusions']     # the controller's inputs had one source
+
+    parser = argparse.ArgumentParser()
+    evaluate.add_arguments(parser)
+    capsys.readouterr()
+    assert evaluate.run(parser.parse_args([str(bag), '--no-plot', '--no-sim', '--out', str(tmp_path)])) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith('sources:'))
+    assert 'MORE THAN ONE SOURCE' in line and '/blimp/motor_cmd: 2 at once' in line, line
+    assert '/teleop' in line and 'blimp_sim/sources' in line and 'blimp_learning/learner/sources' in line
+    log = SourceLog.from_json(open_bag(bag).metadata['custom_data'][CUSTOM_DATA_KEY])
+    assert log.nodes[COMMAND_TOPIC] == ['/blimp_controller_node', '/teleop']
+    assert log.nodes['/blimp/state'] == ['/blimp_sim_node'] and log.most['/blimp/state'] == 1
+    (start, end), = log.multiple[COMMAND_TOPIC]      # sim time, as the bag's stamps
+    assert 19.0 <= start <= end <= t_resume + 1.0     # the teleop came at 20 s and left before t_resume

@@ -3,8 +3,9 @@
 Re-runs the learner on the bag's transitions (``analysis.rerun``), checks that it reproduces
 the recorded targets, prints the learning curve (RMSE of the next state at each active-set
 size, on the run's held-out transitions and against the noise-free sim) and the controller's
-tracking, and writes ``<bag>_eval.csv`` and ``<bag>_eval.png`` beside the bag (or in
-``--out``). Bad input: one line on stderr, exit 1.
+tracking, says whether a loop topic had more than one publisher (``provenance``), and writes
+``<bag>_eval.csv`` and ``<bag>_eval.png`` beside the bag (or in ``--out``). Bad input: one
+line on stderr, exit 1.
 """
 import csv
 import logging
@@ -16,6 +17,7 @@ import numpy as np
 
 from blimp_learning.bag import analysis as an
 from blimp_learning.bag.contract import COMMAND, STATE
+from blimp_learning.bag.provenance import provenance
 from blimp_learning.bag.reader import BagError, open_bag, read_run
 from blimp_learning.learner import RULES
 
@@ -144,7 +146,8 @@ def evaluate(bag, run_, args) -> dict:
             'rule_note': rule_note, 'seed_note': seed_note, 'sim_path': sim_path, 'rep': rep,
             'settings_from': ('the learner settings recorded in the bag' if recorded is not None
                               else _shown(learner_yaml)),
-            'tracking': an.tracking(run_, settings.tolerance), 'counts': an.learner_counts(run_)}
+            'tracking': an.tracking(run_, settings.tolerance), 'counts': an.learner_counts(run_),
+            'sources': provenance(bag, run_)}
 
 
 def _shown(path: Path) -> str:
@@ -169,6 +172,7 @@ def print_report(r: dict, out) -> None:
       f'{len(run_.targets.t)} recorded targets\n')
     rejected = ', '.join(f'{k} {v}' for k, v in sorted(tr.rejected.items())) or 'none'
     w(f'transitions: {len(tr)} accepted, rejected: {rejected}\n')
+    w(f'sources: {r["sources"].describe()}\n')
     w(f'learner settings: {r["settings_from"]}\n')
     status = ('reproduced' if rep.complete else 'NOT reproduced') if rep.compared else '(none to compare)'
     w(f'learner re-run (rule {c.rule} [{r["rule_note"]}], seed {c.seed} [{r["seed_note"]}], '

@@ -163,6 +163,7 @@ class BagWriter:
         self._pending: Dict[str, int] = {}
         self.counts: Dict[str, int] = {name: 0 for name in self.topics}
         self.error: Optional[str] = None
+        self.custom_data: Dict[str, str] = {}   # written to metadata.yaml's custom_data at close
 
     @property
     def is_open(self) -> bool:
@@ -234,6 +235,8 @@ class BagWriter:
             self._commit_counts()
         except OSError as exc:
             self._record_failure(writer, exc)
+        for key, value in self.custom_data.items():
+            writer.set_custom_data(key, value)
         try:
             writer.close()
         except OSError as exc:

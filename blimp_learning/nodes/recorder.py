@@ -18,6 +18,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from blimp_learning.bag.contract import CONTRACT, TopicSpec, topic_spec
 from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, BagWriteError, BagWriter
 from blimp_learning.node_main import STOP_POLL_S, ros_session
+from blimp_learning.source_watch import publishers
+from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
 
 
 def message_class(msgtype: str):
@@ -46,7 +48,9 @@ class RecorderNode(Node):
 
     Parameters: ``output_dir`` ('' = timestamped folder under bags/), ``topics`` (contract
     names or ``name:pkg/msg/Type``), ``chunk_size`` [bytes], ``flush_period`` [s of wall time,
-    0 = only at chunk_size], ``fsync``, ``queue_depth``. All are read once at start-up, so
+    0 = only at chunk_size], ``fsync``, ``queue_depth``, ``source_check_period`` [s of wall
+    time between looks at each topic's publishers, 0 = off; the nodes seen go into
+    metadata.yaml's ``custom_data``, see ``sources.SourceLog``]. All are read once at start-up, so
     they are read-only: a run-time change is refused with the reason, not silently ignored.
     A bad value is a BagWriteError naming the parameter.
     """
@@ -60,9 +64,11 @@ class RecorderNode(Node):
         self.declare_parameter('flush_period', 1.0, fixed)
         self.declare_parameter('fsync', False, fixed)
         self.declare_parameter('queue_depth', 1000, fixed)
+        self.declare_parameter('source_check_period', 1.0, fixed)
         for name, lowest, why in (('chunk_size', 1, 'must be positive'),
                                   ('flush_period', 0, 'must be non-negative (0 = commit only at chunk_size)'),
-                                  ('queue_depth', 1, 'must be at least 1')):
+                                  ('queue_depth', 1, 'must be at least 1'),
+                                  ('source_check_period', 0, 'must be non-negative (0 = off)')):
             if not self.get_parameter(name).value >= lowest:
                 raise BagWriteError(f'parameter {name}: {why}')
         output = self.get_parameter('output_dir').value or default_output_dir()
@@ -75,11 +81,17 @@ class RecorderNode(Node):
         self.failed = False
         self.received = {spec.name: 0 for spec in specs}
         depth = self.get_parameter('queue_depth').value
+        self._resolved = {}      # bag topic name -> the name the subscription resolved to
         for spec in specs:
-            self.create_subscription(
+            sub = self.create_subscription(
                 message_class(spec.msgtype), spec.name,
                 lambda data, topic=spec.name: self._on_message(topic, data),
                 subscription_qos(spec, depth), raw=True)
+            self._resolved[spec.name] = sub.topic_name
+        self.sources = SourceLog()
+        check = self.get_parameter('source_check_period').value
+        if check > 0:
+            self.create_timer(check, self.look_at_sources, clock=Clock(clock_type=ClockType.STEADY_TIME))
         period = self.get_parameter('flush_period').value
         if period > 0:
             # Wall time: under sim time a paused /clock must not stop the crash-safety flush.
@@ -90,6 +102,12 @@ class RecorderNode(Node):
         self.received[topic] += 1
         if self.writer.is_open:
             self._guard(self.writer.write, topic, self.get_clock().now().nanoseconds, data)
+
+    def look_at_sources(self) -> None:
+        """Log the publishers of every recorded topic now (node clock, like the bag's stamps)."""
+        seen = publishers(self, list(self._resolved.values()))
+        t = self.get_clock().now().nanoseconds * 1e-9
+        self.sources.observe(t, {topic: seen[name] for topic, name in self._resolved.items()})
 
     def _flush(self) -> None:
         if self.writer.is_open:
@@ -105,6 +123,10 @@ class RecorderNode(Node):
     def close_bag(self) -> None:
         """Close the bag and log what it holds."""
         was_open = self.writer.is_open
+        if was_open and self.get_parameter('source_check_period').value > 0:
+            if self.context.ok():
+                self.look_at_sources()
+            self.writer.custom_data[CUSTOM_DATA_KEY] = self.sources.to_json()
         try:
             self.writer.close()
         except BagWriteError as exc:
