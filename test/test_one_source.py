@@ -184,3 +184,33 @@ def test_a_bag_recorded_with_a_second_commander_is_flagged_by_blimp_eval(graph, 
     assert log.nodes['/blimp/state'] == ['/blimp_sim_node'] and log.most['/blimp/state'] == 1
     (start, end), = log.multiple[COMMAND_TOPIC]      # sim time, as the bag's stamps
     assert 19.0 <= start <= end <= t_resume + 1.0     # the teleop came at 20 s and left before t_resume
+
+
+def test_the_learner_drops_the_transitions_queued_since_its_last_look_with_one_source(graph):
+    # The check runs by hand here (its timer is 1000 s away), so the window is exact.
+    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[
+        Parameter('source_check_period', value=1000.0), Parameter('inline_cycle', value=True),
+        Parameter('retrain_period', value=1000.0)]))
+    driver = graph.add(Node('driver', context=graph.context))
+    state = driver.create_publisher(Odometry, '/blimp/state', STATE_QOS)
+    cmd = driver.create_publisher(Float64MultiArray, COMMAND_TOPIC, STATE_QOS)
+    assert graph.spin_until(lambda: state.get_subscription_count() and cmd.get_subscription_count())
+
+    def feed(indices):
+        for i in indices:
+            n = learner.received['state']
+            cmd.publish(msgs.command_to_msg([0.1]))
+            state.publish(msgs.state_to_msg(1000.0 + DT * i, [h_of(i), 0.0]))
+            assert graph.spin_until(lambda n=n: learner.received['state'] > n)
+
+    feed(range(6))
+    learner.sources.check()                   # one source: transitions 0→1 … 4→5 are clean
+    feed(range(6, 10))                        # 5→6 … 8→9 queued after that look
+    replay = graph.add(Node('replay', context=graph.context))
+    replay.create_publisher(Odometry, '/blimp/state', STATE_QOS)
+    assert graph.spin_until(lambda: learner.count_publishers('/blimp/state') == 2)
+    learner.sources.check()
+    assert learner.sources.guard.holding
+    starts = [int(round((tr.s[0] + 0.9) / 0.01)) for tr in learner.pending]
+    assert starts == [0, 1, 2, 3, 4]
+    assert learner.pairer.rejected['sources'] == 4

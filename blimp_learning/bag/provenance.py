@@ -40,7 +40,7 @@ class Provenance:
                          + (f' at t {when}' if when else ''))
         if self.guard_errors:
             errors = sorted(self.guard_errors.items())
-            parts.append('ERROR from ' + ', '.join(f'{name} x{n}' for name, n in errors))
+            parts.append('ERROR statuses ' + ', '.join(f'{name} {n}' for name, n in errors))
         if parts:
             return 'MORE THAN ONE SOURCE on a loop topic: ' + '; '.join(parts)
         if self.log is None:
