@@ -17,6 +17,10 @@ as it arrives, so a controller that answers each state makes the run reproducibl
 In-process use (the ``blimp demo``): ``BlimpSimNode(context=ctx, parameter_overrides=[...])``
 added to the same SingleThreadedExecutor as the other nodes; ``start_timer=False`` leaves the
 stepping to the caller through ``step_once()``.
+
+One commander. With more than one publisher on ``/blimp/motor_cmd`` (``source_watch``, every
+``source_check_period`` wall seconds) the sim applies its safe action and reports ERROR on
+/diagnostics (``blimp_sim/sources``) until one remains.
 """
 import math
 import sys

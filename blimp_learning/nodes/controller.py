@@ -6,7 +6,9 @@ Jacobians by model_seq, computes the law with ``control.lqr.LQRTracker`` and pub
 gives the safe command and a WARN on /diagnostics; so does a stalled state stream (watched on
 the steady clock, since under sim time a stalled sim also stops the clock). Targets at speed are
 approached from a run-up point and a state far outside the box is steered back (``runup`` and
-the parameters after it; the law is ``control.lqr``'s); the phase is on /diagnostics.
+the parameters after it; the law is ``control.lqr``'s); the phase is on /diagnostics. With more
+than one publisher on the state or the learner's topics (``source_watch``, every
+``source_check_period``) it publishes the safe command until one remains.
 """
 from collections import Counter, OrderedDict
 from dataclasses import dataclass

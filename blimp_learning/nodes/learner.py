@@ -6,7 +6,9 @@ with use_sim_time) runs ``learner.OnlineLearner.cycle`` and publishes /blimp/lea
 cycle runs on a worker thread so state callbacks keep flowing during a fit; with
 ``inline_cycle`` (lockstep runs, tests) it runs in the timer callback, which makes runs
 reproducible. The learner state (active set and params) is saved to ``model_path`` on shutdown
-and every ``save_period``; ``load_path`` resumes from such a file.
+and every ``save_period``; ``load_path`` resumes from such a file. With more than one publisher
+on the state or the command (``source_watch``, every ``source_check_period``) it pairs nothing
+until one remains.
 """
 import json
 import threading
@@ -135,10 +137,14 @@ class LearnerNode(Node):
         if not guard.holding:
             self._queued_at_clean_check = self._queued
         elif changes:
-            suspect = min(self._queued - self._queued_at_clean_check, len(self.pending))
-            for _ in range(suspect):
-                self.pending.pop()
-            self.pairer.rejected['sources'] += suspect
+            dropped = 0
+            while dropped < self._queued - self._queued_at_clean_check:
+                try:
+                    self.pending.pop()   # the newest; the worker thread may be draining the oldest
+                except IndexError:
+                    break
+                dropped += 1
+            self.pairer.rejected['sources'] += dropped
             self._queued_at_clean_check = self._queued
 
     def on_command(self, msg: Float64MultiArray) -> None:
