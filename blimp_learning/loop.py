@@ -6,7 +6,7 @@ state → (pairing, learner, controller) → command → next state, with the le
 learner's cycle and the soak; ``blimp demo`` runs the real nodes instead.
 """
 from dataclasses import dataclass, field
-from typing import List
+from typing import List, Optional
 
 import numpy as np
 
@@ -15,13 +15,20 @@ from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner
 from blimp_learning.transitions import TransitionPairer
 
 
-def held_out_set(sim_model, n: int, seed: int):
-    """Held-out test set: n uniform state-actions of the sim's box and their noise-free s'."""
+def held_out_set(sim_model, n: int, seed: int, L0: Optional[float] = None):
+    """Held-out test set: n uniform state-actions X of the sim's box and their noise-free s'.
+
+    Returns X (n, D) and S1 (n, n_observed); the same for the same seed and model. With motor lag
+    the hidden thrust of a row [h, ḣ, a] is the steady thrust of its own a (the motor has settled
+    on the command): s' is then a function of x alone, what a model of x = [s, a] can match
+    exactly, and the tracker's f* holds a* at a target. The dynamics are the model's as it is at
+    the call: a drifting sim's current L0. ``L0`` scores against another lift instead (e.g. the
+    lift at the time a model is scored).
+    """
     rng = np.random.default_rng(seed)
     X = sim_model.box.sample(n, rng)
-    ns = sim_model.n_observed
-    S1 = sim_model.step(X[:, :ns], X[:, ns:], noise_free=True)
-    return X, np.asarray(S1)[:, :ns]
+    model = sim_model if L0 is None else sim_model.replaced(L0=L0)
+    return X, model.transitions(X, noise_free=True)
 
 
 def rmse(model, X: np.ndarray, S1: np.ndarray) -> np.ndarray:

@@ -1,12 +1,13 @@
-"""Vertical (heave) dynamics of a blimp: DESIGN.md section 5, notes section 5.
+"""Vertical (heave) dynamics of a blimp (docs/sim_preset.md gives every value's source).
 
     (m + m_a) ḧ = L0 + T − c1 ḣ − c2 |ḣ| ḣ,    T = k_T·sat(a)   (a ≥ 0; reverse: ratio·k_T·sat(a))
 
 With a motor lag ``tau_m > 0`` the thrust is a state, τ_m Ṫ = k_T·sat(a) − T, and the internal
 state is [h, ḣ, T] (3 entries); the observable state stays s = [h, ḣ] (``observe``,
-``n_observed``). Without lag (the presets) the state is s = [h, ḣ] itself. The net lift L0 may
-drift slowly (helium leak, temperature): ``advance_drift`` moves it by one period, and the sim
-node calls it once per step; ``step`` itself never changes L0, so it stays a pure map.
+``n_observed``). Without lag (the paper preset) the state is s = [h, ḣ] itself. The net lift L0
+drifts slowly (helium leak, temperature): ``advance_drift`` moves it by one period, and the sim
+calls it once per step; ``step`` itself never changes L0, so it stays a pure map, and
+``replaced(L0=...)`` gives the same blimp at another lift (the dynamics at another time).
 """
 import math
 from typing import Any, Dict, Optional
@@ -15,12 +16,16 @@ import numpy as np
 
 from blimp_sim.model import DiscreteModel, ModelError
 
-_COMMON = {'seed': None, 'L0_rate': 0.0, 'L0_walk': 0.0, 'tau_m': 0.0, 'reverse_thrust_ratio': 1.0}
+_NO_EFFECTS = {'seed': None, 'L0_rate': 0.0, 'L0_walk': 0.0, 'tau_m': 0.0, 'reverse_thrust_ratio': 1.0}
 
-#: The paper's real blimp (1.8 m × 1.0 m spheroid, notes section 5): m_eff = 1.135 + 0.77 ≈ 1.9 kg,
-#: 4 samples/s, the real-blimp box. Terminal speed at a = 1 is ≈ 0.73 m/s (the paper saw 0.7).
+#: The paper's real blimp (1.8 m × 1.0 m spheroid): m_eff = 1.135 + 0.77 ≈ 1.9 kg, 4 samples/s,
+#: the real-blimp box. Terminal speed at a = 1 is ≈ 0.73 m/s (the paper saw 0.7). The effects of
+#: a real one, estimated in docs/sim_preset.md: a cambered propeller's weaker reverse thrust, the
+#: motor's lag, helium permeating a polyurethane envelope, the air's temperature changing the lift
+#: of a taut envelope.
 REALISTIC: Dict[str, Any] = {
-    **_COMMON, 'm': 1.135, 'm_a': 0.77, 'L0': 0.02, 'k_T': 0.3, 'c1': 0.05, 'c2': 0.51,
+    'seed': None, 'm': 1.135, 'm_a': 0.77, 'L0': 0.02, 'k_T': 0.3, 'c1': 0.05, 'c2': 0.51,
+    'reverse_thrust_ratio': 0.6, 'tau_m': 0.1, 'L0_rate': -3.8e-6, 'L0_walk': 3.2e-4,
     'dt': 0.25, 'substeps': 10, 'process_noise_std': [0.002, 0.005], 'sensor_noise_std': [0.01, 0.02],
     'box_low': [-1.0, -0.6, -1.0], 'box_high': [1.0, 0.6, 1.0],
 }
@@ -29,7 +34,7 @@ REALISTIC: Dict[str, Any] = {
 #: box h∈[−5,5] m, ḣ∈[−1,1] m/s. The paper gives no drag or noise figures; the drag is the
 #: realistic preset's, the noise a small Gaussian as the paper describes.
 PAPER: Dict[str, Any] = {
-    **_COMMON, 'm': 1.0, 'm_a': 0.0, 'L0': 0.0, 'k_T': 10.0, 'c1': 0.05, 'c2': 0.5,
+    **_NO_EFFECTS, 'm': 1.0, 'm_a': 0.0, 'L0': 0.0, 'k_T': 10.0, 'c1': 0.05, 'c2': 0.5,
     'dt': 0.2, 'substeps': 10, 'process_noise_std': [0.01, 0.01], 'sensor_noise_std': [0.0, 0.0],
     'box_low': [-5.0, -1.0, -1.0], 'box_high': [5.0, 1.0, 1.0],
 }
@@ -70,6 +75,11 @@ class BlimpHeave(DiscreteModel):
                 raise ModelError(f"parameter '{name}': must be a number, got {p[name]!r}") from None
             if not math.isfinite(p[name]):
                 raise ModelError(f"parameter '{name}': must be finite, got {p[name]!r}")
+        # RK4 on τ_m Ṫ = −T is stable for sub-steps below 2.78 τ_m; half a sub-step keeps a margin.
+        min_tau = 0.5 * p['dt'] / p['substeps']
+        if 0 < p['tau_m'] < min_tau:
+            raise ModelError(f"parameter 'tau_m': must be 0 (no lag) or >= dt/substeps/2 = {min_tau:g} s "
+                             f"(raise substeps for a faster motor), got {p['tau_m']!r}")
         return p
 
     @property
@@ -86,6 +96,11 @@ class BlimpHeave(DiscreteModel):
     def n_states(self) -> int:
         """3 with motor lag ([h, ḣ, T]), else 2."""
         return 3 if self.lag else 2
+
+    @property
+    def state_names(self):
+        """('h', 'hdot', 'T') with lag, else ('h', 'hdot')."""
+        return (*self.STATE_NAMES, 'T') if self.lag else tuple(self.STATE_NAMES)
 
     @property
     def n_observed(self) -> int:

@@ -54,6 +54,10 @@ class DiscreteModel:
             raise ModelError(f"parameter 'preset': must be one of {sorted(cls.PRESETS)}, got {preset!r}")
         return cls(**{**cls.PRESETS[preset], **d})
 
+    def replaced(self, **changes) -> 'DiscreteModel':
+        """A new model with ``changes`` to the parameters, validated like the constructor's."""
+        return type(self)(**{**self.params, **changes})
+
     @property
     def params(self) -> Dict[str, Any]:
         """The full validated parameter dict; ``type(m)(**m.params)`` rebuilds the model."""
@@ -100,6 +104,11 @@ class DiscreteModel:
         return len(self.STATE_NAMES)
 
     @property
+    def state_names(self) -> Sequence[str]:
+        """Names of the full internal state's entries."""
+        return tuple(self.STATE_NAMES)
+
+    @property
     def n_observed(self) -> int:
         """Length of the observable state s (what a learner sees)."""
         return len(self.STATE_NAMES)
@@ -132,7 +141,7 @@ class DiscreteModel:
     def _as_state(self, state) -> np.ndarray:
         s = np.asarray(state, dtype=float)
         if s.shape[-1:] != (self.n_states,):
-            raise ValueError(f'state: expected (..., {self.n_states}) {list(self.STATE_NAMES)}, '
+            raise ValueError(f'state: expected (..., {self.n_states}) {list(self.state_names)}, '
                              f'got shape {s.shape}')
         return s
 

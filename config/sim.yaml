@@ -3,17 +3,18 @@
 blimp_sim_node:
   ros__parameters:
     preset: realistic         # defaults for the physics below (read-only at run time)
-    # heave model (m + m_a) ḧ = L0 + k_T·sat(a) − c1 ḣ − c2 |ḣ| ḣ
+    # heave model (m + m_a) ḧ = L0 + T − c1 ḣ − c2 |ḣ| ḣ,  τ_m Ṫ = k_T·sat(a) − T
+    # (reverse: k_T·ratio·sat(a)); every value's source or estimate: docs/sim_preset.md
     m: 1.135                  # kg, total mass including helium
     m_a: 0.77                 # kg, added mass (m_eff ≈ 1.9 kg)
-    L0: 0.02                  # N, net lift at a = 0 (trim)
+    L0: 0.02                  # N, net lift at a = 0 at the start (trim)
     k_T: 0.3                  # N, thrust at a = 1
-    reverse_thrust_ratio: 1.0 # reverse thrust / forward thrust (0.6 for a typical propeller)
+    reverse_thrust_ratio: 0.6 # reverse / forward thrust at equal |a|: a cambered fixed-pitch propeller (1.0: symmetric)
     c1: 0.05                  # N·s/m, linear drag
     c2: 0.51                  # kg/m, quadratic drag (½ ρ C_D A, C_D 0.6)
-    tau_m: 0.0                # s, motor lag (0: none; 0.1-0.3 s for a real motor)
-    L0_rate: 0.0              # N/s, steady lift drift (helium leak)
-    L0_walk: 0.0              # N/√s, random-walk lift drift (temperature)
+    tau_m: 0.1                # s, motor+propeller thrust time constant (0: no lag; >= dt/substeps/2)
+    L0_rate: -3.8e-6          # N/s, steady lift loss: helium permeating a polyurethane envelope (-0.33 N/day)
+    L0_walk: 3.2e-4           # N/√s, lift random walk: air temperature on a taut envelope (0.5 K per √h × 0.038 N/K)
     dt: 0.25                  # s, period: one state per step
     substeps: 10              # RK4 sub-steps per period
     process_noise_std: [0.002, 0.005]   # [m, m/s] added to each next state

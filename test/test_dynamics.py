@@ -9,6 +9,13 @@ from blimp_sim.integrators import rk4
 
 # --- blimp heave ----------------------------------------------------------------------------
 
+#: The realistic blimp's rigid-body heave ODE alone: symmetric thrust, no lag, constant lift.
+NO_EFFECTS = {'reverse_thrust_ratio': 1.0, 'tau_m': 0.0, 'L0_rate': 0.0, 'L0_walk': 0.0}
+
+
+def rigid(**overrides):
+    return BlimpHeave.realistic(**{**NO_EFFECTS, **overrides})
+
 
 def test_presets_have_the_documented_periods_and_boxes():
     real, paper = BlimpHeave.realistic(), BlimpHeave.paper()
@@ -22,12 +29,13 @@ def test_presets_have_the_documented_periods_and_boxes():
     np.testing.assert_allclose(cp.box.high, [0.05, 0.01, math.pi, 1.0, 1.0])
 
 
-def test_trim_without_drag_holds_height():
-    m = BlimpHeave.realistic(c1=0.0, c2=0.0, L0=0.037)
-    s = np.array([0.3, 0.0])
+@pytest.mark.parametrize('L0', [0.037, -0.05])   # hover on reverse thrust, on forward thrust
+def test_trim_without_drag_holds_height(L0):
+    m = BlimpHeave.realistic(c1=0.0, c2=0.0, L0=L0, L0_rate=0.0)
+    s = m.full_state([0.3, 0.0], m.trim_action())
     for _ in range(200):
         s = m.step(s, m.trim_action(), noise_free=True)
-    np.testing.assert_allclose(s, [0.3, 0.0], atol=1e-12)
+    np.testing.assert_allclose(s[:2], [0.3, 0.0], atol=1e-12)
 
 
 def test_constant_net_force_without_drag_is_exact_parabola():
@@ -43,16 +51,17 @@ def test_constant_net_force_without_drag_is_exact_parabola():
 @pytest.mark.parametrize('a', [1.0, 0.4, -0.7])
 def test_terminal_velocity_matches_drag_coefficients(a):
     m = BlimpHeave.realistic(L0=0.0)
-    F = m.k_T * a
+    F = m.k_T * a * (1.0 if a > 0 else 0.6)          # the preset's reverse thrust ratio
     v_term = math.copysign((-m.c1 + math.sqrt(m.c1 ** 2 + 4 * m.c2 * abs(F))) / (2 * m.c2), F)
-    s = np.zeros(2)
+    s = np.zeros(3)
     for _ in range(400):   # 100 s, many time constants
         s = m.step(s, a, noise_free=True)
     assert s[1] == pytest.approx(v_term, abs=1e-9)
+    assert s[2] == pytest.approx(F, abs=1e-12)        # the lagged thrust has settled
 
 
 def test_realistic_full_thrust_speed_is_the_papers_0_7_m_per_s():
-    s = np.zeros(2)
+    s = np.zeros(3)
     m = BlimpHeave.realistic(L0=0.0)
     for _ in range(400):
         s = m.step(s, 1.0, noise_free=True)
@@ -65,21 +74,42 @@ def test_saturation_and_reverse_thrust_ratio():
 
 
 def test_motor_lag_state_and_limit():
-    lag = BlimpHeave.realistic(tau_m=0.2)
+    lag = rigid(tau_m=0.2)
     assert lag.n_states == 3 and lag.n_observed == 2
     s = lag.step([0.0, 0.0, 0.0], 1.0, noise_free=True)
     assert 0 < s[2] < lag.k_T                         # thrust rises towards k_T
-    assert s[1] < BlimpHeave.realistic().step([0.0, 0.0], 1.0, noise_free=True)[1]
-    fast = BlimpHeave.realistic(tau_m=1e-4, substeps=2000)
+    # First-order lag from T = 0: T(dt) = k_T (1 − exp(−dt/τ_m)), RK4 to its truncation error.
+    assert s[2] == pytest.approx(lag.k_T * (1 - math.exp(-0.25 / 0.2)), rel=1e-5)
+    assert s[1] < rigid().step([0.0, 0.0], 1.0, noise_free=True)[1]
+    fast = rigid(tau_m=1e-4, substeps=2000)
     np.testing.assert_allclose(fast.step([0.0, 0.0, 0.0], 1.0, noise_free=True)[:2],
-                               BlimpHeave.realistic().step([0.0, 0.0], 1.0, noise_free=True), atol=2e-4)
-    with pytest.raises(ValueError, match='state'):
+                               rigid().step([0.0, 0.0], 1.0, noise_free=True), atol=2e-4)
+    with pytest.raises(ValueError, match=r"\['h', 'hdot', 'T'\]"):
         lag.step([0.0, 0.0], 1.0)
     assert lag.observe([0.1, 0.2, 0.3], noise_free=True).tolist() == [0.1, 0.2]
+    np.testing.assert_allclose(lag.full_state([0.1, 0.2], -0.5), [0.1, 0.2, -0.5 * lag.k_T])
+
+
+def test_realistic_preset_has_the_real_effects():
+    m = BlimpHeave.realistic()
+    assert 0 < m.reverse_thrust_ratio < 1 and m.tau_m > 0 and m.L0_rate < 0 and m.L0_walk > 0
+    assert m.n_states == 3
+    paper = BlimpHeave.paper()
+    assert (paper.reverse_thrust_ratio, paper.tau_m, paper.L0_rate, paper.L0_walk) == (1.0, 0.0, 0.0, 0.0)
+
+
+def test_replaced_changes_one_parameter_and_keeps_the_rest():
+    m = BlimpHeave.realistic()
+    low = m.replaced(L0=-0.05)
+    assert low.L0 == -0.05 and m.L0 == 0.02
+    rest = {k for k in m.params if k != 'L0'}
+    assert {k: low.params[k] for k in rest} == {k: m.params[k] for k in rest}
+    with pytest.raises(ModelError, match='tau_m'):
+        m.replaced(tau_m=-1.0)
 
 
 def test_lift_drift():
-    m = BlimpHeave.realistic(L0=0.01, L0_rate=0.001)
+    m = BlimpHeave.realistic(L0=0.01, L0_rate=0.001, L0_walk=0.0)
     for _ in range(8):
         m.advance_drift()
     assert m.L0 == pytest.approx(0.01 + 8 * 0.001 * 0.25)
@@ -89,7 +119,8 @@ def test_lift_drift():
         rng = np.random.default_rng(4)
         walks.append([w.advance_drift(rng) for _ in range(5)])
     assert walks[0] == walks[1] and len(set(walks[0])) == 5
-    assert BlimpHeave.realistic(L0_walk=0.01).advance_drift() == 0.02   # no random source: no walk
+    no_source = BlimpHeave.realistic(L0_walk=0.01, L0_rate=0.0)
+    assert no_source.advance_drift() == 0.02   # no random source: no walk
 
 
 def _rk4_order_ratios(model, s0, a, horizon, ns=(2, 4, 8)):
@@ -201,7 +232,7 @@ def test_process_noise_has_the_set_spread():
     S = np.tile([0.5, 0.1], (4000, 1))
     d = m.step(S, 0.2, rng=np.random.default_rng(0)) - m.step(S, 0.2, noise_free=True)
     np.testing.assert_allclose(d.std(axis=0), [0.02, 0.05], rtol=0.05)
-    obs = BlimpHeave.realistic().observe(np.zeros((4000, 2)), rng=np.random.default_rng(1))
+    obs = BlimpHeave.realistic().observe(np.zeros((4000, 3)), rng=np.random.default_rng(1))
     np.testing.assert_allclose(obs.std(axis=0), [0.01, 0.02], rtol=0.05)
 
 
@@ -220,15 +251,23 @@ def test_box_sample_grid_and_contains():
 def test_batch_step_equals_row_by_row():
     m = BlimpHeave.realistic()
     X = m.box.sample(10, np.random.default_rng(2))
-    batch = m.step(X[:, :2], X[:, 2], noise_free=True)
-    rows = np.array([m.step(x[:2], x[2], noise_free=True) for x in X])
+    S = m.full_state(X[:, :2], X[:, 2])
+    batch = m.step(S, X[:, 2], noise_free=True)
+    rows = np.array([m.step(s, x[2], noise_free=True) for s, x in zip(S, X, strict=True)])
     np.testing.assert_array_equal(batch, rows)
 
 
 @pytest.mark.parametrize('params, name', [({'dt': 0.0}, 'dt'), ({'m': -1.0}, "'m'"),
                                           ({'substeps': 0}, 'substeps'), ({'c2': float('nan')}, 'c2'),
                                           ({'process_noise_std': [0.1]}, 'process_noise_std'),
-                                          ({'preset': 'moon'}, 'preset'), ({'k_t': 0.3}, 'k_t')])
+                                          ({'preset': 'moon'}, 'preset'), ({'k_t': 0.3}, 'k_t'),
+                                          ({'tau_m': -0.1}, 'tau_m'), ({'tau_m': 0.001}, 'tau_m'),
+                                          ({'tau_m': float('inf')}, 'tau_m'),
+                                          ({'reverse_thrust_ratio': -0.5}, 'reverse_thrust_ratio'),
+                                          ({'reverse_thrust_ratio': 'x'}, 'reverse_thrust_ratio'),
+                                          ({'L0_rate': float('nan')}, 'L0_rate'),
+                                          ({'L0_rate': 'x'}, 'L0_rate'), ({'L0_walk': -1e-4}, 'L0_walk'),
+                                          ({'L0_walk': float('inf')}, 'L0_walk')])
 def test_bad_parameters_name_the_parameter(params, name):
     with pytest.raises(ModelError, match=name):
         BlimpHeave.from_params(params)

@@ -22,7 +22,7 @@ PROBE = np.random.default_rng(7).uniform([-1, -0.6, -1], [1, 0.6, 1], (20, 3))
 def reach(learner: OnlineLearner, t: float, x=None):
     """Observe a transition exactly at the current target (or at x) and run the cycle at t."""
     x = learner.target.copy() if x is None else np.asarray(x, float)
-    s_next = np.asarray(PLANT.step(x[:2], x[2:], noise_free=True))
+    s_next = PLANT.transitions(x[None])[0]          # noise-free, the motor settled on a
     learner.observe(Transition(t, x[:2], x[2:], s_next))
     return learner.cycle(t)
 

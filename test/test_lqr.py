@@ -134,9 +134,21 @@ def test_slow_targets_and_runup_off_use_the_plain_law():
     np.testing.assert_allclose(plain.command(s)[0], np.clip(law.u_ff - law.K @ (s - law.s_star), -1, 1))
 
 
+def symmetric_plant():
+    # With the preset's reverse thrust ratio (0.6) the blimp sinks at most 0.51 m/s, so the
+    # ḣ* = −0.56 m/s targets below would be out of its reach: these tests are about the tracker.
+    from blimp_sim.heave import BlimpHeave
+    return BlimpHeave.realistic(reverse_thrust_ratio=1.0)
+
+
 def heave_step(model):
+    """The noise-free plant s -> s' under a; it carries the lagged motor thrust from call to call."""
+    full = model.full_state(np.zeros(2), 0.0)
+
     def step(s, a):
-        return np.asarray(model.step(s[None], np.asarray(a, float)[None], noise_free=True))[0, :2]
+        nonlocal full
+        full = np.asarray(model.step(np.concatenate([s, full[2:]]), np.asarray(a, float), noise_free=True))
+        return full[:2]
     return step
 
 
@@ -148,8 +160,7 @@ def heave_step(model):
 ])
 def test_from_the_wrong_side_the_nominal_model_drives_the_blimp_to_s_star(s_star, a_star, s0):
     # The tracker knows only the nominal linear model (f* = A0 s* + B0 a*); the plant is BlimpHeave.
-    from blimp_sim.heave import BlimpHeave
-    step = heave_step(BlimpHeave.realistic())
+    step = heave_step(symmetric_plant())
     plain = nominal_tracker(runup=False)
     set_nominal(plain, s_star, a_star)
     assert run(plain, step, np.array(s0, float), 400)[2] is None       # the problem this solves
@@ -163,9 +174,8 @@ def test_from_the_wrong_side_the_nominal_model_drives_the_blimp_to_s_star(s_star
 
 def heave_linearisation(model, s_star, a_star, eps=1e-5):
     """Finite-difference linearisation of the noise-free BlimpHeave step at x*."""
-    def f(s, a):
-        return np.asarray(model.step(np.asarray(s, float)[None], np.asarray(a, float)[None],
-                                     noise_free=True))[0, :2]
+    def f(s, a):   # the motor settled on a (the map a model of x = [s, a] describes)
+        return model.transitions(np.concatenate([s, a])[None])[0]
     f0 = f(s_star, a_star)
     A = np.column_stack([(f(s_star + eps * e, a_star) - f0) / eps for e in np.eye(2)])
     B = ((f(s_star, a_star + eps) - f0) / eps).reshape(2, 1)
@@ -177,8 +187,7 @@ def heave_linearisation(model, s_star, a_star, eps=1e-5):
     ([0.3, 0.45], [0.7], [0.7, -0.2]),
 ])
 def test_from_the_wrong_side_the_blimp_reaches_s_star_with_its_own_linearisation(s_star, a_star, s0):
-    from blimp_sim.heave import BlimpHeave
-    model = BlimpHeave.realistic()
+    model = symmetric_plant()
     s_star, a_star = np.array(s_star), np.array(a_star)
     tr = nominal_tracker()
     tr.set_model(*heave_linearisation(model, s_star, a_star), s_star, a_star)
@@ -248,8 +257,7 @@ def test_bad_runup_parameters_are_named(kwargs, match):
 def test_recovery_survives_a_wrong_learned_linearisation():
     # Measured in the closed loop: a learned A with a spurious spring (A21 < 0) and a weak B make
     # dlqr's K_h negative; with that gain a hold above the box climbed to h = 200 m.
-    from blimp_sim.heave import BlimpHeave
-    step = heave_step(BlimpHeave.realistic())
+    step = heave_step(symmetric_plant())
     tr = nominal_tracker()
     s_star, a_star = np.array([-0.45, 0.29]), np.array([0.64])
     A, B = np.array([[0.89, 0.25], [-0.33, 1.0]]), np.array([[0.0], [0.01]])
