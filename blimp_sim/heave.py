@@ -41,13 +41,13 @@ PAPER: Dict[str, Any] = {
 
 
 class BlimpHeave(DiscreteModel):
-    """Blimp heave model; state [h, ḣ] (SI, z up), action [a], a ∈ [−1, 1] saturated.
+    """Blimp heave model; state [h, ḣ] (and T with lag; SI, z up), action [a] ∈ [−1, 1] saturated.
 
     Parameters (``from_params`` keys; presets ``realistic`` (default) and ``paper``):
     m, m_a [kg], L0 [N], k_T [N], reverse_thrust_ratio (k_T⁻/k_T), c1 [N·s/m], c2 [kg/m],
-    tau_m [s] (0: no lag), L0_rate [N/s], L0_walk [N/√s] (random walk, needs a random source),
-    dt [s], substeps, process_noise_std and sensor_noise_std [σ_h, σ_ḣ], box_low/box_high over
-    [h, ḣ, a], seed (None: noise only from an explicit rng).
+    tau_m [s] (0: no lag, else ≥ dt/substeps/2), L0_rate [N/s], L0_walk [N/√s] (random walk,
+    needs a random source), dt [s], substeps, process_noise_std and sensor_noise_std [σ_h, σ_ḣ],
+    box_low/box_high over [h, ḣ, a], seed (None: noise only from an explicit rng).
     """
 
     STATE_NAMES = ('h', 'hdot')
@@ -75,7 +75,7 @@ class BlimpHeave(DiscreteModel):
                 raise ModelError(f"parameter '{name}': must be a number, got {p[name]!r}") from None
             if not math.isfinite(p[name]):
                 raise ModelError(f"parameter '{name}': must be finite, got {p[name]!r}")
-        # RK4 on τ_m Ṫ = −T is stable for sub-steps below 2.78 τ_m; half a sub-step keeps a margin.
+        # RK4 on τ_m Ṫ = −T is stable for sub-steps up to 2.78 τ_m; up to 2 τ_m keeps a margin.
         min_tau = 0.5 * p['dt'] / p['substeps']
         if 0 < p['tau_m'] < min_tau:
             raise ModelError(f"parameter 'tau_m': must be 0 (no lag) or >= dt/substeps/2 = {min_tau:g} s "
