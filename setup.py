@@ -1,9 +1,19 @@
 """ament_python package blimp_learning: the Python packages blimp_learning and blimp_sim."""
-from glob import glob
+from pathlib import Path
 
 from setuptools import find_packages, setup
 
 package_name = 'blimp_learning'
+
+
+def share_tree(folder):
+    """data_files entries that install every file under ``folder`` to share/<package>/<folder>."""
+    entries = {}
+    for path in sorted(Path(folder).rglob('*')):
+        if path.is_file():
+            entries.setdefault(str(Path('share', package_name, path.parent)), []).append(str(path))
+    return list(entries.items())
+
 
 setup(
     name=package_name,
@@ -11,8 +21,9 @@ setup(
     packages=find_packages(exclude=['test', 'test.*', 'bench', 'bench.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
-        ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name, ['package.xml', 'LICENSE', 'README.md']),
+        # Found at run time through the ament index (blimp_learning/share.py).
+        *share_tree('config'), *share_tree('bags/samples'), *share_tree('docs'),
     ],
     # ROS (rclpy, messages) comes from apt on a robot or requirements-ros.txt here;
     # the pure-Python pins live in requirements.txt.

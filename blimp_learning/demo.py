@@ -15,8 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
+from blimp_learning.share import config_dir
+
 STALL_SECONDS = 120.0
-CONFIG = Path(__file__).resolve().parents[1] / 'config'
+CONFIG = config_dir()
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from entry_points import executable
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from test_recorder import DT_NS, command_of, state_of
@@ -265,6 +266,6 @@ def test_killed_recording_evaluates_the_recovered_prefix(tmp_path, capsys):
 
 
 def test_eval_cli_is_wired(tmp_path):
-    proc = subprocess.run([str(Path(sys.executable).parent / 'blimp'), 'eval', '--help'],
+    proc = subprocess.run([executable('blimp'), 'eval', '--help'],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and '--allow-truncated' in proc.stdout

@@ -11,11 +11,11 @@ import os
 import re
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from entry_points import executable
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
@@ -25,7 +25,7 @@ from blimp_learning.nodes.controller import ControllerNode
 from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-LEARNER = str(Path(sys.executable).parent / 'blimp_learner_node')
+LEARNER = executable('blimp_learner_node')
 SAFE = 0.07
 MODEL_TIMEOUT = 4.0     # sim seconds
 

@@ -2,9 +2,9 @@
 import os
 import signal
 import subprocess
-import sys
 from pathlib import Path
 
+from entry_points import executable
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -12,7 +12,6 @@ from blimp_learning.bag.reader import read_run
 from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS
 
 ROOT = Path(__file__).resolve().parents[1]
-BIN = Path(sys.executable).parent
 
 
 def test_entry_points_run_the_loop_and_exit_cleanly_on_a_signal(localhost_graph, ros_domain, tmp_path):
@@ -35,7 +34,7 @@ def test_entry_points_run_the_loop_and_exit_cleanly_on_a_signal(localhost_graph,
     procs = {}
     try:
         for name, cmd in commands.items():
-            procs[name] = subprocess.Popen([str(BIN / cmd[0]), *map(str, cmd[1:])], env=env,
+            procs[name] = subprocess.Popen([executable(cmd[0]), *map(str, cmd[1:])], env=env,
                                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         # Watch the loop (not the state topic: the sim waits for its 3 state subscribers) until it
         # has run ~50 simulated s and the learner has published, however loaded the machine is.

@@ -8,10 +8,9 @@ with a bad value: exit status 1, one message naming the parameter, no traceback.
 """
 import os
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
+from entry_points import executable
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
@@ -22,8 +21,6 @@ from blimp_learning.nodes.controller import ControllerNode
 from blimp_learning.nodes.learner import LearnerNode
 from blimp_learning.nodes.recorder import RecorderNode
 from blimp_sim.sim_node import BlimpSimNode, SimConfigError
-
-BIN = Path(sys.executable).parent
 
 # node, parameter, bad value, what the reason must say
 BAD = {
@@ -130,7 +127,7 @@ def test_entry_points_exit_1_with_one_line_naming_the_parameter(ros_domain, tmp_
             'rule': ['blimp_learner_node', '-p', 'rule:=nope'],
             'flush_period': ['blimp_recorder_node', '-p', f'output_dir:={tmp_path / "bag"}',
                              '-p', 'flush_period:=-1.0']}
-    procs = {name: subprocess.Popen([str(BIN / argv[0]), '--ros-args', *argv[1:]], env=env,
+    procs = {name: subprocess.Popen([executable(argv[0]), '--ros-args', *argv[1:]], env=env,
                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
              for name, argv in runs.items()}
     for name, proc in procs.items():

@@ -3,13 +3,13 @@ import errno
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from entry_points import executable
 
 from blimp_learning import msgs
 from blimp_learning.bag.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
@@ -17,7 +17,7 @@ from blimp_learning.bag.reader import open_bag, read_run
 from blimp_learning.bag.writer import TYPESTORE, BagWriteError, BagWriter
 
 ROOT = Path(__file__).resolve().parents[1]
-RECORDER = str(Path(sys.executable).parent / 'blimp_recorder_node')
+RECORDER = executable('blimp_recorder_node')
 N_STATES = 300
 DT_NS = 250_000_000
 

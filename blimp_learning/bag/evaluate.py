@@ -20,8 +20,9 @@ from blimp_learning.bag.contract import COMMAND, STATE
 from blimp_learning.bag.provenance import provenance
 from blimp_learning.bag.reader import BagError, open_bag, read_run
 from blimp_learning.learner import RULES
+from blimp_learning.share import config_dir
 
-CONFIG = Path(__file__).resolve().parents[2] / 'config'
+CONFIG = config_dir()
 PROG = 'blimp eval'
 
 
