@@ -29,7 +29,7 @@ BUDGET = 2.5
 def learner_config(**changes) -> LearnerConfig:
     """config/learner.yaml as a LearnerConfig (the node-only keys dropped)."""
     doc = yaml.safe_load((ROOT / 'config/learner.yaml').read_text())
-    params = doc['blimp_learner_node']['ros__parameters']
+    params = doc['/**/blimp_learner_node']['ros__parameters']
     names = {f.name for f in dataclasses.fields(LearnerConfig)}
     return LearnerConfig(**{**{k: v for k, v in params.items() if k in names}, **changes})
 

@@ -46,8 +46,9 @@ from blimp_sim.heave import BlimpHeave
 from blimp_sim.model import ModelError
 from blimp_sim.simulation import CommandHold, Simulation
 
-STATE_TOPIC = '/blimp/state'
-COMMAND_TOPIC = '/blimp/motor_cmd'
+# Relative: they resolve in the node's namespace (-r __ns:=/blimp2 moves them); /clock is global.
+STATE_TOPIC = 'blimp/state'
+COMMAND_TOPIC = 'blimp/motor_cmd'
 CONTRACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 #: BlimpHeave parameters the node exposes (the box is the learner's business, not the sim's).
@@ -137,7 +138,7 @@ def parameter_overrides_from_yaml(path: str, node_name: str = 'blimp_sim_node') 
     with open(path, encoding='utf-8') as f:
         doc = yaml.safe_load(f) or {}
     values: Dict[str, Any] = {}
-    for key in ('/**', node_name, '/' + node_name):
+    for key in ('/**', '/**/' + node_name, node_name, '/' + node_name):
         values.update((doc.get(key) or {}).get('ros__parameters', {}))
     return [Parameter(k, value=v) for k, v in values.items()]
 

@@ -1,5 +1,5 @@
 # blimp_controller_node: LQR tracking of the learner's target (SI units).
-blimp_controller_node:
+/**/blimp_controller_node:   # any namespace (-r __ns:=/blimp2)
   ros__parameters:
     Q: [10.0, 1.0]            # state weights [h, hdot]: 2 values (diagonal) or 4 (row-major)
     R: [1.0]                  # action weight

@@ -1,6 +1,6 @@
 # blimp_learner_node: online MOGP learning with information-gain targets (SI units).
 # Box defaults: the paper's real blimp, h in [-1, 1] m, hdot in [-0.6, 0.6] m/s, a in [-1, 1].
-blimp_learner_node:
+/**/blimp_learner_node:   # any namespace (-r __ns:=/blimp2)
   ros__parameters:
     dt: 0.25                     # s, state period of the sim or driver
     dt_tolerance: 0.2            # a state pair whose period is off by more than 20 % is rejected

@@ -1,12 +1,12 @@
 # blimp_recorder_node: --ros-args --params-file config/recorder.yaml
-blimp_recorder_node:
+/**/blimp_recorder_node:   # any namespace (-r __ns:=/blimp2)
   ros__parameters:
     output_dir: ''           # '' = bags/blimp_YYYY_MM_DD-HH_MM_SS under the working directory
-    topics:                  # contract topics, or name:pkg/msg/Type for others
-      - /blimp/state
-      - /blimp/motor_cmd
-      - /blimp/learner/target
-      - /blimp/learner/jacobians
+    topics:                  # contract topics, or name:pkg/msg/Type for others; relative names
+      - blimp/state          # resolve in the node's namespace (/blimp/state at the root)
+      - blimp/motor_cmd
+      - blimp/learner/target
+      - blimp/learner/jacobians
       - /diagnostics
       - /clock
     chunk_size: 262144       # bytes; a chunk is committed to disk when it grows past this

@@ -1,6 +1,6 @@
 # blimp_sim_node, realistic preset: the paper's real blimp (4 samples/s, box h∈[-1,1] m,
 # ḣ∈[-0.6,0.6] m/s). SI units. Run: blimp_sim_node --ros-args --params-file config/sim.yaml
-blimp_sim_node:
+/**/blimp_sim_node:   # any namespace (-r __ns:=/blimp2)
   ros__parameters:
     preset: realistic         # defaults for the physics below (read-only at run time)
     # heave model (m + m_a) ḧ = L0 + k_T·sat(a) − c1 ḣ − c2 |ḣ| ḣ

@@ -2,7 +2,7 @@
 # m = 1 kg, δt = 0.2 s (5 samples/s), box h∈[-5,5] m, ḣ∈[-1,1] m/s. The paper states no drag
 # or noise figures: drag as the realistic preset, small Gaussian process noise.
 # Run: blimp_sim_node --ros-args --params-file config/sim_paper.yaml
-blimp_sim_node:
+/**/blimp_sim_node:   # any namespace (-r __ns:=/blimp2)
   ros__parameters:
     preset: paper
     m: 1.0

@@ -130,7 +130,7 @@ def test_eval_tracking_report_counts_the_recorded_targets(evaluated, name):
     r = evaluated[name]
     rec = recorded(sample(name))
     tol = np.asarray(yaml.safe_load((ROOT / 'config' / 'controller.yaml').read_text())
-                     ['blimp_controller_node']['ros__parameters']['tolerance'])
+                     ['/**/blimp_controller_node']['ros__parameters']['tolerance'])
     # Distinct targets (a target is re-published every cycle until replaced) and, for each,
     # whether a state came within the controller's tolerance of s* before the next one.
     starts = [k for k, (_, x) in enumerate(rec['targets'])
@@ -163,7 +163,7 @@ def test_the_recorded_learner_settings_are_used_unless_a_params_file_is_given(ev
     assert 'learner settings: the learner settings recorded in the bag' in evaluated[IG]['out']
     assert f'rule {RUNS[IG]["rule"]} [recorded], seed {RUNS[IG]["seed"]} [recorded]' in evaluated[IG]['out']
     doc = yaml.safe_load((ROOT / 'config' / 'learner.yaml').read_text())
-    params = doc['blimp_learner_node']['ros__parameters']
+    params = doc['/**/blimp_learner_node']['ros__parameters']
     n_targets = len(rec['targets'])
     for n_candidates, reproduced in ((params['n_candidates'], True), (params['n_candidates'] // 2, False)):
         params['n_candidates'] = n_candidates

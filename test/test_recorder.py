@@ -362,7 +362,7 @@ def test_params_file_is_accepted(ros_domain, tmp_path):
     params = tmp_path / 'recorder.yaml'
     text = (ROOT / 'config' / 'recorder.yaml').read_text()
     doc = yaml.safe_load(text)
-    doc['blimp_recorder_node']['ros__parameters']['output_dir'] = str(out)
+    doc['/**/blimp_recorder_node']['ros__parameters']['output_dir'] = str(out)
     params.write_text(yaml.safe_dump(doc))
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen([RECORDER, '--ros-args', '--params-file', str(params)], env=env,
@@ -374,7 +374,7 @@ def test_params_file_is_accepted(ros_domain, tmp_path):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     bag = open_bag(out)
-    assert set(bag.topics) == set(doc['blimp_recorder_node']['ros__parameters']['topics'])
+    assert set(bag.topics) == set(CONTRACT)   # the relative names, resolved at the root
 
 
 # --- write failures at the node -------------------------------------------------------------

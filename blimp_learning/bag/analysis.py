@@ -67,7 +67,7 @@ def _ros_parameters(path: Union[str, Path], node: str) -> dict:
     if not isinstance(doc, dict):
         raise EvalError(f'{path}: not a ROS params file')
     values: dict = {}
-    for key in ('/**', node, '/' + node):
+    for key in ('/**', '/**/' + node, node, '/' + node):
         section = doc.get(key) or {}
         values.update(section.get('ros__parameters', {}) if isinstance(section, dict) else {})
     if not values:

@@ -3,19 +3,39 @@
 The QoS here is what the contract's publishers offer; the recorder writes it into the bag
 (``offered_qos_profiles``) so a player re-latches the transient_local topics.
 """
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
 
 # rmw's "infinite" duration, as rosbag2 writes it.
 INFINITE = QosTime(9223372036, 854775807)
 
+# The names at the root namespace, as a bag recorded there holds them. Nodes use them relative
+# (``relative(STATE)`` = 'blimp/state'), resolved in their own namespace; GLOBAL ones stay absolute.
 STATE = '/blimp/state'
 COMMAND = '/blimp/motor_cmd'
 TARGET = '/blimp/learner/target'
 JACOBIANS = '/blimp/learner/jacobians'
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
+GLOBAL = (DIAGNOSTICS, CLOCK)
+
+
+def relative(name: str) -> str:
+    """The name a node uses for contract topic ``name``: relative, except for the GLOBAL ones."""
+    return name if name in GLOBAL else name.lstrip('/')
+
+
+def relative_in_bag(name: str) -> str:
+    """A recorded topic's name without the namespace it was recorded in, if it is a contract topic.
+
+    ``/blimp2/blimp/state`` and ``/blimp/state`` give ``blimp/state``; GLOBAL and other topics
+    are returned unchanged.
+    """
+    for root in CONTRACT:
+        if root not in GLOBAL and (name == root or name.endswith(root)):
+            return relative(root)
+    return name
 
 
 def make_qos(depth: int, reliable: bool = True, transient_local: bool = False) -> Qos:
@@ -59,7 +79,9 @@ CONTRACT = {spec.name: spec for spec in [
 def topic_spec(entry: str) -> TopicSpec:
     """Spec of a contract topic name, or of ``name:pkg/msg/Type`` for any other topic.
 
-    Other topics get the default QoS (reliable, volatile, depth 10). ValueError otherwise.
+    A contract name may be relative (``blimp/state``) or absolute (``/blimp/state``); the spec
+    keeps the name as given, for the node to resolve in its namespace. Other topics get the
+    default QoS (reliable, volatile, depth 10). ValueError otherwise.
     """
     name, sep, msgtype = entry.partition(':')
     name = name.strip()
@@ -68,7 +90,9 @@ def topic_spec(entry: str) -> TopicSpec:
         if msgtype.count('/') != 2:
             raise ValueError(f'topic {entry!r}: type must be pkg/msg/Type')
         return TopicSpec(name, msgtype, make_qos(10))
-    if name not in CONTRACT:
-        raise ValueError(f'topic {name!r} is not in the contract ({", ".join(CONTRACT)}); '
+    spec = CONTRACT.get(name if name.startswith('/') else '/' + name)
+    if spec is None or (not name.startswith('/') and spec.name in GLOBAL):
+        raise ValueError(f'topic {name!r} is not in the contract '
+                         f'({", ".join(relative(n) for n in CONTRACT)}); '
                          f'give other topics as name:pkg/msg/Type')
-    return CONTRACT[name]
+    return replace(spec, name=name)

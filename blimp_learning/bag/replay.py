@@ -15,7 +15,7 @@ import sys
 import time
 from typing import Callable, Dict, Optional, Sequence
 
-from blimp_learning.bag.contract import CLOCK
+from blimp_learning.bag.contract import CLOCK, relative_in_bag
 from blimp_learning.bag.reader import Bag, BagError, BagMessage, open_bag
 
 
@@ -53,12 +53,14 @@ class BagPlayer:
     lockstep allows). ``spin``: called after each publish to let subscribers run (in-process
     tests pass ``lambda: spin_until_idle(executor)``). ``ack_timeout`` [s]: how long to wait
     for reliable subscribers' acknowledgements (0 = do not wait). ``settle`` [s]: pause after
-    each publish, for subscribers in other processes.
+    each publish, for subscribers in other processes. ``relative``: publish the contract topics
+    under their relative names, in ``node``'s namespace, whatever namespace they were recorded
+    in (default: the names as recorded).
     """
 
     def __init__(self, node, bag: Bag, topics: Optional[Sequence[str]] = None, clock: bool = True,
                  rate: Optional[float] = None, spin: Optional[Callable[[], object]] = None,
-                 ack_timeout: float = 1.0, settle: float = 0.0):
+                 ack_timeout: float = 1.0, settle: float = 0.0, relative: bool = False):
         from rclpy.duration import Duration
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
@@ -87,7 +89,8 @@ class BagPlayer:
                 raise BagError(f'{bag.path}: cannot replay {name}: message type {topic.msgtype} '
                                f'is not installed') from None
             qos = rclpy_qos(topic.qos[0], depth_min=1) if topic.qos else 10
-            self.publishers[name] = node.create_publisher(cls, name, qos)
+            self.publishers[name] = node.create_publisher(
+                cls, relative_in_bag(name) if relative else name, qos)
         self._clock_msg = Clock
         self.clock_pub = (node.create_publisher(
             Clock, CLOCK, QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -165,6 +168,9 @@ def add_arguments(parser) -> None:
                         help='topics to publish (default: all recorded but /clock)')
     parser.add_argument('--rate', type=float, default=None,
                         help='real-time factor (default: as fast as lockstep allows)')
+    parser.add_argument('--namespace', default=None, metavar='NS',
+                        help='publish the contract topics in namespace NS (/ = the root) instead of '
+                             'the one they were recorded in (/blimp2/blimp/state -> NS/blimp/state)')
     parser.add_argument('--no-clock', action='store_true',
                         help='do not publish /clock from the bag timestamps')
     parser.add_argument('--wait-subscribers', type=float, default=2.0, metavar='SEC',
@@ -187,16 +193,22 @@ def run(args) -> int:
     if bag.recovery:
         print(f'blimp replay: {bag.recovery}', file=sys.stderr)
     import rclpy
+    from rclpy.exceptions import InvalidNamespaceException
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     rclpy.init()
-    node = Node('blimp_replay')
+    try:
+        node = Node('blimp_replay', namespace=args.namespace or '')
+    except InvalidNamespaceException as exc:
+        rclpy.try_shutdown()
+        print(f'blimp replay: --namespace: {str(exc).splitlines()[0]}', file=sys.stderr)
+        return 1
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     try:
         player = BagPlayer(node, bag, topics=args.topics, clock=not args.no_clock, rate=args.rate,
                            spin=lambda: spin_until_idle(executor), ack_timeout=0.0,
-                           settle=args.settle)
+                           settle=args.settle, relative=args.namespace is not None)
         missing = player.wait_for_subscribers(args.wait_subscribers)
         if missing:
             node.get_logger().warning(f'no subscriber yet on {", ".join(missing)}; publishing anyway')

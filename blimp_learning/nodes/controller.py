@@ -133,12 +133,12 @@ class ControllerNode(Node):
         self._last_state_wall = None
         self._stalled = False
         self._apply(self.config)
-        self.cmd_pub = self.create_publisher(Float64MultiArray, '/blimp/motor_cmd', STATE_QOS)
+        self.cmd_pub = self.create_publisher(Float64MultiArray, 'blimp/motor_cmd', STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.state_sub = self.create_subscription(Odometry, '/blimp/state', self.on_state, STATE_QOS)
+        self.state_sub = self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS)
         learner_subs = [
-            self.create_subscription(Float64MultiArray, '/blimp/learner/target', self.on_target, LATCHED_QOS),
-            self.create_subscription(Float64MultiArray, '/blimp/learner/jacobians', self.on_jacobians,
+            self.create_subscription(Float64MultiArray, 'blimp/learner/target', self.on_target, LATCHED_QOS),
+            self.create_subscription(Float64MultiArray, 'blimp/learner/jacobians', self.on_jacobians,
                                      LATCHED_QOS)]
         # One state source and one learner: with more, the safe command (docs/security.md).
         self.sources = (SourceWatch(self, [self.state_sub, *learner_subs],

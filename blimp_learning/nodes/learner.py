@@ -99,11 +99,11 @@ class LearnerNode(Node):
         self._pool = None if c.inline_cycle else ThreadPoolExecutor(max_workers=1)
         self._future = None
         self._last_save = time.monotonic()
-        self.target_pub = self.create_publisher(Float64MultiArray, '/blimp/learner/target', LATCHED_QOS)
-        self.jac_pub = self.create_publisher(Float64MultiArray, '/blimp/learner/jacobians', LATCHED_QOS)
+        self.target_pub = self.create_publisher(Float64MultiArray, 'blimp/learner/target', LATCHED_QOS)
+        self.jac_pub = self.create_publisher(Float64MultiArray, 'blimp/learner/jacobians', LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        subs = [self.create_subscription(Odometry, '/blimp/state', self.on_state, STATE_QOS),
-                self.create_subscription(Float64MultiArray, '/blimp/motor_cmd', self.on_command, STATE_QOS)]
+        subs = [self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS),
+                self.create_subscription(Float64MultiArray, 'blimp/motor_cmd', self.on_command, STATE_QOS)]
         # One state source and one commander, or the transitions would mix two vehicles: pair nothing.
         self.sources = (SourceWatch(self, subs, 'blimp_learning/learner/sources', c.source_check_period,
                                     self._on_sources, self.diag_pub)

@@ -7,6 +7,7 @@ spinning, drain what DDS already delivered, and close the bag (summary and metad
 import importlib
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from rcl_interfaces.msg import ParameterDescriptor
@@ -15,7 +16,7 @@ from rclpy.executors import ExternalShutdownException, TimeoutException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from blimp_learning.bag.contract import CONTRACT, TopicSpec, topic_spec
+from blimp_learning.bag.contract import CONTRACT, TopicSpec, relative, topic_spec
 from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, BagWriteError, BagWriter
 from blimp_learning.node_main import STOP_POLL_S, ros_session
 from blimp_learning.source_watch import publishers
@@ -47,8 +48,10 @@ class RecorderNode(Node):
     """Records every topic of ``topics`` into the bag at ``output_dir``.
 
     Parameters: ``output_dir`` ('' = timestamped folder under bags/), ``topics`` (contract
-    names or ``name:pkg/msg/Type``), ``chunk_size`` [bytes], ``flush_period`` [s of wall time,
-    0 = only at chunk_size], ``fsync``, ``queue_depth``, ``source_check_period`` [s of wall
+    names or ``name:pkg/msg/Type``; relative ones resolve in the node's namespace and the bag
+    holds the resolved names, so in /blimp2 the default records /blimp2/blimp/state),
+    ``chunk_size`` [bytes], ``flush_period`` [s of wall time, 0 = only at chunk_size], ``fsync``,
+    ``queue_depth``, ``source_check_period`` [s of wall
     time between looks at each topic's publishers, 0 = off; the nodes seen go into
     metadata.yaml's ``custom_data``, see ``sources.SourceLog``]. All are read once at start-up, so
     they are read-only: a run-time change is refused with the reason, not silently ignored.
@@ -59,7 +62,7 @@ class RecorderNode(Node):
         super().__init__('blimp_recorder_node', **kwargs)
         fixed = ParameterDescriptor(read_only=True)
         self.declare_parameter('output_dir', '', fixed)
-        self.declare_parameter('topics', list(CONTRACT), fixed)
+        self.declare_parameter('topics', [relative(name) for name in CONTRACT], fixed)
         self.declare_parameter('chunk_size', DEFAULT_CHUNK_SIZE, fixed)
         self.declare_parameter('flush_period', 1.0, fixed)
         self.declare_parameter('fsync', False, fixed)
@@ -73,8 +76,9 @@ class RecorderNode(Node):
                 raise BagWriteError(f'parameter {name}: {why}')
         output = self.get_parameter('output_dir').value or default_output_dir()
         try:
-            specs = [topic_spec(entry) for entry in self.get_parameter('topics').value]
-        except ValueError as exc:
+            specs = [replace(spec, name=self.resolve_topic_name(spec.name))
+                     for spec in map(topic_spec, self.get_parameter('topics').value)]
+        except (ValueError, RuntimeError) as exc:   # RuntimeError: rcl's name validation
             raise BagWriteError(f'parameter topics: {exc}') from None
         self.writer = BagWriter(output, specs, chunk_size=self.get_parameter('chunk_size').value,
                                 fsync=self.get_parameter('fsync').value).open()

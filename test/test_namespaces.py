@@ -1,0 +1,90 @@
+"""Two blimps on one domain: two whole loops (sim, learner, controller) in /blimp1 and /blimp2.
+
+Every node uses relative topic names, so a namespace moves a whole loop. The loops see each
+other (one context, one domain) but must not hear each other: each learner's transitions are
+made of its own sim's states, and every contract topic of a namespace has only that
+namespace's nodes on it. The two sims have different physics (thrust and lift), so a mixed-up
+stream would also break the pairing. A recorder in /blimp2 with its default topic list records
+/blimp2's topics. Wall time (no /clock: it is global, two sims cannot both own it).
+"""
+from pathlib import Path
+
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+
+from blimp_learning import msgs
+from blimp_learning.bag.reader import open_bag
+from blimp_learning.nodes.common import STATE_QOS
+from blimp_learning.nodes.controller import ControllerNode
+from blimp_learning.nodes.learner import LearnerNode
+from blimp_learning.nodes.recorder import RecorderNode
+from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
+PHYSICS = {'/blimp1': {'k_T': 0.3, 'L0': 0.02, 'seed': 1}, '/blimp2': {'k_T': 0.6, 'L0': -0.03, 'seed': 2}}
+CONTRACT_TOPICS = ('blimp/state', 'blimp/motor_cmd', 'blimp/learner/target', 'blimp/learner/jacobians')
+
+
+def params(file, node, **extra):
+    from rclpy.parameter import Parameter
+    return parameter_overrides_from_yaml(str(CONFIG / file), node) + [
+        Parameter(k, value=v) for k, v in extra.items()]
+
+
+def loop(graph, ns):
+    """The three nodes of one blimp in namespace ``ns``, on wall time, the sim 8× real time."""
+    ctx = graph.context
+    sim = graph.add(BlimpSimNode(context=ctx, namespace=ns, parameter_overrides=params(
+        'sim.yaml', 'blimp_sim_node', lockstep=True, real_time_factor=8.0, wait_for_subscribers=2,
+        **PHYSICS[ns])))
+    learner = graph.add(LearnerNode(context=ctx, namespace=ns, parameter_overrides=params(
+        'learner.yaml', 'blimp_learner_node', inline_cycle=True, retrain_period=0.5, seed=0)))
+    controller = graph.add(ControllerNode(context=ctx, namespace=ns, parameter_overrides=params(
+        'controller.yaml', 'blimp_controller_node')))
+    return sim, learner, controller
+
+
+def test_two_namespaces_run_two_loops_without_cross_talk(graph, tmp_path):
+    loops = {ns: loop(graph, ns) for ns in PHYSICS}
+    recorder = graph.add(RecorderNode(context=graph.context, namespace='/blimp2', parameter_overrides=params(
+        'recorder.yaml', 'blimp_recorder_node', output_dir=str(tmp_path / 'bag2'))))
+    states = {ns: set() for ns in PHYSICS}
+    probe = graph.add(Node('probe', context=graph.context))
+    for ns in PHYSICS:
+        probe.create_subscription(Odometry, f'{ns}/blimp/state',
+                                  lambda m, ns=ns: states[ns].add(tuple(msgs.state_from_msg(m)[1])),
+                                  STATE_QOS)
+
+    def learned_enough():
+        return all(len(lrn.learner.buffer) >= 40 and lrn.last_publication is not None
+                   for _, lrn, _ in loops.values())
+
+    assert graph.spin_until(learned_enough, timeout=120.0), {
+        ns: (len(lrn.learner.buffer), dict(lrn.pairer.rejected)) for ns, (_, lrn, _) in loops.items()}
+    recorder.close_bag()
+
+    for ns, (sim, learner, controller) in loops.items():
+        other = next(o for o in PHYSICS if o != ns)
+        assert sim.state_pub.topic_name == f'{ns}/blimp/state'
+        for topic in CONTRACT_TOPICS:
+            ends = probe.get_publishers_info_by_topic(f'{ns}/{topic}') + \
+                probe.get_subscriptions_info_by_topic(f'{ns}/{topic}')
+            assert {e.node_namespace for e in ends} - {'/'} == {ns}, (topic, ends)
+        # Each transition is two consecutive states of this blimp's own sim, none of the other's.
+        ends = {tuple(s) for tr in learner.learner.buffer for s in (tr.s, tr.s_next)}
+        assert ends <= states[ns]
+        assert not ends & states[other]
+        assert not learner.pairer.rejected.get('period')
+        assert controller.counts['received_target'] >= 1 and controller.counts['commands'] > 0
+    assert len(states['/blimp1'] & states['/blimp2']) == 0
+
+    bag = open_bag(tmp_path / 'bag2')
+    assert {'/blimp2/blimp/state', '/blimp2/blimp/motor_cmd', '/blimp2/blimp/learner/target',
+            '/blimp2/blimp/learner/jacobians', '/diagnostics', '/clock'} == set(bag.topics)
+    recorded = {tuple(msgs.state_from_msg(m)[1]) for m in _decoded(bag, '/blimp2/blimp/state')}
+    assert recorded and recorded <= states['/blimp2']
+
+
+def _decoded(bag, topic):
+    from rclpy.serialization import deserialize_message
+    return [deserialize_message(bytes(m.data), Odometry) for m in bag.messages([topic])]
