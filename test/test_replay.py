@@ -136,3 +136,26 @@ def test_cli_replay_reaches_another_process(tmp_path, ros_domain, graph):
     assert 'replayed 30 messages' in err
     assert [z for z, _ in got] == [0.01 * k for k in range(30)]
     assert [c for _, c in got] == [(k + 1) * DT_NS for k in range(30)]
+
+
+def test_replay_into_a_namespace_publishes_the_contract_topics_there(graph, recorded):
+    """relative=True (the CLI's --namespace): /blimp/state of the bag goes to /blimp2/blimp/state."""
+    from rclpy.node import Node
+
+    from blimp_learning.bag.contract import relative_in_bag
+    from blimp_learning.bag.replay import BagPlayer, spin_until_idle
+    moved = ['/blimp2' + t for t in (STATE, COMMAND)]
+    _, got = listener(graph, 'in_blimp2', (STATE, COMMAND))   # the root names: must stay silent
+    node = graph.add(Node('player', namespace='/blimp2', context=graph.context))
+    player = BagPlayer(node, recorded, topics=[STATE, COMMAND, DIAGNOSTICS], relative=True,
+                       spin=lambda: spin_until_idle(graph.executor))
+    assert sorted(p.topic_name for p in player.publishers.values()) == sorted(moved + [DIAGNOSTICS])
+    assert relative_in_bag('/blimp2/blimp/state') == relative_in_bag(STATE) == 'blimp/state'
+    assert relative_in_bag('/other/topic') == '/other/topic' and relative_in_bag(CLOCK) == CLOCK
+    probe = graph.add(Node('probe2', context=graph.context))
+    seen = []
+    from std_msgs.msg import Float64MultiArray
+    probe.create_subscription(Float64MultiArray, moved[1], seen.append, 10)
+    assert player.wait_for_subscribers(10.0, [COMMAND]) == []
+    player.play()
+    assert len(seen) == 100 and got == []
