@@ -7,10 +7,12 @@
   <maintainer email="dev@blimp-learning.invalid">blimp_learning developers</maintainer>
   <license>Apache-2.0</license>
 
+  <!-- Every third-party import of blimp_learning/ and blimp_sim/ (test_dependencies.py checks both ways). -->
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
-  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
@@ -18,12 +20,18 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- control, mcap, mcap-ros2-support, rosbags, threadpoolctl: pip (requirements.txt); no rosdep keys verified -->
+  <!-- No rosdep key (none known; a missing key fails the whole `rosdep install`), so
+       `pip install -r requirements.txt` installs them: control (python-control), mcap, rosbags,
+       threadpoolctl (Debian has python3-threadpoolctl, rosdep has no key for it that we know of). -->
 
-  <test_depend>ament_flake8</test_depend>
-  <test_depend>ament_pep257</test_depend>
   <test_depend>domain_coordinator</test_depend>
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-pytest-timeout</test_depend>
+  <test_depend>python3-catkin-pkg</test_depend>
+  <test_depend>python3-sklearn</test_depend>
+  <!-- Tests without a rosdep key, from `pip install -r requirements-dev.txt`: ruff (the linter
+       test_foundation.py runs), mcap-ros2-support (a second MCAP reader), colcon-common-extensions
+       (test_colcon.py). -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -18,6 +18,9 @@ def test_package_xml_is_valid_format_3():
     assert pkg.get_build_type() == 'ament_python'
     exec_names = {d.name for d in pkg.exec_depends}
     assert {'rclpy', 'std_msgs', 'nav_msgs', 'diagnostic_msgs', 'rosgraph_msgs'} <= exec_names
+    assert pkg.licenses == ['Apache-2.0']
+    license_text = (ROOT / 'LICENSE').read_text()
+    assert 'Apache License' in license_text and 'Version 2.0, January 2004' in license_text
 
 
 def test_setup_names_match_package_and_marker():
