@@ -9,6 +9,7 @@ stream would also break the pairing. A recorder in /blimp2 with its default topi
 """
 from pathlib import Path
 
+from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
@@ -50,6 +51,9 @@ def test_two_namespaces_run_two_loops_without_cross_talk(graph, tmp_path):
         'recorder.yaml', 'blimp_recorder_node', output_dir=str(tmp_path / 'bag2'))))
     states = {ns: set() for ns in PHYSICS}
     probe = graph.add(Node('probe', context=graph.context))
+    statuses = set()
+    probe.create_subscription(DiagnosticArray, '/diagnostics',
+                              lambda m: statuses.update((s.name, s.hardware_id) for s in m.status), 10)
     for ns in PHYSICS:
         probe.create_subscription(Odometry, f'{ns}/blimp/state',
                                   lambda m, ns=ns: states[ns].add(tuple(msgs.state_from_msg(m)[1])),
@@ -77,6 +81,9 @@ def test_two_namespaces_run_two_loops_without_cross_talk(graph, tmp_path):
         assert not learner.pairer.rejected.get('period')
         assert controller.counts['received_target'] >= 1 and controller.counts['commands'] > 0
     assert len(states['/blimp1'] & states['/blimp2']) == 0
+    # On the global /diagnostics each status names its blimp.
+    assert {('blimp_learning/learner', 'blimp1'), ('blimp_learning/learner', 'blimp2')} <= statuses
+    assert {hw for _, hw in statuses} == {'blimp1', 'blimp2'}
 
     bag = open_bag(tmp_path / 'bag2')
     assert {'/blimp2/blimp/state', '/blimp2/blimp/motor_cmd', '/blimp2/blimp/learner/target',

@@ -118,7 +118,13 @@ def status(name: str, level: str, message: str, values: Dict) -> DiagnosticStatu
 
 
 def diagnostic_array(node: Node, *statuses: DiagnosticStatus) -> DiagnosticArray:
-    """A DiagnosticArray stamped with the node's clock."""
+    """A DiagnosticArray stamped with the node's clock.
+
+    /diagnostics is global: with two blimps the statuses tell them apart by ``hardware_id``, the
+    node's namespace (``blimp2`` in /blimp2; ``blimp`` at the root).
+    """
+    for s in statuses:
+        s.hardware_id = node.get_namespace().strip('/') or 'blimp'
     msg = DiagnosticArray(status=list(statuses))
     msg.header.stamp = node.get_clock().now().to_msg()
     return msg
