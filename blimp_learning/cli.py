@@ -29,7 +29,11 @@ def _load(name: str):
 def main(argv=None) -> int:
     """Dispatch `blimp COMMAND [args]`; return the exit code."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    parser = argparse.ArgumentParser(prog='blimp', description=__doc__.splitlines()[0])
+    from blimp_learning.share import config_dir, docs_dir, samples_dir
+    parser = argparse.ArgumentParser(
+        prog='blimp', description=__doc__.splitlines()[0],
+        formatter_class=argparse.RawDescriptionHelpFormatter,   # the paths unwrapped
+        epilog=f'node config: {config_dir()}\nsample bags: {samples_dir()}\ndocs:        {docs_dir()}')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND')
     for name, (_, help_text) in COMMANDS.items():
         sub.add_parser(name, help=help_text, add_help=False)

@@ -88,3 +88,5 @@ def test_colcon_build_then_a_node_and_blimp_demo_run_from_the_install(localhost_
     assert (run_dir / 'sim_random_eval.csv').is_file()
     replayed = blimp('replay', run_dir / 'bag', '--wait-subscribers', 0, '--settle', 0)
     assert 'replayed' in replayed.stderr
+    shown = blimp('--help').stdout
+    assert all(str(share / data) in shown for data in ('config', 'bags/samples', 'docs')), shown

@@ -20,7 +20,7 @@ from blimp_learning.bag.contract import COMMAND, STATE
 from blimp_learning.bag.provenance import provenance
 from blimp_learning.bag.reader import BagError, open_bag, read_run
 from blimp_learning.learner import RULES
-from blimp_learning.share import config_dir
+from blimp_learning.share import config_dir, samples_dir
 
 CONFIG = config_dir()
 PROG = 'blimp eval'
@@ -28,7 +28,7 @@ PROG = 'blimp eval'
 
 def add_arguments(parser) -> None:
     """Arguments of `blimp eval`."""
-    parser.add_argument('bag', help='bag directory (or its .mcap file)')
+    parser.add_argument('bag', help=f'bag directory (or its .mcap file); samples in {samples_dir()}')
     parser.add_argument('--out', default=None, metavar='DIR',
                         help='folder for the CSV and PNG (default: beside the bag)')
     parser.add_argument('--learner-config', default=None, metavar='YAML',
