@@ -60,7 +60,8 @@ class SourceWatch:
         if changes or self.guard.holding:
             level, message, values = self.guard.report()
             msg = DiagnosticArray(status=[DiagnosticStatus(
-                level=LEVELS[level], name=self.status_name, message=message, hardware_id='blimp',
+                level=LEVELS[level], name=self.status_name, message=message,
+                hardware_id=self.node.get_namespace().strip('/') or 'blimp',   # as nodes.common's
                 values=[KeyValue(key=k, value=v) for k, v in values.items()])])
             msg.header.stamp = self.node.get_clock().now().to_msg()
             self.diag_pub.publish(msg)
