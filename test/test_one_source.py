@@ -20,6 +20,7 @@ from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
 from blimp_learning.bag import evaluate
+from blimp_learning.bag.contract import COMMAND
 from blimp_learning.bag.reader import open_bag
 from blimp_learning.demo import build_graph
 from blimp_learning.nodes.common import STATE_QOS
@@ -71,7 +72,8 @@ def test_a_second_commander_holds_the_sim_on_the_safe_action_until_it_leaves(gra
 
     assert command_and_step(0.6, 'commands_accepted') == [0.6]
     teleop = graph.add(Node('teleop', context=graph.context, namespace='/bench'))
-    intruder = teleop.create_publisher(Float64MultiArray, COMMAND_TOPIC, CONTRACT_QOS)
+    # Absolute: the relative name would resolve in /bench, beside the loop, not on it.
+    intruder = teleop.create_publisher(Float64MultiArray, COMMAND, CONTRACT_QOS)
     assert graph.spin_until(lambda: sim.sources.guard.holding)
     intruder.publish(msgs.command_to_msg([0.9]))
     sim.step_once()                                   # the held 0.6 was dropped at the trip
@@ -180,9 +182,9 @@ def test_a_bag_recorded_with_a_second_commander_is_flagged_by_blimp_eval(graph, 
     assert 'MORE THAN ONE SOURCE' in line and '/blimp/motor_cmd: 2 at once' in line, line
     assert '/teleop' in line and 'blimp_sim/sources' in line and 'blimp_learning/learner/sources' in line
     log = SourceLog.from_json(open_bag(bag).metadata['custom_data'][CUSTOM_DATA_KEY])
-    assert log.nodes[COMMAND_TOPIC] == ['/blimp_controller_node', '/teleop']
+    assert log.nodes[COMMAND] == ['/blimp_controller_node', '/teleop']
     assert log.nodes['/blimp/state'] == ['/blimp_sim_node'] and log.most['/blimp/state'] == 1
-    (start, end), = log.multiple[COMMAND_TOPIC]      # sim time, as the bag's stamps
+    (start, end), = log.multiple[COMMAND]      # sim time, as the bag's stamps
     assert 19.0 <= start <= end <= t_resume + 1.0     # the teleop came at 20 s and left before t_resume
 
 
