@@ -3,13 +3,13 @@ import errno
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
+from entry_points import executable
 
 from blimp_learning import msgs
 from blimp_learning.bag.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
@@ -17,7 +17,7 @@ from blimp_learning.bag.reader import open_bag, read_run
 from blimp_learning.bag.writer import TYPESTORE, BagWriteError, BagWriter
 
 ROOT = Path(__file__).resolve().parents[1]
-RECORDER = str(Path(sys.executable).parent / 'blimp_recorder_node')
+RECORDER = executable('blimp_recorder_node')
 N_STATES = 300
 DT_NS = 250_000_000
 
@@ -362,7 +362,7 @@ def test_params_file_is_accepted(ros_domain, tmp_path):
     params = tmp_path / 'recorder.yaml'
     text = (ROOT / 'config' / 'recorder.yaml').read_text()
     doc = yaml.safe_load(text)
-    doc['blimp_recorder_node']['ros__parameters']['output_dir'] = str(out)
+    doc['/**/blimp_recorder_node']['ros__parameters']['output_dir'] = str(out)
     params.write_text(yaml.safe_dump(doc))
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     proc = subprocess.Popen([RECORDER, '--ros-args', '--params-file', str(params)], env=env,
@@ -374,7 +374,7 @@ def test_params_file_is_accepted(ros_domain, tmp_path):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 0, err
     bag = open_bag(out)
-    assert set(bag.topics) == set(doc['blimp_recorder_node']['ros__parameters']['topics'])
+    assert set(bag.topics) == set(CONTRACT)   # the relative names, resolved at the root
 
 
 # --- write failures at the node -------------------------------------------------------------
