@@ -122,7 +122,7 @@ def _config_dir(tmp_path, **sim_changes):
     for path in (ROOT / 'config').glob('*.yaml'):
         (out / path.name).write_text(path.read_text())
     doc = yaml.safe_load((out / 'sim.yaml').read_text())
-    doc['blimp_sim_node']['ros__parameters'].update(sim_changes)
+    next(iter(doc.values()))['ros__parameters'].update(sim_changes)   # the key is /**/blimp_sim_node
     (out / 'sim.yaml').write_text(yaml.safe_dump(doc))
     return out
 
