@@ -6,12 +6,13 @@ state → (pairing, learner, controller) → command → next state, with the le
 learner's cycle and the soak; ``blimp demo`` runs the real nodes instead.
 """
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import List, Optional, Tuple
 
 import numpy as np
 
-from blimp_learning.control.lqr import LQRTracker, ModelRejected
-from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner
+from blimp_learning.control.lqr import LQRTracker
+from blimp_learning.control.supervisor import Supervisor
+from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner, Publication
 from blimp_learning.transitions import TransitionPairer
 
 
@@ -49,32 +50,42 @@ class LoopRecord:
     fit_seconds: List[float] = field(default_factory=list)
     commands: List[float] = field(default_factory=list)
     reports: List[CycleReport] = field(default_factory=list)
+    publications: List[Tuple[float, Publication]] = field(default_factory=list)   # (t, what was sent)
 
 
 class ClosedLoop:
-    """Sim + learner + LQR tracker, stepped once per sim period."""
+    """Sim + learner + supervised LQR tracker, stepped once per sim period.
+
+    The learner's publications go through the controller's ``Supervisor`` stamped with the
+    cycle's time, as the nodes' messages are: with no new publication the last law stays in use
+    until it is ``model_timeout`` old. ``dt_tolerance`` and the supervisor's settings default to
+    the learner and controller nodes' defaults.
+    """
 
     def __init__(self, simulation, config: LearnerConfig, Q, R, tolerance, retrain_period: float = 2.5,
-                 safe_command: float = 0.0, test=None):
+                 safe_command: float = 0.0, test=None, dt_tolerance: float = 0.2,
+                 model_timeout: float = 10.0):
         self.sim = simulation
         self.learner = OnlineLearner(config)
-        self.pairer = TransitionPairer(config.dt, 0.2, config.x_lo, config.x_hi, config.n_actions)
-        self.tracker = LQRTracker(Q, R, tolerance)
+        self.pairer = TransitionPairer(config.dt, dt_tolerance, config.x_lo, config.x_hi, config.n_actions)
+        self.supervisor = Supervisor(LQRTracker(Q, R, tolerance), config.x_lo, config.x_hi,
+                                     safe_command, model_timeout)
         self.retrain_period = retrain_period
-        self.safe = np.array([safe_command])
         self.test = test
         self.next_cycle = retrain_period
         self.record = LoopRecord()
 
+    @property
+    def tracker(self) -> LQRTracker:
+        """The supervised tracker."""
+        return self.supervisor.tracker
+
     def _cycle(self, t: float) -> None:
         pub, report = self.learner.cycle(t)
         if pub is not None:
-            try:
-                self.tracker.set_model(pub.A, pub.B, pub.f, pub.s_star, pub.a_star)
-            except ModelRejected:
-                self.learner.counts['model_rejected'] += 1
-        else:
-            self.tracker.law = None
+            self.record.publications.append((t, pub))
+            self.supervisor.on_target(t, pub.model_seq, pub.s_star, pub.a_star)
+            self.supervisor.on_jacobians(t, pub.model_seq, pub.A, pub.B, pub.f)
         r = self.record
         r.t.append(t)
         r.active.append(report.active_set_size)
@@ -95,7 +106,7 @@ class ClosedLoop:
         if t + 1e-9 >= self.next_cycle:
             self._cycle(t)
             self.next_cycle += self.retrain_period
-        a = self.tracker.command(s)[0] if self.tracker.law is not None else self.safe
+        a = self.supervisor.command(t, s)
         self.pairer.on_command(a)
         self.record.commands.append(float(a[0]))
         self.sim.step(a)

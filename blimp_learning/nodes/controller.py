@@ -1,16 +1,17 @@
 """blimp_controller_node: LQR tracking of the learner's target, one command per state.
 
-Subscribes /blimp/state, /blimp/learner/target and /blimp/learner/jacobians; pairs target and
-Jacobians by model_seq, computes the law with ``control.lqr.LQRTracker`` and publishes
-/blimp/motor_cmd on every state message. A missing, stale, non-finite or uncontrollable model
-gives the safe command and a WARN on /diagnostics; so does a stalled state stream (watched on
-the steady clock, since under sim time a stalled sim also stops the clock). Targets at speed are
-approached from a run-up point and a state far outside the box is steered back (``runup`` and
-the parameters after it; the law is ``control.lqr``'s); the phase is on /diagnostics. With more
-than one publisher on the state or the learner's topics (``source_watch``, every
-``source_check_period``) it publishes the safe command until one remains.
+Subscribes /blimp/state, /blimp/learner/target and /blimp/learner/jacobians; the pairing of
+target and Jacobians, the model's ageing and the fallback are ``control.supervisor``'s, the law
+``control.lqr.LQRTracker``'s; publishes /blimp/motor_cmd on every state message. A missing,
+stale, non-finite or uncontrollable model gives the safe command and a WARN on /diagnostics; so
+does a stalled state stream (watched on the steady clock, since under sim time a stalled sim
+also stops the clock). Targets at speed are approached from a run-up point and a state far
+outside the box is steered back (``runup`` and the parameters after it; the law is
+``control.lqr``'s); the phase is on /diagnostics. With more than one publisher on the state or
+the learner's topics (``source_watch``, every ``source_check_period``) it publishes the safe
+command until one remains.
 """
-from collections import Counter, OrderedDict
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +22,8 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
-from blimp_learning.control.lqr import LQRTracker, ModelRejected, validate_weights
+from blimp_learning.control.lqr import LQRTracker, validate_weights
+from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.nodes.common import (
     LATCHED_QOS,
     STATE_QOS,
@@ -121,18 +123,11 @@ class ControllerNode(Node):
         super().__init__('blimp_controller_node', **kwargs)
         self.config = declare_config(self, ControllerConfig, on_change=self._apply,
                                      fixed=('diagnostics_period', 'source_check_period'))
-        self.counts: Counter = Counter()
         self.log = RateLimitedLog(self.get_logger(), self.config.warn_period)
-        self._targets: OrderedDict = OrderedDict()     # model_seq -> (t, s*, a*)
-        self._jacobians: OrderedDict = OrderedDict()   # model_seq -> (t, A, B, f)
-        self._paired: OrderedDict = OrderedDict()      # model_seqs that were paired (recent)
-        self.model_seq = None
-        self.model_stamp = None
-        self.fallback = 'no_model'
-        self.was_reached = False
+        self.supervisor = Supervisor(*self._supervisor_settings(self.config), warn=self.log.warn)
+        self.counts: Counter = self.supervisor.counts
         self._last_state_wall = None
         self._stalled = False
-        self._apply(self.config)
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'blimp/motor_cmd', STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.state_sub = self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS)
@@ -149,23 +144,28 @@ class ControllerNode(Node):
         self.create_timer(0.1, self.watch_state, clock=steady)
         self.create_timer(self.config.diagnostics_period, self.publish_diagnostics, clock=steady)
 
+    @staticmethod
+    def _supervisor_settings(config: ControllerConfig) -> tuple:
+        tracker = LQRTracker(_square(config.Q, N_STATES, 'Q'), _square(config.R, N_ACTIONS, 'R'),
+                             config.tolerance, **config.tracker_kwargs())
+        return tracker, config.x_lo, config.x_hi, config.safe_command, config.model_timeout
+
     def _apply(self, config: ControllerConfig) -> None:
         self.config = config
-        self.tracker = LQRTracker(_square(config.Q, N_STATES, 'Q'), _square(config.R, N_ACTIONS, 'R'),
-                                  config.tolerance, **config.tracker_kwargs())
-        self.lo, self.hi = np.asarray(config.x_lo), np.asarray(config.x_hi)
-        if hasattr(self, 'log'):
-            self.log.period = config.warn_period
-        if self.model_seq is not None:
-            self._try_pair(self.model_seq)
+        self.log.period = config.warn_period
+        self.supervisor.configure(*self._supervisor_settings(config))
+
+    # The supervisor's state, read by tests and diagnostics.
+    tracker = property(lambda self: self.supervisor.tracker)
+    model_seq = property(lambda self: self.supervisor.model_seq)
+    model_stamp = property(lambda self: self.supervisor.model_stamp)
+    fallback = property(lambda self: self.supervisor.fallback)
 
     def _on_sources(self, guard, changes) -> None:
         # Targets and Jacobians that came before the look at the graph may be the other learner's:
         # forget them and the model; the learner republishes its target every cycle.
         if changes and self._learner_intruded():
-            self._targets.clear()
-            self._jacobians.clear()
-            self.model_seq, self.model_stamp = None, None
+            self.supervisor.forget()
 
     def _learner_intruded(self) -> bool:
         return self.sources is not None and any(
@@ -177,80 +177,33 @@ class ControllerNode(Node):
             return 'state_sources'
         return 'learner_sources' if self._learner_intruded() else ''
 
-    def _reject(self, kind: str, exc) -> None:
-        self.counts[f'rejected_{kind}'] += 1
-        self.log.warn(kind, str(exc))
-
     # --- callbacks ---------------------------------------------------------------------------
 
     def on_target(self, msg: Float64MultiArray) -> None:
-        """Keep the target under its model_seq and try to pair it with Jacobians."""
+        """Hand the target to the supervisor (kept under its model_seq, paired with Jacobians)."""
         self.counts['received_target'] += 1
         try:
             t, seq, s_star, a_star = msgs.target_from_msg(msg, N_STATES, N_ACTIONS)
-            x = np.concatenate([s_star, a_star])
-            if np.any(x < self.lo) or np.any(x > self.hi):
-                raise ValueError(f'target {x.round(3).tolist()} outside the box')
         except ValueError as exc:
-            self._reject('target', exc)
+            self.supervisor.reject('target', exc)
             return
         if self._learner_intruded():
             self.counts['ignored_target'] += 1
             return
-        self._remember(self._targets, seq, (t, s_star, a_star), 'target')
-        self._try_pair(seq)
+        self.supervisor.on_target(t, seq, s_star, a_star)
 
     def on_jacobians(self, msg: Float64MultiArray) -> None:
-        """Keep the Jacobians under their model_seq and try to pair them with a target."""
+        """Hand the Jacobians to the supervisor (kept under their model_seq, paired with a target)."""
         self.counts['received_jacobians'] += 1
         try:
             t, seq, _, A, B, f = msgs.jacobians_from_msg(msg, N_STATES, N_ACTIONS)
         except ValueError as exc:
-            self._reject('jacobians', exc)
+            self.supervisor.reject('jacobians', exc)
             return
         if self._learner_intruded():
             self.counts['ignored_jacobians'] += 1
             return
-        self._remember(self._jacobians, seq, (t, A, B, f), 'jacobians')
-        self._try_pair(seq)
-
-    def _remember(self, store: OrderedDict, seq: int, value, kind: str) -> None:
-        """Keep the latest 8 per kind; one dropped unpaired (its seq never matched) is counted."""
-        store[seq] = value
-        store.move_to_end(seq)
-        while len(store) > 8:
-            old, _ = store.popitem(last=False)
-            if old not in self._paired:
-                self.counts[f'unpaired_{kind}'] += 1
-                self.log.warn(f'unpaired_{kind}', f'model_seq {old} never matched a '
-                              f'{"target" if kind == "jacobians" else "Jacobian"}: dropped unused')
-
-    def _try_pair(self, seq: int) -> None:
-        """Use target and Jacobians of one publication: the same model_seq and the same stamp.
-
-        The stamp matters when a learner restarts from a saved state: its model_seqs start
-        again from the saved one, and the old learner's Jacobians of that seq must not meet
-        the new learner's target.
-        """
-        if seq not in self._targets or seq not in self._jacobians:
-            return
-        t_target, s_star, a_star = self._targets[seq]
-        t, A, B, f = self._jacobians[seq]
-        if t != t_target:
-            return
-        self._paired[seq] = True
-        self._paired.move_to_end(seq)
-        while len(self._paired) > 16:
-            self._paired.popitem(last=False)
-        try:
-            self.tracker.set_model(A, B, f, s_star, a_star)
-        except ModelRejected as exc:
-            self._reject('model', exc)
-            self.model_seq, self.fallback = None, 'rejected_model'
-            return
-        if seq != self.model_seq:          # a re-publication of the same target keeps its state
-            self.was_reached = False
-        self.model_seq, self.model_stamp = seq, t
+        self.supervisor.on_jacobians(t, seq, A, B, f)
 
     def on_state(self, msg: Odometry) -> None:
         """Publish one command for this state: the LQR action, or the safe command."""
@@ -258,7 +211,7 @@ class ControllerNode(Node):
         try:
             t, s = msgs.state_from_msg(msg)
         except ValueError as exc:
-            self._reject('state', exc)
+            self.supervisor.reject('state', exc)
             return
         self._last_state_wall, self._stalled = Clock(clock_type=ClockType.STEADY_TIME).now(), False
         a = self.command_for(s)
@@ -268,29 +221,7 @@ class ControllerNode(Node):
     def command_for(self, s: np.ndarray) -> np.ndarray:
         """The action for state s under the current model, or the safe command with its reason."""
         now = self.get_clock().now().nanoseconds * 1e-9
-        if self.model_stamp is not None and now < self.model_stamp:
-            # The clock went back past the model's stamp (a sim reset, a replay): age it from now,
-            # or a dead learner's model would look fresh until the clock caught up.
-            self.model_stamp = now
-        sources = self._sources_problem()
-        if sources:
-            self.fallback = sources
-        elif self.tracker.law is None or self.model_seq is None:
-            self.fallback = self.fallback if self.fallback == 'rejected_model' else 'no_model'
-        elif now - self.model_stamp > self.config.model_timeout:
-            self.fallback = 'stale_model'
-        else:
-            a, reached = self.tracker.command(s)
-            if np.all(np.isfinite(a)):
-                self.fallback = ''
-                if reached and not self.was_reached:
-                    self.counts['targets_reached'] += 1
-                self.was_reached = self.was_reached or reached
-                return a
-            self.fallback = 'non_finite_command'   # a far-off state overflowed the law
-        self.counts[f'fallback_{self.fallback}'] += 1
-        self.log.warn(self.fallback, f'publishing the safe command {self.config.safe_command}')
-        return np.array([self.config.safe_command])
+        return self.supervisor.command(now, s, self._sources_problem())
 
     def watch_state(self) -> None:
         """Once the state stream stalls, command the safe action (and say so)."""
