@@ -1,8 +1,9 @@
-"""Conversions between the topic contract (DESIGN.md section 3) and numpy arrays.
+"""Conversions between the topic contract's messages and numpy arrays (``contract`` checks them).
 
-No rclpy here: only message classes, so the functions are tested without a ROS graph.
-Every ``*_from_msg`` function raises ``ValueError`` with the reason when a message breaks
-the contract; nodes catch it, count the rejection and keep running.
+No rclpy here: only message classes, so the functions are tested without a ROS graph. Each
+``*_from_msg`` hands the message's plain fields to the ``contract`` validator, which raises
+``ValueError`` with the reason when the message breaks the contract; nodes catch it, count the
+rejection and keep running.
 """
 from typing import Tuple
 
@@ -11,10 +12,8 @@ from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-STATE_FRAME = 'map'
-STATE_CHILD_FRAME = 'base_link'
-TARGET_OFFSET = 3     # [stamp.sec, stamp.nanosec, model_seq]
-JACOBIAN_OFFSET = 4   # [stamp.sec, stamp.nanosec, model_seq, dt]
+from blimp_learning import contract
+from blimp_learning.contract import STATE_CHILD_FRAME, STATE_FRAME
 
 
 def stamp_to_sec(stamp: Time) -> float:
@@ -24,25 +23,17 @@ def stamp_to_sec(stamp: Time) -> float:
 
 def sec_to_stamp(t: float) -> Time:
     """builtin_interfaces/Time of a non-negative number of seconds."""
-    ns = int(round(t * 1e9))
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+    sec, nanosec = contract.stamp_ns(t)
+    return Time(sec=sec, nanosec=nanosec)
 
 
-def _finite(values, what: str) -> np.ndarray:
-    arr = np.asarray(values, dtype=float)
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f'{what}: non-finite value')
-    return arr
-
-
-def _stamp_and_seq(data: np.ndarray, what: str) -> Tuple[float, int]:
-    """(t, model_seq) of a ``[sec, nanosec, model_seq, ...]`` prefix; ValueError if not integers."""
-    sec, nanosec, seq = data[:3]
-    if sec < 0 or sec != int(sec) or not 0 <= nanosec < 1e9 or nanosec != int(nanosec):
-        raise ValueError(f'{what}: stamp ({sec}, {nanosec}) is not a valid sec, nanosec pair')
-    if seq < 0 or seq != int(seq) or seq >= 2.0 ** 53:
-        raise ValueError(f'{what}: model_seq {seq} is not a non-negative integer')
-    return sec + nanosec * 1e-9, int(seq)
+def _multiarray(dims, offset: int, data) -> Float64MultiArray:
+    msg = Float64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=label, size=size, stride=stride)
+                      for label, size, stride in dims]
+    msg.layout.data_offset = offset
+    msg.data = list(data)
+    return msg
 
 
 # --- /blimp/state: nav_msgs/Odometry ------------------------------------------------------
@@ -67,7 +58,7 @@ def state_to_msg(t: float, s, h_var: float = 0.0, hdot_var: float = 0.0) -> Odom
 
 def state_from_msg(msg: Odometry) -> Tuple[float, np.ndarray]:
     """(t, s = [h, ḣ]) of an Odometry message; ValueError if non-finite."""
-    s = _finite([msg.pose.pose.position.z, msg.twist.twist.linear.z], 'state')
+    s = contract.state_values(msg.pose.pose.position.z, msg.twist.twist.linear.z)
     return stamp_to_sec(msg.header.stamp), s
 
 
@@ -76,95 +67,33 @@ def state_from_msg(msg: Odometry) -> Tuple[float, np.ndarray]:
 def command_to_msg(a) -> Float64MultiArray:
     """Forward-command message ``data=[a]`` with one dim labelled ``motor``."""
     a = np.atleast_1d(np.asarray(a, dtype=float))
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label='motor', size=a.size, stride=a.size)]
-    msg.layout.data_offset = 0
-    msg.data = a.tolist()
-    return msg
+    return _multiarray(*contract.command_layout(a.size), a.tolist())
 
 
 def command_from_msg(msg: Float64MultiArray, n_actions: int = 1) -> np.ndarray:
-    """Action vector of a motor command; ValueError on a wrong size or a non-finite value.
-
-    The layout may be empty (as ros2_control's forward command controller accepts); when it has
-    dims they must describe the data: one dim whose size is the number of values.
-    """
-    data = np.asarray(msg.data, dtype=float)[msg.layout.data_offset:]
-    if data.size != n_actions:
-        raise ValueError(f'motor command: expected {n_actions} value(s), got {data.size}')
-    dims = msg.layout.dim
-    if dims and (len(dims) != 1 or dims[0].size != data.size):
-        raise ValueError(f'motor command: layout {[(d.label, d.size) for d in dims]} does not describe '
-                         f'{data.size} value(s)')
-    return _finite(data, 'motor command')
+    """Action vector of a motor command (``contract.command_values``); ValueError if bad."""
+    return contract.command_values(contract.dims_of(msg.layout), msg.layout.data_offset, msg.data, n_actions)
 
 
-# --- /blimp/learner/target -------------------------------------------------------------------
+# --- /blimp/learner/target and /blimp/learner/jacobians -------------------------------------
 
 def target_to_msg(t: float, model_seq: int, s_star, a_star) -> Float64MultiArray:
     """Target message: ``[sec, nanosec, model_seq, s*..., a*...]`` (data_offset 3)."""
-    stamp = sec_to_stamp(t)
-    x = np.concatenate([np.ravel(s_star), np.ravel(a_star)]).astype(float)
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label='s*,a*', size=x.size, stride=x.size)]
-    msg.layout.data_offset = TARGET_OFFSET
-    msg.data = [float(stamp.sec), float(stamp.nanosec), float(model_seq)] + x.tolist()
-    return msg
+    return _multiarray(*contract.target_fields(t, model_seq, s_star, a_star))
 
 
 def target_from_msg(msg: Float64MultiArray, n_states: int = 2, n_actions: int = 1):
     """(t, model_seq, s*, a*) of a target message; ValueError if it breaks the contract."""
-    data = np.asarray(msg.data, dtype=float)
-    if msg.layout.data_offset != TARGET_OFFSET:
-        raise ValueError(f'target: data_offset {msg.layout.data_offset}, expected {TARGET_OFFSET}')
-    if data.size != TARGET_OFFSET + n_states + n_actions:
-        raise ValueError(f'target: expected {TARGET_OFFSET + n_states + n_actions} values, '
-                         f'got {data.size}')
-    dims = msg.layout.dim
-    if dims and (len(dims) != 1 or dims[0].size != n_states + n_actions):
-        raise ValueError(f'target: layout {[(d.label, d.size) for d in dims]} does not describe '
-                         f'{n_states + n_actions} values')
-    _finite(data, 'target')
-    t, seq = _stamp_and_seq(data, 'target')
-    x = data[TARGET_OFFSET:]
-    return t, seq, x[:n_states], x[n_states:]
+    return contract.target_values(contract.dims_of(msg.layout), msg.layout.data_offset, msg.data,
+                                  n_states, n_actions)
 
-
-# --- /blimp/learner/jacobians ---------------------------------------------------------------
 
 def jacobians_to_msg(t: float, model_seq: int, dt: float, A, B, f) -> Float64MultiArray:
     """Row-major ``[A | B | f*]`` (n × (n+m+1)) after ``[sec, nanosec, model_seq, dt]``."""
-    A = np.atleast_2d(A)
-    n = A.shape[0]
-    M = np.hstack([A, np.reshape(B, (n, -1)), np.reshape(f, (n, 1))]).astype(float)
-    rows, cols = M.shape
-    stamp = sec_to_stamp(t)
-    msg = Float64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label='rows', size=rows, stride=rows * cols),
-                      MultiArrayDimension(label='cols', size=cols, stride=cols)]
-    msg.layout.data_offset = JACOBIAN_OFFSET
-    msg.data = [float(stamp.sec), float(stamp.nanosec), float(model_seq), float(dt)] + M.ravel().tolist()
-    return msg
+    return _multiarray(*contract.jacobians_fields(t, model_seq, dt, A, B, f))
 
 
 def jacobians_from_msg(msg: Float64MultiArray, n_states: int = 2, n_actions: int = 1):
     """(t, model_seq, dt, A, B, f*) of a Jacobians message; ValueError if it breaks the contract."""
-    dims = msg.layout.dim
-    rows, cols = n_states, n_states + n_actions + 1
-    if (len(dims) != 2 or dims[0].label != 'rows' or dims[1].label != 'cols'
-            or dims[0].size != rows or dims[1].size != cols
-            or dims[0].stride != rows * cols or dims[1].stride != cols):
-        raise ValueError(f'jacobians: layout must be rows={rows}, cols={cols} with strides')
-    if msg.layout.data_offset != JACOBIAN_OFFSET:
-        raise ValueError(f'jacobians: data_offset {msg.layout.data_offset}, expected {JACOBIAN_OFFSET}')
-    data = np.asarray(msg.data, dtype=float)
-    if data.size != JACOBIAN_OFFSET + rows * cols:
-        raise ValueError(f'jacobians: expected {JACOBIAN_OFFSET + rows * cols} values, got {data.size}')
-    _finite(data, 'jacobians')
-    t, seq = _stamp_and_seq(data, 'jacobians')
-    dt = data[3]
-    if dt <= 0:
-        raise ValueError(f'jacobians: dt must be positive, got {dt}')
-    M = data[JACOBIAN_OFFSET:].reshape(rows, cols)
-    return (t, seq, dt,
-            M[:, :n_states], M[:, n_states:n_states + n_actions], M[:, -1])
+    return contract.jacobians_values(contract.dims_of(msg.layout), msg.layout.data_offset, msg.data,
+                                     n_states, n_actions)

@@ -8,10 +8,10 @@ from rclpy.serialization import serialize_message
 from test_recorder import DT_NS, JACOBIAN_MSG, TARGET_MSG, command_of, state_of
 
 from blimp_learning import msgs
-from blimp_learning.bag.contract import CONTRACT, STATE, TARGET, TopicSpec, make_qos
 from blimp_learning.bag.reader import BagError, open_bag, read_run
 from blimp_learning.bag.writer import BagWriter
 from blimp_learning.cli import main as blimp
+from blimp_learning.contract import CONTRACT, STATE, TARGET, TopicSpec, make_qos
 
 
 def write_bag(path, n=40, chunk_size=2000, topics=None, extra=()):

@@ -24,10 +24,10 @@ from test_recorder import DT_NS, command_of, state_of
 from test_replay_learner import ROOT, sample, sample_runs
 
 from blimp_learning import msgs
-from blimp_learning.bag.contract import CONTRACT, STATE, TopicSpec, make_qos
 from blimp_learning.bag.reader import open_bag
 from blimp_learning.bag.writer import TYPESTORE, BagWriter
 from blimp_learning.cli import main as blimp
+from blimp_learning.contract import CONTRACT, STATE, TopicSpec, make_qos
 
 LEARNER_STATUS = 'blimp_learning/learner'
 RUNS = sample_runs()

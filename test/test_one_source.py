@@ -20,8 +20,8 @@ from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
 from blimp_learning.bag import evaluate
-from blimp_learning.bag.contract import COMMAND
 from blimp_learning.bag.reader import open_bag
+from blimp_learning.contract import COMMAND
 from blimp_learning.demo import build_graph
 from blimp_learning.nodes.common import STATE_QOS
 from blimp_learning.nodes.controller import ControllerNode

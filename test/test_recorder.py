@@ -12,9 +12,9 @@ import yaml
 from entry_points import executable
 
 from blimp_learning import msgs
-from blimp_learning.bag.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
 from blimp_learning.bag.reader import open_bag, read_run
 from blimp_learning.bag.writer import TYPESTORE, BagWriteError, BagWriter
+from blimp_learning.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORDER = executable('blimp_recorder_node')

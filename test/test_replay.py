@@ -7,8 +7,8 @@ import time
 import pytest
 from test_recorder import DT_NS, TARGET_MSG, record_run
 
-from blimp_learning.bag.contract import CLOCK, COMMAND, DIAGNOSTICS, JACOBIANS, STATE, TARGET
 from blimp_learning.bag.reader import BagError, open_bag
+from blimp_learning.contract import CLOCK, COMMAND, DIAGNOSTICS, JACOBIANS, STATE, TARGET
 
 TOPICS = (STATE, COMMAND, TARGET, JACOBIANS, DIAGNOSTICS)
 
@@ -18,8 +18,8 @@ def listener(graph, name, topics=TOPICS):
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
-    from blimp_learning.bag.contract import CONTRACT
     from blimp_learning.bag.replay import rclpy_qos
+    from blimp_learning.contract import CONTRACT
     from blimp_learning.nodes.recorder import message_class
     node = graph.add(Node(name, context=graph.context,
                           parameter_overrides=[Parameter('use_sim_time', value=True)]))
@@ -142,8 +142,8 @@ def test_replay_into_a_namespace_publishes_the_contract_topics_there(graph, reco
     """relative=True (the CLI's --namespace): /blimp/state of the bag goes to /blimp2/blimp/state."""
     from rclpy.node import Node
 
-    from blimp_learning.bag.contract import relative_in_bag
     from blimp_learning.bag.replay import BagPlayer, spin_until_idle
+    from blimp_learning.contract import relative_in_bag
     moved = ['/blimp2' + t for t in (STATE, COMMAND)]
     _, got = listener(graph, 'in_blimp2', (STATE, COMMAND))   # the root names: must stay silent
     node = graph.add(Node('player', namespace='/blimp2', context=graph.context))

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from blimp_learning.bag.contract import CLOCK, COMMAND, STATE
 from blimp_learning.bag.reader import open_bag, read_run
+from blimp_learning.contract import CLOCK, COMMAND, STATE
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / 'bags' / 'samples'

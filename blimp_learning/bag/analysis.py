@@ -28,8 +28,10 @@ from typing import Dict, List, Optional, Sequence, Tuple, Union
 import numpy as np
 import yaml
 
-from blimp_learning.bag.contract import CLOCK, COMMAND, DIAGNOSTICS, STATE
-from blimp_learning.bag.reader import Bag, Run
+from blimp_learning.bag import decode
+from blimp_learning.bag.run import Run
+from blimp_learning.bag.scan import Bag
+from blimp_learning.contract import CLOCK, COMMAND, DIAGNOSTICS, STATE
 from blimp_learning.learner import RULES, LearnerConfig, OnlineLearner, Publication
 from blimp_learning.loop import held_out_set, rmse
 from blimp_learning.transitions import Transition, TransitionPairer
@@ -160,19 +162,13 @@ def rebuild_transitions(bag: Bag, run: Run, settings: RunSettings) -> Transition
 def _decode_each(bag: Bag) -> Tuple[list, list]:
     states, commands = [], []
     for msg in bag.messages([STATE, COMMAND]):
-        try:
-            m = bag.decode(msg)
-        except Exception:  # noqa: BLE001 -- undecodable bytes: a bad state resets the pairing
-            m = None
-        if m is None:
-            bad = (np.nan, np.full(2, np.nan)) if msg.topic == STATE else np.full(1, np.nan)
-            (states if msg.topic == STATE else commands).append(bad)
-        elif msg.topic == STATE:
-            t = m.header.stamp.sec + m.header.stamp.nanosec * 1e-9
-            states.append((t, np.array([m.pose.pose.position.z, m.twist.twist.linear.z])))
+        m = decode.deserialize(msg.data, msg.msgtype)
+        if msg.topic == STATE:   # an undecodable state is NaN: it resets the pairing
+            states.append((np.nan, np.full(2, np.nan)) if m is None else
+                          (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
+                           np.array([m.pose.pose.position.z, m.twist.twist.linear.z])))
         else:
-            ok = m.layout.data_offset == 0 and len(m.data) >= 1
-            commands.append(np.asarray(m.data, float) if ok else np.full(1, np.nan))
+            commands.append(np.full(1, np.nan) if m is None else decode.command_of(m))
     return states, commands
 
 

@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from blimp_learning.bag import analysis as an
-from blimp_learning.bag.contract import COMMAND, STATE
 from blimp_learning.bag.provenance import provenance
 from blimp_learning.bag.reader import BagError, open_bag, read_run
+from blimp_learning.contract import COMMAND, STATE
 from blimp_learning.learner import RULES
 from blimp_learning.share import config_dir, samples_dir
 
@@ -60,7 +60,7 @@ def _fail(message: str) -> int:
 def run(args) -> int:
     """Evaluate the bag; 0 on success, 1 with a one-line message on bad input."""
     wall0 = time.monotonic()
-    reader_log = logging.getLogger('blimp_learning.bag.reader')
+    reader_log = logging.getLogger('blimp_learning.bag.scan')
     disabled, reader_log.disabled = reader_log.disabled, True   # the recovery note is ours to print
     try:
         bag = open_bag(args.bag)

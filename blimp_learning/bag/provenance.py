@@ -9,8 +9,9 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
-from blimp_learning.bag.contract import COMMAND, JACOBIANS, STATE, TARGET
-from blimp_learning.bag.reader import Bag, Run
+from blimp_learning.bag.run import Run
+from blimp_learning.bag.scan import Bag
+from blimp_learning.contract import COMMAND, JACOBIANS, STATE, TARGET
 from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
 
 LOOP_TOPICS = (STATE, COMMAND, TARGET, JACOBIANS)

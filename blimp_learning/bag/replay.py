@@ -15,8 +15,8 @@ import sys
 import time
 from typing import Callable, Dict, Optional, Sequence
 
-from blimp_learning.bag.contract import CLOCK, relative_in_bag
-from blimp_learning.bag.reader import Bag, BagError, BagMessage, open_bag
+from blimp_learning.bag.scan import Bag, BagError, BagMessage, open_bag
+from blimp_learning.contract import CLOCK, relative_in_bag
 
 
 def rclpy_qos(qos, depth_min: int = 1):

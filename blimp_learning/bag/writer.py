@@ -18,7 +18,7 @@ from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.typesys import Stores, get_typestore
 
-from blimp_learning.bag.contract import TopicSpec
+from blimp_learning.contract import TopicSpec
 
 TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
 DEFAULT_CHUNK_SIZE = 256 * 1024

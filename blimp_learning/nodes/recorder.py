@@ -16,8 +16,8 @@ from rclpy.executors import ExternalShutdownException, TimeoutException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from blimp_learning.bag.contract import CONTRACT, TopicSpec, relative, topic_spec
 from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, BagWriteError, BagWriter
+from blimp_learning.contract import CONTRACT, TopicSpec, relative, topic_spec
 from blimp_learning.node_main import STOP_POLL_S, ros_session
 from blimp_learning.source_watch import publishers
 from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
