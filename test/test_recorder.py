@@ -30,7 +30,7 @@ def contract_publishers(node, topics=tuple(CONTRACT), depth_min=1):
     ``depth_min``: a deeper writer history, so reliable repair can resend every sample of a
     burst to another process (keep_last 10 overwrote unacknowledged samples under load).
     """
-    from blimp_learning.bag.replay import rclpy_qos
+    from blimp_learning.nodes.common import rclpy_qos
     from blimp_learning.nodes.recorder import message_class
     return {t: node.create_publisher(message_class(CONTRACT[t].msgtype), t,
                                      rclpy_qos(CONTRACT[t].qos, depth_min=depth_min))

@@ -18,8 +18,8 @@ def listener(graph, name, topics=TOPICS):
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
-    from blimp_learning.bag.replay import rclpy_qos
     from blimp_learning.contract import CONTRACT
+    from blimp_learning.nodes.common import rclpy_qos
     from blimp_learning.nodes.recorder import message_class
     node = graph.add(Node(name, context=graph.context,
                           parameter_overrides=[Parameter('use_sim_time', value=True)]))

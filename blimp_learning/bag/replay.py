@@ -19,18 +19,6 @@ from blimp_learning.bag.scan import Bag, BagError, BagMessage, open_bag
 from blimp_learning.contract import CLOCK, relative_in_bag
 
 
-def rclpy_qos(qos, depth_min: int = 1):
-    """The rclpy QoSProfile of a recorded rosbags Qos (depth, reliability, durability)."""
-    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-    from rosbags.interfaces import QosDurability, QosReliability
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=max(depth_min, int(qos.depth)),
-        reliability=(ReliabilityPolicy.BEST_EFFORT if qos.reliability == QosReliability.BEST_EFFORT
-                     else ReliabilityPolicy.RELIABLE),
-        durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.durability == QosDurability.TRANSIENT_LOCAL
-                    else DurabilityPolicy.VOLATILE))
-
-
 def spin_until_idle(executor, limit: int = 10000) -> int:
     """Run ready callbacks of ``executor`` until none is ready; return how many ran."""
     from rclpy.executors import TimeoutException
@@ -65,6 +53,7 @@ class BagPlayer:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
 
+        from blimp_learning.nodes.common import rclpy_qos
         from blimp_learning.nodes.recorder import message_class
         if rate is not None and rate <= 0:
             raise ValueError(f'rate must be positive, got {rate}')

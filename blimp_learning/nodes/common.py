@@ -13,15 +13,26 @@ from typing import Callable, Dict, Iterable, Type
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.interfaces import QosDurability, QosReliability
 
+from blimp_learning.contract import CONTRACT, STATE, TARGET
 from blimp_learning.node_main import run_node
 
-# The topic contract's QoS (DESIGN.md section 3).
-STATE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)          # state and motor command
-LATCHED_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)  # target and Jacobians
+
+def rclpy_qos(qos, depth_min: int = 1) -> QoSProfile:
+    """The rclpy QoSProfile of a contract or recorded rosbags Qos (depth, reliability, durability)."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=max(depth_min, int(qos.depth)),
+        reliability=(ReliabilityPolicy.BEST_EFFORT if qos.reliability == QosReliability.BEST_EFFORT
+                     else ReliabilityPolicy.RELIABLE),
+        durability=(DurabilityPolicy.TRANSIENT_LOCAL if qos.durability == QosDurability.TRANSIENT_LOCAL
+                    else DurabilityPolicy.VOLATILE))
+
+
+# The topic contract's QoS, from ``contract``.
+STATE_QOS = rclpy_qos(CONTRACT[STATE].qos)      # state and motor command
+LATCHED_QOS = rclpy_qos(CONTRACT[TARGET].qos)   # target and Jacobians
 LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
           'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
 
