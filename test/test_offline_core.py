@@ -3,6 +3,7 @@
 Also: the bag decoders agree with rosbags' own deserialisation on every message of the sample
 bags, and a command with data_offset ≠ 0 reads the same live and offline.
 """
+import re
 import subprocess
 import sys
 import textwrap
@@ -77,7 +78,8 @@ def test_blimp_eval_runs_on_a_sample_bag_with_ros_refused(tmp_path):
         raise SystemExit(main(['eval', {str(sample('sim_ig'))!r}, '--out', {str(tmp_path)!r}, '--no-plot']))
     ''', timeout=300)
     assert proc.returncode == 0, proc.stderr
-    assert 'recorded targets reproduced' in proc.stdout
+    reproduced = re.search(r'(\d+) of (\d+) recorded targets reproduced', proc.stdout)
+    assert reproduced and reproduced.group(1) == reproduced.group(2) and int(reproduced.group(1)) > 10
     assert (tmp_path / 'sim_ig_eval.csv').is_file()
 
 
