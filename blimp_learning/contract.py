@@ -161,8 +161,14 @@ def _stamp_and_seq(data: np.ndarray, what: str) -> Tuple[float, int]:
 # --- /blimp/state: nav_msgs/Odometry -----------------------------------------------------------
 
 def state_values(h: float, hdot: float) -> np.ndarray:
-    """S = [h, ḣ] of an Odometry's ``pose.pose.position.z`` and ``twist.twist.linear.z``."""
+    """The state [h, ḣ] of an Odometry's ``pose.pose.position.z`` and ``twist.twist.linear.z``."""
     return _finite([h, hdot], 'state')
+
+
+def state_of(msg) -> Tuple[float, np.ndarray]:
+    """(t, s = [h, ḣ]) of an Odometry (an rclpy message or a rosbags dataclass); ValueError if non-finite."""
+    s = state_values(msg.pose.pose.position.z, msg.twist.twist.linear.z)
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, s
 
 
 # --- /blimp/motor_cmd: std_msgs/Float64MultiArray ----------------------------------------------

@@ -16,11 +16,6 @@ from blimp_learning import contract
 from blimp_learning.contract import STATE_CHILD_FRAME, STATE_FRAME
 
 
-def stamp_to_sec(stamp: Time) -> float:
-    """Seconds of a builtin_interfaces/Time."""
-    return stamp.sec + stamp.nanosec * 1e-9
-
-
 def sec_to_stamp(t: float) -> Time:
     """builtin_interfaces/Time of a non-negative number of seconds."""
     sec, nanosec = contract.stamp_ns(t)
@@ -58,8 +53,7 @@ def state_to_msg(t: float, s, h_var: float = 0.0, hdot_var: float = 0.0) -> Odom
 
 def state_from_msg(msg: Odometry) -> Tuple[float, np.ndarray]:
     """(t, s = [h, ḣ]) of an Odometry message; ValueError if non-finite."""
-    s = contract.state_values(msg.pose.pose.position.z, msg.twist.twist.linear.z)
-    return stamp_to_sec(msg.header.stamp), s
+    return contract.state_of(msg)
 
 
 # --- /blimp/motor_cmd: std_msgs/Float64MultiArray -------------------------------------------

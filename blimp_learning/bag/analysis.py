@@ -163,10 +163,8 @@ def _decode_each(bag: Bag) -> Tuple[list, list]:
     states, commands = [], []
     for msg in bag.messages([STATE, COMMAND]):
         m = decode.deserialize(msg.data, msg.msgtype)
-        if msg.topic == STATE:   # an undecodable state is NaN: it resets the pairing
-            states.append((np.nan, np.full(2, np.nan)) if m is None else
-                          (m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
-                           np.array([m.pose.pose.position.z, m.twist.twist.linear.z])))
+        if msg.topic == STATE:   # a bad state is NaN: it resets the pairing, as in the node
+            states.append(decode.state_of(m))
         else:
             commands.append(np.full(1, np.nan) if m is None else decode.command_of(m))
     return states, commands

@@ -84,6 +84,16 @@ def _odometry_offsets(data: bytes) -> Tuple[int, int, int]:
     return 4 + p, 4 + p + 16, 4 + p + 8 * (3 + 4 + 36) + 16
 
 
+def state_of(msg) -> Tuple[float, np.ndarray]:
+    """(t, s) of one decoded state message; NaN if it is undecodable (None) or not finite."""
+    if msg is not None:
+        try:
+            return contract.state_of(msg)
+        except ValueError:
+            pass
+    return np.nan, np.full(2, np.nan)
+
+
 def decode_states(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[States, int]:
     """/blimp/state; a state is rejected if undecodable or not finite (``contract.state_values``)."""
     n = len(raw)
@@ -105,11 +115,7 @@ def decode_states(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[States, int]:
                 hdot[rows] = _f64(sub, w_off)[:, 0]
                 idx = idx[~same]
         for k in idx:  # irregular layouts: the general deserializer
-            msg = deserialize(raw[k], CONTRACT[STATE].msgtype)
-            if msg is None:
-                continue   # left NaN: rejected
-            stamp[k] = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
-            h[k], hdot[k] = msg.pose.pose.position.z, msg.twist.twist.linear.z
+            stamp[k], (h[k], hdot[k]) = state_of(deserialize(raw[k], CONTRACT[STATE].msgtype))
     ok = np.isfinite(h) & np.isfinite(hdot)
     return States(t_ns[ok] * 1e-9, stamp[ok], h[ok], hdot[ok]), int(n - ok.sum())
 
