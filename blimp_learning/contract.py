@@ -1,6 +1,6 @@
 """The topic contract: names, types, QoS, layouts and validators, with no ROS message package.
 
-The topics of DESIGN.md section 3 as plain data. The nodes (through ``msgs``), the bag reader
+The topics of the README's table as plain data. The nodes (through ``msgs``), the bag reader
 and the offline analysis read and check messages with the same functions, which take the plain
 fields of a message: a Float64MultiArray as ``(dims, offset, data)`` with ``dims`` a sequence of
 ``(label, size, stride)``, an Odometry as its stamp and the two values. Every ``*_values``
@@ -151,9 +151,9 @@ def valid_stamp_and_seq(prefix: np.ndarray) -> np.ndarray:
 def _stamp_and_seq(data: np.ndarray, what: str) -> Tuple[float, int]:
     """(t, model_seq) of a ``[sec, nanosec, model_seq, ...]`` prefix; ValueError if not integers."""
     sec, nanosec, seq = data[:3]
+    if not valid_stamp_and_seq(np.array([sec, nanosec, 0.0])):
+        raise ValueError(f'{what}: stamp ({sec}, {nanosec}) is not a valid sec, nanosec pair')
     if not valid_stamp_and_seq(data[:3]):
-        if sec < 0 or sec != int(sec) or not 0 <= nanosec < 1e9 or nanosec != int(nanosec):
-            raise ValueError(f'{what}: stamp ({sec}, {nanosec}) is not a valid sec, nanosec pair')
         raise ValueError(f'{what}: model_seq {seq} is not a non-negative integer')
     return sec + nanosec * 1e-9, int(seq)
 
