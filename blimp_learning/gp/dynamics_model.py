@@ -51,6 +51,25 @@ class DynamicsModel:
         self.gp.add(*self._split(S, A, S_next))
         return self
 
+    def condition(self, S, A, S_next, inducing=None) -> 'DynamicsModel':
+        """Condition on transitions, hyperparameters fixed: exactly, or through ``inducing`` (M, n+m)."""
+        X, Y = self._split(S, A, S_next)
+        if inducing is None:
+            self.gp.fit(X, Y, optimize=False)
+        else:
+            self.gp.condition_sparse(inducing, X, Y)
+        return self
+
+    def forget(self, S, A, S_next) -> 'DynamicsModel':
+        """Remove transitions from the sparse posterior (``MOGP.forget``)."""
+        self.gp.forget(*self._split(S, A, S_next))
+        return self
+
+    def set_inducing(self, inducing, S, A, S_next) -> 'DynamicsModel':
+        """Move the sparse posterior's inducing inputs; S, A, S_next: the transitions it holds."""
+        self.gp.set_inducing(inducing, *self._split(S, A, S_next))
+        return self
+
     def predict(self, s, a, full_cov: bool = False):
         """Mean and variance of s' at (s, a): (n, n_state) each, or (n_state,) for one point.
 

@@ -22,6 +22,7 @@ from scipy.optimize import minimize
 from .kernel import PARAM_KEYS, TrainCovariance, check_params, cross_cov, mean_gradient, prior_cov
 from .likelihood import LOG_2PI, Layout, MarginalLikelihood
 from .linalg import cholesky, cholesky_append
+from .sparse import SparsePosterior
 from .validation import check_inputs, check_outputs, check_training_data
 
 FILE_FORMAT = 'blimp_learning.gp.MOGP/1'
@@ -375,6 +376,7 @@ class MOGP:
         self.jitter_ += extra
         self.Xt_, self.t_, self.yt_ = Z, t, y
         self.L_ = np.tril(c)
+        self.sparse_ = None
         self._update_alpha()
 
     def _update_alpha(self):
@@ -392,6 +394,9 @@ class MOGP:
         self._require_fitted()
         X = check_inputs(X, self.n_inputs)
         Y = check_outputs(Y, X.shape[0], self.n_outputs)
+        if self.sparse_ is not None:
+            self.sparse_.add(*self._pairs(X, Y))
+            return self
         self.X_, self.Y_ = np.vstack([self.X_, X]), np.vstack([self.Y_, Y])
         Z, t, y = self._pairs(X, Y)
         if t.size == 0:
@@ -408,6 +413,52 @@ class MOGP:
         self.yt_ = np.concatenate([self.yt_, y])
         self._update_alpha()
         return self
+
+    # ------------------------------------------------------------------ sparse posterior
+    @property
+    def is_sparse(self) -> bool:
+        """True when the posterior is the sparse one of :meth:`condition_sparse`."""
+        return getattr(self, 'sparse_', None) is not None
+
+    def condition_sparse(self, Xu, X, Y) -> 'MOGP':
+        """Condition on rows X (N, D), Y (N, m) through inducing inputs Xu (M, D), params fixed.
+
+        The DTC posterior of ``sparse.SparsePosterior``: every row informs the mean and variance,
+        at O(N·(M·m)²) now and O((M·m)²) per row added later (``add``) or forgotten (``forget``).
+        The hyperparameters and ``log_marginal_likelihood`` stay those of the last ``fit``.
+        """
+        self._require_fitted()
+        Zu = self._standardise(Xu)
+        X = check_inputs(X, self.n_inputs)
+        Y = check_outputs(Y, X.shape[0], self.n_outputs)
+        sp = SparsePosterior(self.params_, Zu, self.params_['noise'] ** 2 + self.jitter_)
+        sp.add(*self._pairs(X, Y))
+        self.sparse_ = sp
+        return self
+
+    def _sparse_rows(self, X, Y):
+        self._require_fitted()
+        if self.sparse_ is None:
+            raise ValueError('this MOGP has no sparse posterior: call condition_sparse first')
+        X = check_inputs(X, self.n_inputs)
+        return self._pairs(X, check_outputs(Y, X.shape[0], self.n_outputs))
+
+    def forget(self, X, Y) -> 'MOGP':
+        """Remove rows conditioned on before from the sparse posterior (a sliding window)."""
+        rows = self._sparse_rows(X, Y)
+        self.sparse_.remove(*rows)
+        return self
+
+    def set_inducing(self, Xu, X, Y) -> 'MOGP':
+        """Move the sparse posterior's inducing inputs to Xu (M', D); X, Y: the rows it holds."""
+        Z, t, y = self._sparse_rows(X, Y)
+        self.sparse_.set_inducing(self._standardise(Xu), Z, t, y)
+        return self
+
+    @property
+    def inducing_inputs(self) -> np.ndarray:
+        """Inducing inputs (M, D) in data units of the sparse posterior."""
+        return self.sparse_.Z * self.x_scale_ + self.x_mean_
 
     def log_marginal_likelihood(self, theta=None, eval_gradient: bool = False):
         """Log marginal likelihood in data units (normalize: of the centred data, scaling included).
@@ -477,12 +528,16 @@ class MOGP:
         self._require_fitted()
         Z = self._standardise(Xs)
         m, n = self.n_outputs, Z.shape[0]
-        C0 = prior_cov(self.params_)
-        if include_noise:
-            C0 = C0 + np.diag(self.params_['noise'] ** 2)
+        noise = np.diag(self.params_['noise'] ** 2) if include_noise else np.zeros((m, m))
+        C0 = prior_cov(self.params_) + noise
         mean = np.empty((n, m))
         cov = np.empty((n, m, m) if full_cov else (n, m))
-        for rows, mean_rows, V in self._whitened(Z):
+        if self.is_sparse:
+            for s in range(0, n, PREDICT_BLOCK):
+                rows = slice(s, s + PREDICT_BLOCK)
+                mean[rows], c = self.sparse_.predict(Z[rows], full_cov)
+                cov[rows] = c + (noise[None] if full_cov else np.diag(noise)[None])
+        for rows, mean_rows, V in ([] if self.is_sparse else self._whitened(Z)):
             mean[rows] = mean_rows
             if full_cov:
                 cov[rows] = C0[None] - np.einsum('icp,jcp->cij', V, V)
@@ -505,6 +560,9 @@ class MOGP:
         m = self.n_outputs
         Za = self._standardise(Xa)
         Zb = Za if Xb is None else self._standardise(Xb)
+        if self.is_sparse:
+            cov = self.sparse_.cov(Za, Zb).reshape(m, Za.shape[0], m, Zb.shape[0]).transpose(1, 0, 3, 2)
+            return cov * np.outer(self.y_scale_, self.y_scale_)[None, :, None, :]
         P = self.L_.shape[0]
 
         def whitened(Z):   # (m·n, P), output-major rows
@@ -522,8 +580,11 @@ class MOGP:
         x = np.asarray(x, dtype=float)
         single = x.ndim == 1
         Z = self._standardise(x[None] if single else x)
-        J = np.stack([mean_gradient(self.params_, i, Z, self.Xt_, self.t_, self.alpha_)
-                      for i in range(self.n_outputs)], axis=1)
+        if self.is_sparse:
+            J = np.stack([self.sparse_.mean_gradient(i, Z) for i in range(self.n_outputs)], axis=1)
+        else:
+            J = np.stack([mean_gradient(self.params_, i, Z, self.Xt_, self.t_, self.alpha_)
+                          for i in range(self.n_outputs)], axis=1)
         J *= self.y_scale_[None, :, None] / self.x_scale_[None, None, :]
         return J[0] if single else J
 
@@ -544,6 +605,9 @@ class MOGP:
             arrays['state' + k] = getattr(self, k)
         for k in PARAM_KEYS:
             arrays['param_' + k] = self.params_[k]
+        if self.is_sparse:
+            sp = self.sparse_
+            arrays.update(sparse_Z=sp.Z, sparse_S=sp.S, sparse_r=sp.r, sparse_n=np.array(sp.n_obs))
         with open(path, 'wb') as f:
             np.savez(f, **arrays)
 
@@ -574,6 +638,13 @@ class MOGP:
             model.last_fit_ok_ = bool(data['last_fit_ok'])
             model.n_evals_, model.fit_time_, model.fit_message_ = 0, 0.0, f'loaded from {path}'
             model._condition(model.Xt_, model.t_.astype(np.int64), model.yt_)
+            if 'sparse_Z' in data:
+                noise_var = model.params_['noise'] ** 2 + model.jitter_
+                sp = SparsePosterior(model.params_, data['sparse_Z'], noise_var)
+                if data['sparse_S'].shape != (sp.Q, sp.Q) or data['sparse_r'].shape != (sp.Q,):
+                    raise ValueError('sparse statistics do not match the inducing inputs')
+                sp.S, sp.r, sp.n_obs = data['sparse_S'], data['sparse_r'], int(data['sparse_n'])
+                model.sparse_ = sp
         except (KeyError, ValueError, IndexError, TypeError, LinAlgError) as e:
             raise ValueError(f'{path} is a damaged MOGP file: {e}') from e
         return model
