@@ -1,22 +1,35 @@
-"""The online learner's cycle (paper Algorithm 1 run online; DESIGN.md §5), without ROS.
+"""The online learner's cycle (paper Algorithm 1 run online; docs/architecture.md), without ROS.
 
 Between cycles the learner sees transitions (from ``transitions.TransitionPairer``); every
 retrain period the node calls ``cycle(t)``, which
 
-1. adds to the active set the transition that reached the current target (within a tolerance
-   scaled by the box), or, when the target timed out, the transition that came closest;
-2. refits the model (a hyperparameter fit every ``refit_every`` points — with restarts when the
-   active set grew ``full_fit_growth``-fold since the last such fit, else warm-only —, otherwise the
-   new rows are conditioned on with fixed hyperparameters);
-3. scores a candidate set over the box and picks the next target(s) by the configured rule;
-4. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there.
+1. admits to the active set the transition that reached the current target (within a tolerance
+   scaled by the box) or, when the target timed out, the one that came closest; and
+   ``coverage_per_cycle`` of the new transitions farthest from the active set. At ``max_active``
+   a newcomer replaces the older member of the closest pair (the most redundant one);
+2. refits the hyperparameters on the active set every ``refit_every`` admissions (with restarts
+   when the set grew ``full_fit_growth``-fold since the last such fit, else warm-only);
+3. conditions the posterior on every accepted transition of the last ``window`` (``data='all'``):
+   exactly while they are at most ``exact_max``, beyond that through the sparse posterior whose
+   inducing inputs are the active set (``gp.sparse``), updated per transition and rebuilt only
+   when the hyperparameters change. ``data='active'`` conditions on the active set alone;
+4. scores a candidate set over the box and picks the next target(s) by the configured rule;
+5. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there.
+
+The guard (``guard``, target 'prior'): before new transitions enter the posterior, the GP's
+residual δ = g(x) and the observed residual r = s' − (A0 s + B0 a) are recorded per output. Over
+the last GUARD_WINDOW transitions the least-squares weight β̂ = Σδr / Σδ² says how much of δ the
+data bear out; the model uses the residual scaled by w = clip(β̂ − GUARD_Z·se(β̂), 0, 1). A
+weight w ≤ β̂ lowers the expected squared error below the nominal model's whenever β̂ > 0
+(the error is quadratic in w with its minimum at β̂), so an output the GP does not improve
+stays nominal, and one it improves moves to the GP as the evidence grows.
 
 Until ``n_initial`` points are in the active set there is no GP: targets are drawn at random
 from the box (seeded, so every method starts from the same points) and the Jacobians come from
 the nominal linear model ``prior_A``, ``prior_B`` of the configuration. With ``target='prior'``
 (the default) that model is also the GP's prior mean: measured in the closed loop, a zero-mean
 GP's Jacobians at 4-10 points drove the blimp out of its box (344 of 800 transitions), the
-prior-mean model's kept it flying (measured in session 1, before docs/results/online/).
+prior-mean model's kept it flying.
 """
 import copy
 import io
@@ -37,6 +50,13 @@ from blimp_learning.transitions import Transition
 FILE_FORMAT = 'blimp_learning.OnlineLearner/1'
 TARGETS = ('prior', 'delta', 'next')
 RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid', 'default')
+DATA = ('all', 'active')
+# The guard's evidence: (GP residual, observed residual) of the newest transitions per output;
+# the weight is the lower GUARD_Z-standard-error bound of their regression slope, 0 below
+# GUARD_MIN of them.
+GUARD_WINDOW = 400
+GUARD_MIN = 30
+GUARD_Z = 2.0
 
 
 @dataclass
@@ -70,6 +90,11 @@ class LearnerConfig:
     seed: int = 0
     prior_A: tuple = (1.0, 0.25, 0.0, 1.0)   # row-major n×n
     prior_B: tuple = (0.0049, 0.04)          # row-major n×m (zero-order hold, config/learner.yaml)
+    data: str = 'all'            # 'all': every accepted transition informs the posterior; 'active'
+    window: int = 2400           # transitions in the posterior: the newest (older ones forgotten)
+    exact_max: int = 300         # exact conditioning up to this many transitions, sparse beyond
+    coverage_per_cycle: int = 1  # new transitions admitted to the active set per cycle for coverage
+    guard: bool = True           # per output, the nominal model until the GP predicts better
 
     def validate(self) -> 'LearnerConfig':
         """Raise ValueError naming the first bad setting; return self."""
@@ -89,6 +114,10 @@ class LearnerConfig:
             ('reach_tolerance', 0 < self.reach_tolerance <= 1, 'must be in (0, 1]'),
             ('target_timeout', self.target_timeout > 0, 'must be positive'),
             ('max_active', self.max_active > self.n_initial, 'must exceed n_initial'),
+            ('data', self.data in DATA, f'must be one of {", ".join(DATA)}'),
+            ('window', self.window >= 1, 'must be at least 1'),
+            ('exact_max', self.exact_max >= 0, 'must be non-negative'),
+            ('coverage_per_cycle', self.coverage_per_cycle >= 0, 'must be non-negative'),
             ('buffer_size', self.buffer_size >= 1, 'must be at least 1'),
             ('target', self.target in TARGETS, f'must be one of {", ".join(TARGETS)}'),
             ('noise_floor', self.noise_floor > 0, 'must be positive'),
@@ -123,6 +152,8 @@ def _non_finite(gp, nll: float) -> str:
             return f'hyperparameter {key}'
     if not np.all(np.isfinite(getattr(gp, 'alpha_', 0.0))):
         return 'posterior weights'
+    if gp.is_sparse and not np.all(np.isfinite(gp.sparse_.weights)):
+        return 'sparse posterior weights'
     return ''
 
 
@@ -138,6 +169,19 @@ def plausible(A: np.ndarray, B: np.ndarray, B0: np.ndarray, max_radius: float = 
     if np.any(np.sign(B[nz]) != np.sign(B0[nz])):
         return False
     return float(np.max(np.abs(np.linalg.eigvals(A)))) <= max_radius
+
+
+def guard_weight(pairs) -> float:
+    """Weight in [0, 1] of a GP residual from (δ, r) pairs: the lower GUARD_Z-se bound of r ~ β δ."""
+    if len(pairs) < GUARD_MIN:
+        return 0.0
+    d, r = np.array(pairs, dtype=float).T
+    dd = float(d @ d)
+    if not dd > 0:
+        return 0.0
+    beta = float(d @ r) / dd
+    se = np.sqrt(np.sum((r - beta * d) ** 2) / (d.size - 1) / dd)
+    return float(np.clip(beta - GUARD_Z * se, 0.0, 1.0))
 
 
 @dataclass
@@ -165,6 +209,9 @@ class CycleReport:
     converged: bool = False
     reason: str = ''
     model_ok: bool = True
+    n_posterior: int = 0        # transitions the posterior is conditioned on
+    sparse: bool = False        # through the sparse posterior
+    gp_weight: tuple = ()       # per output: the share of the GP's residual used (the guard)
     counts: Counter = field(default_factory=Counter)
 
 
@@ -190,6 +237,11 @@ class OnlineLearner:
         self.reached_best = False
         self.converged = False
         self.counts: Counter = Counter()
+        self.posterior: deque = deque()         # transitions the posterior is conditioned on
+        self._pending: deque = deque(maxlen=config.window)   # observed, not yet in the posterior
+        self._sparse = False                    # the posterior is the sparse one
+        self._active_changed = False            # inducing inputs to move at the next update
+        self._guard = [deque(maxlen=GUARD_WINDOW) for _ in range(self.n_states)]
         self._since_refit = 0
         self._full_fit_size = 0   # active-set size at the last fit with restarts (0: none yet)
         self._hold_pub: Optional[Publication] = None
@@ -202,12 +254,24 @@ class OnlineLearner:
         return float(np.max(np.abs(x - self.target) / (self.hi - self.lo)))
 
     def observe(self, tr: Transition) -> None:
-        """Buffer a transition and track how close it came to the current target."""
+        """Buffer a transition and track how close it came to the current target.
+
+        A transition with a non-finite value, or one more than a box side outside the box (its x
+        or s'), is counted under ``rejected_transition`` and never enters the model.
+        """
+        x, n = tr.x, self.n_states
+        span = self.hi - self.lo
+        lo, hi = self.lo - span, self.hi + span
+        if not (np.isfinite(tr.t) and np.all(np.isfinite(x)) and np.all(np.isfinite(tr.s_next))
+                and np.all((x >= lo) & (x <= hi)) and np.all((tr.s_next >= lo[:n]) & (tr.s_next <= hi[:n]))):
+            self.counts['rejected_transition'] += 1
+            return
         self.buffer.append(tr)
+        self._pending.append(tr)
         self.counts['transitions'] += 1
         if self.target is None:
             return
-        d = self._distance(tr.x)
+        d = self._distance(x)
         if d < self.best_dist:
             self.best, self.best_dist = tr, d
             self.reached_best = d <= self.config.reach_tolerance
@@ -222,9 +286,16 @@ class OnlineLearner:
             self.target_since = t
             self.counts['clock_backwards'] += 1
         added = self._collect(t)
-        if added and len(self.active) >= self.config.n_initial:
+        if self.config.data == 'all':
+            added = self._cover() or added
+        if len(self.active) >= self.config.n_initial and (added or self.config.data == 'all'):
             self._update_model(report)
+        if self.config.data == 'active':
+            self._pending.clear()
         report.active_set_size = len(self.active)
+        report.n_posterior = len(self.posterior) if self.config.data == 'all' else len(self.active)
+        report.sparse = self._sparse
+        report.gp_weight = tuple(float(w) for w in getattr(self.model, 'gp_weight', ()))
         if self.target is None and not self.converged:
             try:
                 self._next_target(t, report)
@@ -239,7 +310,7 @@ class OnlineLearner:
         return self._publication(self.target), report
 
     def _collect(self, t: float) -> bool:
-        """Move the transition that reached (or came closest to) the target into the active set."""
+        """Admit the transition that reached (or came closest to) the target to the active set."""
         if self.target is None:
             return False
         timed_out = t - self.target_since >= self.config.target_timeout
@@ -250,20 +321,102 @@ class OnlineLearner:
         self.target, self.best, self.best_dist, self.reached_best = None, None, np.inf, False
         if tr is None:
             return False
-        self.active.append(tr)
-        self._since_refit += 1
+        self._admit(tr)
         return True
 
+    def _scaled(self, rows) -> np.ndarray:
+        return (np.array([tr.x for tr in rows]) - self.lo) / (self.hi - self.lo)
+
+    def _cover(self) -> bool:
+        """Admit the new transitions farthest from the active set (coverage of box and time)."""
+        picked = False
+        for _ in range(self.config.coverage_per_cycle):
+            fresh = [tr for tr in self._pending if not any(tr is a for a in self.active)]
+            if not fresh:
+                break
+            if self.active:
+                d = np.min(np.linalg.norm(self._scaled(fresh)[:, None] - self._scaled(self.active)[None],
+                                          axis=2), axis=1)
+                tr = fresh[int(np.argmax(d))]
+            else:
+                tr = fresh[-1]
+            self._admit(tr)
+            picked = True
+        return picked
+
+    def _admit(self, tr: Transition) -> None:
+        """Add tr to the active set; at max_active drop the older member of the closest pair."""
+        self.active.append(tr)
+        if len(self.active) > self.config.max_active:
+            X = self._scaled(self.active)
+            D = np.linalg.norm(X[:, None] - X[None], axis=2)
+            D[np.diag_indices_from(D)] = np.inf
+            i, j = np.unravel_index(int(np.argmin(D)), D.shape)
+            older = i if self.active[i].t <= self.active[j].t else j
+            del self.active[older]
+            self.counts['replaced'] += 1
+        self._since_refit += 1
+        self._active_changed = True
+
+    def _rows(self, rows):
+        """(S (N, n), A (N, m), S' (N, n)) of transitions."""
+        n, m = self.n_states, self.config.n_actions
+        return (np.array([tr.s for tr in rows]).reshape(-1, n),
+                np.array([tr.a for tr in rows]).reshape(-1, m),
+                np.array([tr.s_next for tr in rows]).reshape(-1, n))
+
+    def _validate(self, rows) -> None:
+        """The guard's evidence: the GP's residual and the observed one, on transitions not yet
+        conditioned on.
+        """
+        if not (self.fitted and rows and self.config.target == 'prior' and hasattr(self.model, 'gp_mean')):
+            return
+        S, A, S1 = self._rows(rows)
+        nominal = self.config.nominal(S, A)
+        delta, r = self.model.gp_mean(S, A) - nominal, S1 - nominal
+        for i, q in enumerate(self._guard):
+            q.extend(zip(delta[:, i], r[:, i], strict=True))
+
+    def _apply_guard(self) -> None:
+        if not (self.config.guard and hasattr(self.model, 'gp_weight')):
+            return
+        self.model.gp_weight = np.array([guard_weight(q) for q in self._guard])
+
+    def _sync_posterior(self, rebuild: bool) -> None:
+        """Condition on the new transitions, forget those past the window, move inducing inputs."""
+        c = self.config
+        new, self._pending = list(self._pending), deque(maxlen=c.window)
+        self.posterior.extend(new)
+        old = [self.posterior.popleft() for _ in range(max(0, len(self.posterior) - c.window))]
+        if len(self.posterior) <= c.exact_max:
+            self.model.condition(*self._rows(self.posterior))
+            self._sparse = False
+        elif rebuild or not self._sparse:
+            self.model.condition(*self._rows(self.posterior), inducing=self._inducing())
+            self._sparse = True
+        else:
+            if new:
+                self.model.add(*self._rows(new))
+            if old:
+                self.model.forget(*self._rows(old))
+            if self._active_changed:
+                self.model.set_inducing(self._inducing(), *self._rows(self.posterior))
+        self._active_changed = False
+
+    def _inducing(self) -> np.ndarray:
+        """Inducing inputs: the active set's distinct inputs."""
+        return np.unique(np.array([tr.x for tr in self.active]), axis=0)
+
     def _update_model(self, report: CycleReport) -> None:
-        S = np.array([tr.s for tr in self.active])
-        A = np.array([tr.a for tr in self.active])
-        S1 = np.array([tr.s_next for tr in self.active])
+        S, A, S1 = self._rows(self.active)
         t0 = time.perf_counter()
         # A fit that raises half-way can leave the GP inconsistent (new params, old factor), and
         # one can "succeed" with non-finite numbers: restore this copy of the last good model.
         last_good, was_fitted = copy.deepcopy(self.model), self.fitted
+        posterior = (copy.copy(self.posterior), self._sparse, copy.copy(self._pending))
         try:
-            if not self.fitted or self._since_refit >= self.config.refit_every:
+            refit = not self.fitted or self._since_refit >= self.config.refit_every
+            if refit:
                 if self.model is None:
                     self.model = self._new_model()
                 # Restarts only when the set has grown by full_fit_growth since the last such fit
@@ -279,8 +432,12 @@ class OnlineLearner:
                     self.counts['optimiser_failed'] += 1
                     report.model_ok = False
                     report.reason = f'optimiser failed ({self.model.gp.fit_message_}); kept the last params'
-            else:
-                self.model.add(S[-1:], A[-1:], S1[-1:])
+            if self.config.data == 'all':
+                self._validate(self._pending)
+                self._apply_guard()
+                self._sync_posterior(rebuild=refit)
+            elif not refit:
+                self.model.condition(S, A, S1)
             nll = -float(self.model.gp.log_marginal_likelihood())
             problem = _non_finite(self.model.gp, nll)
             if problem:
@@ -289,6 +446,7 @@ class OnlineLearner:
             report.nll = nll
         except Exception as exc:  # noqa: BLE001 -- any failure of the model keeps the last good one
             self.model, self.fitted = last_good, was_fitted
+            self.posterior, self._sparse, self._pending = posterior
             self._since_refit = max(self._since_refit, self.config.refit_every)  # next: a full fit
             self._full_fit_size = 0
             report.model_ok = False
@@ -311,10 +469,6 @@ class OnlineLearner:
         return self.lo + u * (self.hi - self.lo)
 
     def _next_target(self, t: float, report: CycleReport) -> None:
-        if len(self.active) >= self.config.max_active:   # queued targets too (paper: m per round)
-            self.queue = []
-            self.converged, report.reason = True, 'active set at max_active'
-            return
         if not self.queue:
             self.queue = self._select(report)
         if self.queue:
@@ -381,11 +535,13 @@ class OnlineLearner:
         """Write the active set and the model's params to ``path`` (.npz, no pickle; atomic)."""
         arrays = {'format': np.array(FILE_FORMAT), 'model_seq': np.array(self.model_seq),
                   'target': np.array(self.config.target)}
-        n, m = self.n_states, self.config.n_actions
-        act = self.active
-        for key, rows, width in (('t', [[tr.t] for tr in act], 1), ('S', [tr.s for tr in act], n),
-                                 ('A', [tr.a for tr in act], m), ('S1', [tr.s_next for tr in act], n)):
-            arrays[key] = np.array(rows, dtype=float).reshape(len(self.active), width)   # (0, w) if empty
+        for prefix, rows in (('', self.active), ('post_', self.posterior)):
+            S, A, S1 = self._rows(rows)
+            t = np.array([tr.t for tr in rows], dtype=float).reshape(-1, 1)
+            arrays.update({prefix + 't': t, prefix + 'S': S, prefix + 'A': A, prefix + 'S1': S1})
+        arrays['guard'] = np.array([list(q) + [(np.nan, np.nan)] * (GUARD_WINDOW - len(q)) for q in self._guard])
+        if hasattr(self.model, 'gp_weight'):
+            arrays['gp_weight'] = np.asarray(self.model.gp_weight)
         if self.fitted:   # the GP's own file, embedded: its exact posterior, not just its params
             gp_tmp = f'{path}.gp.tmp'
             self.model.gp.save(gp_tmp)
@@ -412,6 +568,13 @@ class OnlineLearner:
         if S.shape[1:] != (self.n_states,) and len(S):
             raise ValueError(f'{path}: states have {S.shape[1]} entries, expected {self.n_states}')
         self.active = [Transition(float(t[i, 0]), S[i], A[i], S1[i]) for i in range(len(S))]
+        if 'post_S' in data:
+            P = [data['post_' + k] for k in ('t', 'S', 'A', 'S1')]
+            self.posterior = deque(Transition(float(P[0][i, 0]), P[1][i], P[2][i], P[3][i])
+                                   for i in range(len(P[1])))
+        if 'guard' in data:
+            for q, rows in zip(self._guard, data['guard'], strict=False):
+                q.extend(map(tuple, rows[np.all(np.isfinite(rows), axis=1)]))
         self.model_seq = int(data['model_seq'])
         if 'gp' in data:
             self.model = self._new_model()
@@ -419,5 +582,8 @@ class OnlineLearner:
             self.model.gp = gp
             if hasattr(self.model, 'inner'):
                 self.model.inner.gp = gp
+            if 'gp_weight' in data and hasattr(self.model, 'gp_weight'):
+                self.model.gp_weight = data['gp_weight'].astype(float)
+            self._sparse = gp.is_sparse
             self.fitted = True
         self.target, self.queue = None, []

@@ -140,13 +140,13 @@ def test_cholesky_failure_keeps_the_last_good_model_then_recovers(base, monkeypa
     assert len(learner.model.gp.X_) == len(learner.active)
 
 
-def test_incremental_add_failure_keeps_the_last_good_model(base, monkeypatch):
+def test_conditioning_failure_keeps_the_last_good_model(base, monkeypatch):
     learner, t = fitted_learner(base, refit_every=100)
     before = predictions(learner)
 
     def fails(*args, **kwargs):
-        raise LinAlgError('new block not positive definite')
-    monkeypatch.setattr(mogp, 'cholesky_append', fails)
+        raise LinAlgError('covariance not positive definite')
+    monkeypatch.setattr(mogp, 'cholesky', fails)   # conditioning on the new transitions, no refit
     assert_fault_kept_last_good(learner, t + 2.5, before)
 
 

@@ -19,7 +19,7 @@ def loop(seed=0, **cfg):
 
 
 def test_closed_loop_grows_the_active_set_and_is_reproducible():
-    a, b = loop(seed=1), loop(seed=1)
+    a, b = loop(seed=1, rule='paper'), loop(seed=1, rule='paper')   # the rule of config/learner.yaml
     ra, rb = a.run(80.0), b.run(80.0)
     xa = np.array([tr.x for tr in a.learner.active])
     assert len(xa) >= 5
@@ -63,14 +63,20 @@ def test_gain_threshold_stops_asking_for_targets():
 
 
 @pytest.mark.parametrize('rule', ['default', 'paper'])   # paper queues one target per output
-def test_max_active_caps_the_active_set(rule):
+def test_at_max_active_the_learner_keeps_asking_for_targets(rule):
     lp = loop(seed=0, max_active=5, rule=rule)
-    lp.run(120.0)
-    assert len(lp.learner.active) == 5 and lp.learner.converged
+    lp.run(60.0)
+    seq, targets = lp.learner.model_seq, lp.learner.counts['reached'] + lp.learner.counts['abandoned']
+    lp.run(60.0)
+    assert len(lp.learner.active) == 5 and not lp.learner.converged
+    assert lp.learner.counts['replaced'] > 0
+    assert lp.learner.counts['reached'] + lp.learner.counts['abandoned'] > targets   # new targets flown
+    assert lp.learner.model_seq > seq and lp.learner.target is not None
+    assert lp.record.reports[-1].n_posterior > 100     # every transition, not the 5 points
 
 
 def test_timed_out_target_takes_the_closest_transition():
-    learner = OnlineLearner(LearnerConfig(target_timeout=5.0))
+    learner = OnlineLearner(LearnerConfig(target_timeout=5.0, coverage_per_cycle=0))
     learner.cycle(0.0)                       # first (random) target
     target = learner.target.copy()
     near = Transition(0.0, target[:2] + 0.5, target[2:], target[:2])
@@ -151,8 +157,8 @@ def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
     assert any(warm for _, warm in calls)
 
 
-def test_a_capped_learner_holds_the_blimp_at_the_centre_of_the_box():
-    lp = loop(seed=0, max_active=5)
+def test_a_converged_learner_holds_the_blimp_at_the_centre_of_the_box():
+    lp = loop(seed=0, max_active=5, gain_threshold=1e6)
     lp.run(120.0)
     assert lp.learner.converged
     pub, _ = lp.learner.cycle(lp.sim.t)
@@ -169,3 +175,56 @@ def test_a_capped_learner_holds_the_blimp_at_the_centre_of_the_box():
     # (prior_B's h entry 0 and 0.0049) the last 20 s stayed 0.06-0.42 m from the centre; this
     # case 0.31 m. Without the hold the blimp left the box (|h| > 1 m).
     assert np.max(np.abs(heights[-80:])) < 0.5
+
+
+def test_every_accepted_transition_informs_the_posterior_within_the_window():
+    lp = loop(seed=3, rule='paper', window=400, exact_max=100)
+    lp.run(150.0)
+    learner = lp.learner
+    report = lp.record.reports[-1]
+    assert report.sparse and len(learner.posterior) == 400 < len(learner.buffer)
+    # the posterior holds the newest accepted transitions, in order, but those since the last cycle
+    held = list(learner.posterior) + list(learner._pending)
+    assert [tr.t for tr in held] == [tr.t for tr in list(learner.buffer)[-len(held):]]
+
+
+def test_the_incremental_posterior_equals_a_batch_rebuild_on_the_same_data():
+    lp = loop(seed=4, rule='paper', window=300, exact_max=50, refit_every=1000)
+    lp.run(150.0)      # many cycles of add / forget / moved inducing inputs since the last refit
+    learner = lp.learner
+    assert learner.counts['transitions'] > 300 and not lp.record.reports[-1].refit
+    gp = learner.model.gp
+    X, S1 = held_out_set(BlimpHeave.realistic(), 100, seed=9)
+    before = learner.model.predict(X[:, :2], X[:, 2:])
+    S, A, S_next = learner._rows(learner.posterior)
+    learner.model.condition(S, A, S_next, inducing=gp.inducing_inputs)
+    after = learner.model.predict(X[:, :2], X[:, 2:])
+    np.testing.assert_allclose(before[0], after[0], atol=1e-8)
+    np.testing.assert_allclose(before[1], after[1], atol=1e-10)
+
+
+def test_bad_numbers_in_a_transition_are_counted_and_never_enter_the_model():
+    lp = loop(seed=5, rule='paper', exact_max=50)
+    lp.run(60.0)
+    learner = lp.learner
+    n_post = len(learner.posterior) + len(learner._pending)
+    s = np.array([0.1, 0.0])
+    for bad in (Transition(60.0, np.array([np.nan, 0.0]), np.array([0.1]), s),
+                Transition(60.0, s, np.array([np.inf]), s),
+                Transition(60.0, s, np.array([0.1]), np.array([1e6, 0.0]))):
+        learner.observe(bad)
+    assert learner.counts['rejected_transition'] == 3
+    assert len(learner.posterior) + len(learner._pending) == n_post
+    pub, report = learner.cycle(lp.sim.t + 2.5)
+    assert report.model_ok and np.all(np.isfinite(pub.f)) and np.all(np.isfinite(pub.A))
+
+
+def test_guard_weight_keeps_noise_out_and_lets_a_real_residual_in():
+    from blimp_learning.learner import GUARD_MIN, guard_weight
+    rng = np.random.default_rng(0)
+    truth = 0.01 * rng.standard_normal(400)           # the residual the nominal model misses
+    r = truth + 0.03 * rng.standard_normal(400)        # what a noisy transition shows of it
+    assert guard_weight(list(zip(truth, r, strict=True))) > 0.6      # a GP that learned it
+    noise = 0.01 * rng.standard_normal(400)           # a GP residual that is noise
+    assert guard_weight(list(zip(noise, r, strict=True))) == 0.0
+    assert guard_weight(list(zip(truth, r, strict=True))[:GUARD_MIN - 1]) == 0.0   # too little evidence
