@@ -366,9 +366,7 @@ class OnlineLearner:
                 np.array([tr.s_next for tr in rows]).reshape(-1, n))
 
     def _validate(self, rows) -> None:
-        """The guard's evidence: the GP's residual and the observed one, on transitions not yet
-        conditioned on.
-        """
+        """Record the guard's evidence: GP and observed residuals of transitions not yet in the model."""
         if not (self.fitted and rows and self.config.target == 'prior' and hasattr(self.model, 'gp_mean')):
             return
         S, A, S1 = self._rows(rows)
@@ -539,7 +537,8 @@ class OnlineLearner:
             S, A, S1 = self._rows(rows)
             t = np.array([tr.t for tr in rows], dtype=float).reshape(-1, 1)
             arrays.update({prefix + 't': t, prefix + 'S': S, prefix + 'A': A, prefix + 'S1': S1})
-        arrays['guard'] = np.array([list(q) + [(np.nan, np.nan)] * (GUARD_WINDOW - len(q)) for q in self._guard])
+        pad = [(np.nan, np.nan)]
+        arrays['guard'] = np.array([list(q) + pad * (GUARD_WINDOW - len(q)) for q in self._guard])
         if hasattr(self.model, 'gp_weight'):
             arrays['gp_weight'] = np.asarray(self.model.gp_weight)
         if self.fitted:   # the GP's own file, embedded: its exact posterior, not just its params
