@@ -43,13 +43,14 @@ from typing import List, Optional
 import numpy as np
 
 from blimp_learning.active import select
+from blimp_learning.active.flight import flight_select
 from blimp_learning.gp import MOGP, DynamicsModel
 from blimp_learning.prior_model import PriorMeanModel
 from blimp_learning.transitions import Transition
 
 FILE_FORMAT = 'blimp_learning.OnlineLearner/1'
 TARGETS = ('prior', 'delta', 'next')
-RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid', 'default')
+RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid', 'flight', 'default')
 DATA = ('all', 'active')
 # The guard's evidence: (GP residual, observed residual) of the newest transitions per output;
 # the weight is the lower GUARD_Z-standard-error bound of their regression slope, 0 below
@@ -57,6 +58,7 @@ DATA = ('all', 'active')
 GUARD_WINDOW = 400
 GUARD_MIN = 30
 GUARD_Z = 2.0
+FLIGHT_T0 = 2.5   # s added to every flight time of the 'flight' rule: one retrain period
 
 
 @dataclass
@@ -246,6 +248,7 @@ class OnlineLearner:
         self._full_fit_size = 0   # active-set size at the last fit with restarts (0: none yet)
         self._hold_pub: Optional[Publication] = None
         self._grid_used = 0
+        self._last_state = np.zeros(self.n_states)   # where the blimp is: the newest s'
 
     # --- data --------------------------------------------------------------------------------
 
@@ -268,6 +271,7 @@ class OnlineLearner:
             return
         self.buffer.append(tr)
         self._pending.append(tr)
+        self._last_state = tr.s_next
         self.counts['transitions'] += 1
         if self.target is None:
             return
@@ -478,7 +482,13 @@ class OnlineLearner:
             u = self.rng.random(self.lo.size)
             return [self.lo + u * (self.hi - self.lo)]
         cand = self._candidates()
-        rule = None if self.config.rule == 'default' else self.config.rule
+        if self.config.rule == 'flight' and self.n_states == 2:
+            A0, B0 = self.config.prior()
+            acc = float(np.abs(B0[1]).max()) / self.config.dt   # nominal ḣ change per second at |a| = 1
+            q, report.best_gain = flight_select(self.model.gp, cand, self._last_state, acc,
+                                                float(self.hi[1]), FLIGHT_T0)
+            return [cand[q]]
+        rule = None if self.config.rule in ('default', 'flight') else self.config.rule
         k = self.config.targets_per_cycle
         if rule == 'paper':   # the paper asks for the argmax of every output each round
             k *= self.n_states

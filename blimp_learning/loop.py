@@ -15,6 +15,19 @@ from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner, Publication
 from blimp_learning.transitions import TransitionPairer
 
+#: Flight times [s] at which learning is reported (experiments, blimp eval, the demo's summary).
+FLIGHT_CHECKPOINTS = (60.0, 120.0, 300.0, 600.0, 800.0)
+
+
+def flight_checkpoints(duration: float) -> list:
+    """FLIGHT_CHECKPOINTS up to ``duration``, then every 600 s; ``duration`` itself last."""
+    times = [t for t in FLIGHT_CHECKPOINTS if t < duration]
+    t = FLIGHT_CHECKPOINTS[-1] + 600.0
+    while t < duration:
+        times.append(t)
+        t += 600.0
+    return times + [duration]
+
 
 def held_out_set(sim_model, n: int, seed: int, L0: Optional[float] = None):
     """Held-out test set: n uniform state-actions X of the sim's box and their noise-free s'.

@@ -18,8 +18,13 @@
     gain_threshold: 0.0          # stop asking for targets below this best gain (0: never)
     reach_tolerance: 0.1         # a transition within 10 % of each box side reached the target
     target_timeout: 15.0         # s; then the closest transition seen is taken instead
-    max_active: 200              # active-set cap: at it the learner stops asking for targets
+    max_active: 200              # active-set cap (hyperparameter data, inducing inputs); a newcomer then replaces the most redundant member
     buffer_size: 20000           # transitions kept (a ring buffer: the oldest go first)
+    data: all                    # all: every accepted transition informs the posterior; active: the active set alone
+    window: 2400                 # transitions in the posterior (the newest, 10 min at 4 Hz); older ones are forgotten
+    exact_max: 300               # exact conditioning up to this many transitions, the sparse posterior beyond
+    coverage_per_cycle: 1        # new transitions admitted to the active set per cycle, farthest from it first
+    guard: true                  # per output, use the GP's residual only as far as new transitions bear it out
     target: prior                # prior (GP on the residual of the model below), delta or next
     prior_A: [1.0, 0.25, 0.0, 1.0]   # nominal discrete model s' = A0 s + B0 a (row-major)
     prior_B: [0.0049, 0.04]          # zero-order hold of k_T / m_eff = 0.3 / 1.9: [dt²/2, dt] times it

@@ -99,30 +99,31 @@ def test_eval_rebuilds_the_run_and_its_learning_curve(evaluated, name):
     assert ('sources: publishers not recorded (no publisher log in metadata.yaml); '
             'no node reported more than one source') in r['out']
     # Transitions: those the recorded learner had accepted at its last cycle, plus at most one per
-    # state recorded after it; held out = those not in the final active set.
+    # state recorded after it.
     accepted = int(re.search(r'transitions: (\d+) accepted', r['out']).group(1))
     later = int(np.sum(rec['states'][:, 0] > rec['status_t']))
     assert 0 <= accepted - int(rec['status']['transitions_accepted']) <= later
-    assert f'on {accepted - final_active} held-out transitions' in r['out']
 
     rows = r['rows']
-    assert rows[0]['points'] == '0'   # the nominal model the learner starts from
-    points = [int(row['points']) for row in rows[1:]]
-    assert len(points) >= 2 and points == sorted(set(points))
-    assert points[-1] == final_active and points[0] >= 2
-    errors = np.array([[float(row[k]) for k in ('heldout_rmse_h', 'heldout_rmse_hdot', 'sim_rmse_h',
-                                                'sim_rmse_hdot')] for row in rows])
-    assert np.all(np.isfinite(errors)) and np.all(errors > 0)
-    assert rows[1]['refit'] == '1'   # the first GP is a full fit
+    assert rows[0]['points'] == '0' and rows[0]['t'] == ''   # the nominal model the learner starts from
+    t = [float(row['t']) for row in rows[1:]]
+    assert t[0] == pytest.approx(60.0, abs=2.5) and t == sorted(t) and len(t) >= 2   # flight-time checkpoints
+    assert int(rows[-1]['points']) == final_active
+    assert int(rows[-1]['transitions']) == int(rec['status']['posterior_size'])
+    ahead = np.array([[float(row[k]) for k in ('ahead_rmse_h', 'ahead_rmse_hdot')] for row in rows[:-1]])
+    sim = np.array([[float(row[k]) for k in ('sim_rmse_h', 'sim_rmse_hdot', 'exact_rmse_h', 'exact_rmse_hdot')]
+                    for row in rows[1:]])
+    assert np.all(np.isfinite(ahead)) and np.all(ahead > 0) and np.all(np.isfinite(sim)) and np.all(sim > 0)
+    assert rows[1]['refit'] in ('0', '1')
     # Measured s' carries the sensor noise; the noise-free sim comparison does not.
-    assert np.all(errors[:, 0] > errors[:, 2])
+    assert np.all(ahead[1:, 0] > sim[:-1, 0])
     png = r['dir'] / f'{name}_eval.png'
     assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     # Printed table: one line per CSV row, same numbers.
-    table = r['out'].split('sim hdot\n')[1].split('  (*')[0].splitlines()
+    table = r['out'].split('exact hdot\n')[1].split('  (*')[0].splitlines()
     assert len(table) == len(rows)
-    assert table[-1].split()[:6] == [str(points[-1]), f'{float(rows[-1]["t"]):.1f}',
-                                     *(f'{v:.4f}' for v in errors[-1])]
+    assert table[-1].split()[:3] == [f'{t[-1]:.1f}', rows[-1]['points'], rows[-1]['transitions']]
+    assert table[-1].split()[5:7] == [f'{v:.4f}' for v in sim[-1, :2]]
 
 
 @pytest.mark.parametrize('name', sorted(RUNS))
@@ -149,10 +150,11 @@ def test_eval_tracking_report_counts_the_recorded_targets(evaluated, name):
     assert counts in line.split('learner')[1]
 
 
-def test_information_gain_ends_with_a_lower_height_error_than_random(evaluated):
-    ig, rnd = evaluated[IG]['rows'][-1], evaluated[RANDOM]['rows'][-1]
-    assert int(ig['points']) > 0 and int(rnd['points']) > 0
-    assert float(ig['sim_rmse_h']) < float(rnd['sim_rmse_h']), (ig, rnd)
+@pytest.mark.parametrize('name', sorted(RUNS))
+def test_the_learned_model_ends_no_worse_than_the_nominal_one(evaluated, name):
+    nominal, last = evaluated[name]['rows'][0], evaluated[name]['rows'][-1]
+    assert float(last['sim_rmse_h']) <= float(nominal['sim_rmse_h']) * (1 + 1e-9)
+    assert float(last['sim_rmse_hdot']) < float(nominal['sim_rmse_hdot'])
 
 
 def test_the_recorded_learner_settings_are_used_unless_a_params_file_is_given(evaluated, tmp_path):

@@ -33,7 +33,7 @@ from blimp_learning.bag.run import Run
 from blimp_learning.bag.scan import Bag
 from blimp_learning.contract import CLOCK, COMMAND, DIAGNOSTICS, STATE
 from blimp_learning.learner import RULES, LearnerConfig, OnlineLearner, Publication
-from blimp_learning.loop import held_out_set, rmse
+from blimp_learning.loop import flight_checkpoints, held_out_set, rmse
 from blimp_learning.transitions import Transition, TransitionPairer
 
 LEARNER_STATUS = 'blimp_learning/learner'
@@ -205,14 +205,22 @@ def periodic_cycles(tr: Transitions, period: float, t_end: float) -> List[Cycle]
 
 # --- the re-run ------------------------------------------------------------------------------
 
+#: Seconds of flight after a checkpoint whose transitions the model there is scored on.
+AHEAD = 60.0
+#: The exact all-data reference is computed up to this many transitions (O(N³): 4000 take ~10 s).
+EXACT_REFERENCE_MAX = 4000
+
+
 @dataclass
 class CurvePoint:
-    """Prediction error after a cycle that grew the active set."""
+    """The re-run model at a flight-time checkpoint (``loop.flight_checkpoints``)."""
 
-    t: float
-    points: int
-    heldout: np.ndarray            # (n,) RMSE on transitions outside the final active set
+    t: float                       # flight time [s]: since the run's first transition
+    points: int                    # active set
+    transitions: int               # transitions the posterior holds
+    heldout: np.ndarray            # (n,) RMSE on the transitions of the next AHEAD s (not yet seen)
     sim: Optional[np.ndarray]      # (n,) RMSE against the noise-free sim, or None
+    exact: Optional[np.ndarray]    # (n,) sim RMSE of the exact all-data reference, or None
     refit: bool = False
 
 
@@ -231,7 +239,6 @@ class Reproduction:
     stopped_early: bool = False
     curve: List[CurvePoint] = field(default_factory=list)
     prior_error: Optional[Tuple[np.ndarray, Optional[np.ndarray]]] = None
-    heldout_count: int = 0
     before_mismatch: Optional[OnlineLearner] = None   # stopped early: the learner just before it
 
     @property
@@ -275,10 +282,11 @@ def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: 
     n = learner.n_states
     X_all = np.array([t.x for t in tr.items]).reshape(len(tr), -1)
     S1_all = np.array([t.s_next for t in tr.items]).reshape(len(tr), n)
-    preds: List[Tuple[CurvePoint, np.ndarray]] = []
+    t_first = tr.items[0].t if len(tr) else 0.0
+    t_end = tr.closed_at[-1] - t_first if len(tr) else 0.0
+    checkpoints = flight_checkpoints(t_end) if len(tr) else []
     fed = 0
-    last_size = 0
-    for cyc in cycles:
+    for k, cyc in enumerate(cycles):
         upto = cyc.observed
         if upto is None:
             upto = int(np.searchsorted(tr.closed_at, cyc.t, 'right'))
@@ -301,27 +309,35 @@ def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: 
                 if stop_at_mismatch:
                     out.stopped_early, out.before_mismatch = True, before
                     return out
-        size = len(learner.active)
-        if curve and size != last_size and learner.fitted:
-            last_size = size
-            mean = learner.model.predict(X_all[:, :n], X_all[:, n:])[0] if len(tr) else np.zeros((0, n))
-            sim = rmse(learner.model, *sim_test) if sim_test is not None else None
-            preds.append((CurvePoint(cyc.t, size, np.empty(0), sim, report.refit), mean))
-    if curve:
-        active = {id(t) for t in learner.active}
-        keep = np.array([id(t) not in active for t in tr.items], bool)
-        out.heldout_count = int(keep.sum())
-        for point, mean in preds:
-            point.heldout = _rmse(mean[keep], S1_all[keep])
-            out.curve.append(point)
-        if c.target == 'prior':   # the nominal model the learner starts from: the curve's origin
-            prior_mean = c.nominal(X_all[:, :n], X_all[:, n:])
-            sim = None
-            if sim_test is not None:
-                X, S1 = sim_test
-                sim = _rmse(c.nominal(X[:, :n], X[:, n:]), S1)
-            out.prior_error = (_rmse(prior_mean[keep], S1_all[keep]), sim)
+        flown = cyc.t - t_first
+        last = k == len(cycles) - 1
+        if curve and checkpoints and (flown >= checkpoints[0] - 1e-9 or last) and learner.fitted:
+            while checkpoints and flown >= checkpoints[0] - 1e-9:
+                checkpoints.pop(0)
+            out.curve.append(_curve_point(learner, tr, X_all, S1_all, cyc.t, flown, report.refit, sim_test))
+    if curve and c.target == 'prior':   # the nominal model the learner starts from: the curve's origin
+        sim = None
+        if sim_test is not None:
+            X, S1 = sim_test
+            sim = _rmse(c.nominal(X[:, :n], X[:, n:]), S1)
+        out.prior_error = (_rmse(c.nominal(X_all[:, :n], X_all[:, n:]), S1_all), sim)
     return out
+
+
+def _curve_point(learner, tr, X_all, S1_all, t, flown, refit, sim_test) -> CurvePoint:
+    """The learner's model at cycle time t: next-AHEAD-s, sim and exact-reference errors."""
+    n = learner.n_states
+    ahead = (tr.closed_at > t) & (tr.closed_at <= t + AHEAD)
+    mean = learner.model.predict(X_all[ahead, :n], X_all[ahead, n:])[0] if ahead.any() else np.zeros((0, n))
+    sim = exact = None
+    if sim_test is not None:
+        sim = rmse(learner.model, *sim_test)
+    if sim_test is not None and len(learner.buffer) <= EXACT_REFERENCE_MAX:
+        ref = copy.deepcopy(learner.model)
+        ref.condition(*learner._rows(learner.buffer))
+        exact = rmse(ref, *sim_test)
+    return CurvePoint(flown, len(learner.active), len(learner.posterior), _rmse(mean, S1_all[ahead]), sim,
+                      exact, refit)
 
 
 def _rmse(pred: np.ndarray, truth: np.ndarray) -> np.ndarray:

@@ -182,23 +182,28 @@ def print_report(r: dict, out) -> None:
       + f'; final active set {len(rep.learner.active)}'
       + (f' (recorded {r["counts"]["active_set_size"]})' if 'active_set_size' in r['counts'] else '') + '\n')
     sim = r['sim_path'] is not None
-    w(f'learning curve: RMSE of the next state on {rep.heldout_count} held-out transitions of the run'
-      + (f' and on {an.SIM_TEST_SIZE} noise-free points of {_shown(r["sim_path"])}' if sim else '') + '\n')
-    head = f'{"points":>6} {"t [s]":>7}  {"h [m]":>8} {"hdot [m/s]":>10}'
+    w(f'learning curve in flight time: RMSE of the next state on the transitions of the {an.AHEAD:.0f} s '
+      'after each checkpoint (not yet seen by the model)'
+      + (f', and on {an.SIM_TEST_SIZE} noise-free points of {_shown(r["sim_path"])}, beside the exact '
+         'all-data reference' if sim else '') + '\n')
+    head = f'{"t [s]":>7} {"points":>6} {"trans.":>6}  {"h [m]":>8} {"hdot [m/s]":>10}'
     if sim:
-        head += f'  {"sim h [m]":>9} {"sim hdot":>9}'
+        head += f'  {"sim h [m]":>9} {"sim hdot":>9}  {"exact h":>8} {"exact hdot":>10}'
     w(head + '\n')
     rows = []
     if rep.prior_error is not None:
-        rows.append(('prior', '-', rep.prior_error[0], rep.prior_error[1], False))
-    rows += [(str(p.points), f'{p.t:.1f}', p.heldout, p.sim, p.refit) for p in rep.curve]
-    for points, t, held, sim_err, refit in rows:
-        line = f'{points:>6} {t:>7}  {_fmt(held[0]):>8} {_fmt(held[1]):>10}'
+        rows.append(('prior', '-', '-', rep.prior_error[0], rep.prior_error[1], None, False))
+    rows += [(f'{p.t:.1f}', str(p.points), str(p.transitions), p.heldout, p.sim, p.exact, p.refit)
+             for p in rep.curve]
+    for t, points, n_tr, held, sim_err, exact, refit in rows:
+        line = f'{t:>7} {points:>6} {n_tr:>6}  {_fmt(held[0]):>8} {_fmt(held[1]):>10}'
         if sim:
-            line += f'  {_fmt(sim_err[0]):>9} {_fmt(sim_err[1]):>9}'
+            exact = exact if exact is not None else [None, None]
+            line += f'  {_fmt(sim_err[0]):>9} {_fmt(sim_err[1]):>9}  {_fmt(exact[0]):>8} {_fmt(exact[1]):>10}'
         w(line + (' *' if refit else '') + '\n')
     if rep.curve:
-        w('  (* hyperparameters refitted; prior = the nominal linear model alone)\n')
+        w('  (* hyperparameters refitted at that cycle; prior = the nominal linear model alone, on every '
+          'transition; exact = the same hyperparameters conditioned exactly on every transition so far)\n')
     times = trk.times()
     tol = ', '.join(f'{v:g}' for v in trk.tolerance)
     w(f'tracking (controller tolerance [{tol}]): {len(trk.targets)} targets, reached {trk.reached}'
@@ -212,46 +217,53 @@ def print_report(r: dict, out) -> None:
 
 
 def write_csv(path: Path, r: dict) -> Path:
-    """One row per active-set size: points, t, held-out and sim RMSE per output, refit."""
+    """One row per flight-time checkpoint (the nominal model first, t empty): errors per output."""
     rep = r['rep']
+    nan2 = [np.nan, np.nan]
     with open(path, 'w', newline='') as f:
         out = csv.writer(f)
-        out.writerow(['points', 't', 'heldout_rmse_h', 'heldout_rmse_hdot', 'sim_rmse_h', 'sim_rmse_hdot',
-                      'refit'])
+        out.writerow(['t', 'points', 'transitions', 'ahead_rmse_h', 'ahead_rmse_hdot', 'sim_rmse_h',
+                      'sim_rmse_hdot', 'exact_rmse_h', 'exact_rmse_hdot', 'refit'])
         rows = []
         if rep.prior_error is not None:
-            rows.append((0, '', rep.prior_error[0], rep.prior_error[1], ''))
-        rows += [(p.points, f'{p.t:.3f}', p.heldout, p.sim, int(p.refit)) for p in rep.curve]
-        for points, t, held, sim, refit in rows:
-            sim = sim if sim is not None else [np.nan, np.nan]
-            out.writerow([points, t, *(f'{v:.6g}' for v in (*held, *sim)), refit])
+            rows.append(('', 0, 0, rep.prior_error[0], rep.prior_error[1], None, ''))
+        rows += [(f'{p.t:.3f}', p.points, p.transitions, p.heldout, p.sim, p.exact, int(p.refit))
+                 for p in rep.curve]
+        for t, points, n_tr, held, sim, exact, refit in rows:
+            values = (*held, *(sim if sim is not None else nan2), *(exact if exact is not None else nan2))
+            out.writerow([t, points, n_tr, *(f'{v:.6g}' for v in values), refit])
     return path
 
 
 def plot(path: Path, r: dict) -> Path:
-    """Height and speed RMSE against active-set size, the paper's Fig. 4 b and c layout."""
+    """Height and speed RMSE against flight time: measured ahead, noise-free sim, exact reference."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     rep = r['rep']
-    n = np.array([p.points for p in rep.curve])
+    t = np.array([p.t for p in rep.curve])
     held = np.array([p.heldout for p in rep.curve])
     sim = np.array([p.sim for p in rep.curve]) if rep.curve[0].sim is not None else None
+    exact = [p.exact for p in rep.curve]
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
     for j, (ax, name) in enumerate(zip(axes, ('height $h$ [m]', r'speed $\dot{h}$ [m/s]'), strict=True)):
-        ax.plot(n, held[:, j], 'o-', label='held-out transitions (measured)')
+        ax.plot(t, held[:, j], 'o-', label=f'next {an.AHEAD:.0f} s of flight (measured)')
         if sim is not None:
-            ax.plot(n, sim[:, j], 's-', label='noise-free sim')
+            ax.plot(t, sim[:, j], 's-', label='noise-free sim')
+            done = [k for k, e in enumerate(exact) if e is not None]
+            if done:
+                ax.plot(t[done], [exact[k][j] for k in done], 'x:', label='exact all-data reference, sim')
         if rep.prior_error is not None:
             ax.axhline(rep.prior_error[0][j], color='C0', ls=':', lw=1, label='nominal model, measured')
             if rep.prior_error[1] is not None:
                 ax.axhline(rep.prior_error[1][j], color='C1', ls=':', lw=1, label='nominal model, sim')
-        ax.set_xlabel('active-set size (training points)')
+        ax.set_xlabel('flight time [s]')
         ax.set_ylabel(f'RMSE of next {name}')
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
     c = r['settings'].learner
-    fig.suptitle(f'{r["bag"].path.name}: rule {c.rule}, {len(rep.learner.active)} points')
+    fig.suptitle(f'{r["bag"].path.name}: rule {c.rule}, {len(rep.learner.active)} points, '
+                 f'{len(rep.learner.posterior)} transitions in the posterior')
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)

@@ -1,13 +1,21 @@
-"""The paper's online experiment (Fig. 4) in simulation, through the real nodes.
+"""The paper's online experiment (Fig. 4) in simulation, through the real nodes, in flight time.
 
 For each seed and each rule, the demo graph — sim (lockstep, /clock), learner, LQR controller —
-runs in one process over DDS, the controller reaching each target (nothing is teleported).
-After every learner cycle the learner's model is scored on a held-out set of the simulated
-blimp's box against the noise-free simulator. Output: a CSV of every (seed, rule, active-set
-size) row, a PNG of mean RMSE ± std against active-set size, and a markdown summary with a
-paired test at the largest active-set size every run reached.
+runs in one process over DDS, the controller reaching each target (nothing is teleported). At
+fixed flight times (CHECKPOINTS) the learner's published model is scored on a held-out set of
+the simulated blimp's box against the noise-free simulator, beside
+
+- the nominal linear model (config/learner.yaml's prior_A, prior_B) on the same set, and
+- the reference: the same hyperparameters and guard weights, conditioned exactly on every in-box
+  transition flown so far (what the learner would have with no budget), and that exact model
+  with the GP's full residual on every output (no guard).
+
+Output: runs.csv (a row per seed, rule and checkpoint), learning_curve.png (learned / nominal
+error against flight time) and summary.md (the ratios, and paired Wilcoxon tests of each rule
+against random targets).
 """
 import argparse
+import copy
 import csv
 import os
 import sys
@@ -20,13 +28,27 @@ from blimp_learning.demo import CONFIG, build_graph
 from blimp_learning.loop import held_out_set, rmse
 
 OUTPUTS = ('h', 'hdot')
+CHECKPOINTS = (60.0, 120.0, 300.0, 600.0, 800.0)
+COLUMNS = ('seed', 'rule', 't', 'active_set', 'posterior', 'learned_h', 'learned_hdot',
+           'exact_h', 'exact_hdot', 'raw_h', 'raw_hdot', 'nominal_h', 'nominal_hdot')
 
 
-def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: int = 500):
-    """One closed-loop run: its rows and the nominal prior model's RMSE on the same test set.
+def score(learner, test) -> tuple:
+    """(learned, exact reference, exact without guard) RMSE (n,) each; NaN rows if no model yet."""
+    nan = np.full(learner.n_states, np.nan)
+    if not learner.fitted:
+        return nan, nan, nan
+    learned = rmse(learner.model, *test)
+    ref = copy.deepcopy(learner.model)
+    ref.condition(*learner._rows(learner.buffer))
+    exact = rmse(ref, *test)
+    if hasattr(ref, 'gp_weight'):
+        ref.gp_weight = np.ones_like(ref.gp_weight)
+    return learned, exact, rmse(ref, *test)
 
-    A row is (active-set size, t, rmse_h, rmse_hdot, reached, abandoned).
-    """
+
+def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: int = 500) -> list:
+    """One closed-loop run: a row (COLUMNS without seed and rule) per checkpoint ≤ duration."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -38,22 +60,20 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
     try:
         for node in nodes:
             executor.add_node(node)
-        sim, learner = nodes[0], nodes[1]
+        sim, core = nodes[0], nodes[1].learner
         test = held_out_set(sim.sim.model, n_test, seed=10_000 + seed)
         X, S1 = test
-        ns = learner.learner.n_states
-        prior_err = np.sqrt(np.mean((learner.learner.config.nominal(X[:, :ns], X[:, ns:]) - S1) ** 2, axis=0))
-        rows, seen_cycles = [], 0
-        while sim.sim.t < duration:
+        ns = core.n_states
+        nominal = np.sqrt(np.mean((core.config.nominal(X[:, :ns], X[:, ns:]) - S1) ** 2, axis=0))
+        checkpoints = [c for c in CHECKPOINTS if c <= duration] or [duration]
+        rows, t0 = [], sim.sim.t
+        while checkpoints:
             executor.spin_once(timeout_sec=0.05)
-            if learner.cycles != seen_cycles:
-                seen_cycles = learner.cycles
-                n = len(learner.learner.active)
-                if learner.learner.fitted and (not rows or rows[-1][0] != n):
-                    err = rmse(learner.learner.model, *test)
-                    c = learner.learner.counts
-                    rows.append((n, sim.sim.t, *err, c['reached'], c['abandoned']))
-        return rows, prior_err
+            if sim.sim.t - t0 >= checkpoints[0]:
+                learned, exact, raw = score(core, test)
+                rows.append((checkpoints.pop(0), len(core.active), len(core.posterior),
+                             *learned, *exact, *raw, *nominal))
+        return rows
     finally:
         executor.shutdown()
         for node in nodes:
@@ -61,72 +81,79 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
         context.try_shutdown()
 
 
-def _at(run_rows: list, n: int):
-    """The run's (rmse_h, rmse_hdot) at the largest active-set size ≤ n, or None."""
-    before = [row for row in run_rows if row[2] <= n]
-    return np.array(before[-1][4:6]) if before else None
+def _column(rows: list, rule: str, t: float, name: str, seeds: list) -> np.ndarray:
+    """The named column at checkpoint t for each seed (NaN where a run has no such row)."""
+    k = COLUMNS.index(name)
+    by_seed = {row[0]: row[k] for row in rows if row[1] == rule and row[2] == t}
+    return np.array([by_seed.get(s, np.nan) for s in seeds], dtype=float)
+
+
+def _ratio(rows, rule, t, num: str, den: str, output: str, seeds) -> np.ndarray:
+    """Per seed: column ``num_output`` over ``den_output`` at checkpoint t."""
+    return _column(rows, rule, t, f'{num}_{output}', seeds) / _column(rows, rule, t, f'{den}_{output}', seeds)
 
 
 def summarise(rows: list, rules: list, seeds: list) -> str:
-    """Markdown: mean ± std of each rule's RMSE at common active-set sizes, and a paired test."""
+    """Markdown: error ratios per checkpoint and rule, and paired tests against random targets."""
     from scipy.stats import wilcoxon
-    runs = {(r, s): [row for row in rows if row[0] == s and row[1] == r] for r in rules for s in seeds}
-    n_common = min(run[-1][2] for run in runs.values() if run)
-    sizes = sorted({n for n in (5, 10, 20, 30, 40, 60, 80, 100, 120) if n < n_common} | {n_common})
-    lines = ['| rule | active set | RMSE h [mm] | RMSE ḣ [mm/s] |', '|---|---|---|---|']
-    final = {}
+    times = sorted({row[2] for row in rows})
+    lines = ['| rule | flight time [s] | points (active / posterior) | h: learned / nominal (max) | '
+             'ḣ: learned / nominal (max) | h, ḣ: learned / exact all-data | h, ḣ: exact all-data without '
+             'guard / nominal |', '|---|---|---|---|---|---|---|']
     for r in rules:
-        for n in sizes:
-            vals = np.array([v for v in (_at(runs[r, s], n) for s in seeds) if v is not None])
-            if len(vals):
-                m, sd = vals.mean(axis=0) * 1e3, vals.std(axis=0) * 1e3
-                lines.append(f'| {r} | {n} | {m[0]:.2f} ± {sd[0]:.2f} | {m[1]:.2f} ± {sd[1]:.2f} |')
-        final[r] = np.array([_at(runs[r, s], n_common) for s in seeds])
-    lines += ['', '| rule | final active set | targets reached | abandoned (closest transition taken) |',
-              '|---|---|---|---|']
-    for r in rules:
-        last = np.array([runs[r, s][-1][2:] for s in seeds if runs[r, s]], dtype=float)
-        lines.append(f'| {r} | {last[:, 0].mean():.1f} | {last[:, 4].mean():.1f} | {last[:, 5].mean():.1f} |')
+        for t in times:
+            h, hd = (_ratio(rows, r, t, 'learned', 'nominal', o, seeds) for o in OUTPUTS)
+            if not np.any(np.isfinite(h)):
+                lines.append(f'| {r} | {t:.0f} | – | no model yet | | | |')
+                continue
+            ref = [np.nanmean(_ratio(rows, r, t, 'learned', 'exact', o, seeds)) for o in OUTPUTS]
+            raw = [np.nanmean(_ratio(rows, r, t, 'raw', 'nominal', o, seeds)) for o in OUTPUTS]
+            act, post = (np.nanmean(_column(rows, r, t, k, seeds)) for k in ('active_set', 'posterior'))
+            lines.append(f'| {r} | {t:.0f} | {act:.0f} / {post:.0f} '
+                         f'| {np.nanmean(h):.2f} ({np.nanmax(h):.2f}) '
+                         f'| {np.nanmean(hd):.2f} ({np.nanmax(hd):.2f}) '
+                         f'| {ref[0]:.2f}, {ref[1]:.2f} | {raw[0]:.2f}, {raw[1]:.2f} |')
     out = '\n'.join(lines)
-    base = 'random' if 'random' in rules else rules[-1]
-    for r in rules:
-        if r == base:
-            continue
-        a, b = final[r], final[base]
-        out += f'\n\nPaired over {len(seeds)} seeds at {n_common} points ({r} vs {base}):\n'
-        for j, name in enumerate(OUTPUTS):
-            wins = int(np.sum(a[:, j] < b[:, j]))
-            p = wilcoxon(a[:, j], b[:, j]).pvalue if len(seeds) > 1 and np.any(a[:, j] != b[:, j]) else 1.0
-            out += (f'- {name}: ratio of means {a[:, j].mean() / b[:, j].mean():.2f}, '
-                    f'{r} better in {wins}/{len(seeds)} seeds, Wilcoxon p = {p:.3f}\n')
+    if 'random' not in rules or len(seeds) < 2:
+        return out
+    out += '\n\nPaired over seeds against random targets (learned error: ratio of means, wins, Wilcoxon p):\n'
+    for r in (r for r in rules if r != 'random'):
+        for t in times:
+            parts = []
+            for o in OUTPUTS:
+                a = _column(rows, r, t, f'learned_{o}', seeds)
+                b = _column(rows, 'random', t, f'learned_{o}', seeds)
+                ok = np.isfinite(a) & np.isfinite(b)
+                if ok.sum() >= 2:
+                    p = wilcoxon(a[ok], b[ok]).pvalue if np.any(a[ok] != b[ok]) else 1.0
+                    wins = int(np.sum(a[ok] < b[ok]))
+                    parts.append(f'{o} {a[ok].mean() / b[ok].mean():.2f} ({wins}/{ok.sum()}, p {p:.3f})')
+            if parts:
+                out += f'- {r} at {t:.0f} s: ' + '; '.join(parts) + '\n'
     return out
 
 
-def plot(rows: list, rules: list, path: Path, prior=None) -> None:
-    """Mean RMSE ± std against active-set size, one panel per output (Fig. 4 layout)."""
+def plot(rows: list, rules: list, seeds: list, path: Path) -> None:
+    """Mean learned / nominal error ± std against flight time, one panel per output."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
+    times = sorted({row[2] for row in rows})
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for r in rules:
-        sizes = sorted({row[2] for row in rows if row[1] == r})
-        for j, ax in enumerate(axes):
-            per = [[row[4 + j] for row in rows if row[1] == r and row[2] == n] for n in sizes]
-            keep = [k for k, p in enumerate(per) if len(p) >= 3]
-            mean = np.array([np.mean(per[k]) for k in keep])
-            sd = np.array([np.std(per[k]) for k in keep])
-            x = np.array(sizes)[keep]
-            ax.plot(x, mean * 1e3, label=r)
-            ax.fill_between(x, (mean - sd) * 1e3, (mean + sd) * 1e3, alpha=0.2)
-    if prior is not None:
-        for j, ax in enumerate(axes):
-            ax.axhline(prior[j] * 1e3, color='k', ls='--', lw=1, label='nominal prior alone')
-    for ax, name in zip(axes, ('RMSE of next $h$ [mm]', r'RMSE of next $\dot h$ [mm/s]'), strict=True):
-        ax.set_xlabel('active-set size')
-        ax.set_ylabel(name)
+    for ax, o, name in zip(axes, OUTPUTS, ('$h$', r'$\dot h$'), strict=True):
+        for r in rules:
+            ratio = np.array([_ratio(rows, r, t, 'learned', 'nominal', o, seeds) for t in times])
+            mean, sd = np.nanmean(ratio, axis=1), np.nanstd(ratio, axis=1)
+            line, = ax.plot(times, mean, 'o-', label=r)
+            ax.fill_between(times, mean - sd, mean + sd, alpha=0.2, color=line.get_color())
+            ref = [np.nanmean(_ratio(rows, r, t, 'exact', 'nominal', o, seeds)) for t in times]
+            ax.plot(times, ref, ':', color=line.get_color(), label=f'{r}: exact all-data reference')
+        ax.axhline(1.0, color='k', ls='--', lw=1, label='nominal model')
+        ax.set_xlabel('flight time [s]')
+        ax.set_ylabel(f'RMSE of next {name} / nominal')
         ax.grid(alpha=0.3)
-        ax.legend()
-    fig.suptitle('online learning through the closed loop (simulated realistic blimp)')
+        ax.legend(fontsize=7)
+    fig.suptitle('online learning through the closed loop, in flight time')
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
@@ -136,44 +163,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `blimp experiment online`."""
     parser.add_argument('--seeds', type=int, default=10)
     parser.add_argument('--first-seed', type=int, default=0, help='seeds first-seed … first-seed + seeds − 1')
-    parser.add_argument('--rules', nargs='+', default=['default', 'random'])
-    parser.add_argument('--duration', type=float, default=400.0, help='simulated seconds per run')
+    parser.add_argument('--rules', nargs='+', default=['paper', 'random'])
+    parser.add_argument('--duration', type=float, default=300.0, help='simulated seconds per run')
     parser.add_argument('--quick', action='store_true', help='2 seeds, 60 s: a smoke run')
     parser.add_argument('--config-dir', default=str(CONFIG))
     parser.add_argument('--out', default='results/online')
 
 
 def run(args) -> int:
-    """Run every (seed, rule), write CSV, PNG and summary.md under --out."""
+    """Run every (seed, rule), write runs.csv, learning_curve.png and summary.md under --out."""
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'   # in-process only: no crosstalk
     seeds = list(range(args.first_seed, args.first_seed + (2 if args.quick else args.seeds)))
     duration = 60.0 if args.quick else args.duration
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows, priors = [], []
+    rows = []
     for s in seeds:
         for r in args.rules:
             t0 = time.monotonic()
-            got, prior_err = run_once(s, r, duration, Path(args.config_dir))
-            priors.append(prior_err)
+            got = run_once(s, r, duration, Path(args.config_dir))
             rows += [(s, r, *row) for row in got]
-            last = got[-1] if got else (0, 0, np.nan, np.nan, 0, 0)
-            print(f'seed {s} {r:8s}: {last[0]} points, RMSE h {last[2] * 1e3:.2f} mm, ḣ {last[3] * 1e3:.2f} '
-                  f'mm/s, reached {last[4]}, abandoned {last[5]} ({time.monotonic() - t0:.0f} s wall)',
-                  file=sys.stderr)
+            last = got[-1]
+            print(f'seed {s} {r:8s}: at {last[0]:.0f} s {last[1]} points, {last[2]} transitions; '
+                  f'learned / nominal h {last[3] / last[9]:.2f}, ḣ {last[4] / last[10]:.2f} '
+                  f'({time.monotonic() - t0:.0f} s wall)', file=sys.stderr)
     with open(out / 'runs.csv', 'w', newline='') as f:
         w = csv.writer(f)
-        w.writerow(['seed', 'rule', 'active_set', 't', 'rmse_h', 'rmse_hdot', 'reached', 'abandoned'])
+        w.writerow(COLUMNS)
         w.writerows(rows)
-    prior = np.mean(priors, axis=0)
-    plot(rows, args.rules, out / 'learning_curve.png', prior)
+    plot(rows, args.rules, seeds, out / 'learning_curve.png')
     summary = summarise(rows, args.rules, seeds)
-    summary += (f'\nThe nominal prior model alone (s\' = A0 s + B0 a of config/learner.yaml, the GP\'s '
-                f'prior mean): RMSE h {prior[0] * 1e3:.2f} mm, ḣ {prior[1] * 1e3:.2f} mm/s.\n')
     (out / 'summary.md').write_text(
-        f'# Online learning through the closed loop\n\n{len(seeds)} seeds, {duration:.0f} simulated s per '
-        f'run, realistic blimp preset (config/sim.yaml), learner config/learner.yaml, RMSE of the '
-        f'learned s\' on {500} held-out state-actions against the noise-free simulator.\n\n'
-        f'{summary}\n\n![learning curve](learning_curve.png)\n')
+        f'# Online learning through the closed loop, in flight time\n\n{len(seeds)} seeds '
+        f'({seeds[0]}–{seeds[-1]}), {duration:.0f} simulated s per run, config folder {args.config_dir}, '
+        f'RMSE of the learned s\' on 500 held-out state-actions of the sim\'s box against the '
+        f'noise-free simulator, as a ratio to the nominal model\'s on the same set (max over seeds '
+        f'in brackets).\n\n{summary}\n\n![learning curve](learning_curve.png)\n')
     print(summary)
     return 0

@@ -68,7 +68,7 @@ class LearnerNodeConfig(LearnerConfig):
 #: Read once at start-up (the pairer, buffers, model and timers are built from them).
 FIXED_AT_START = ('dt', 'x_lo', 'x_hi', 'n_actions', 'max_active', 'buffer_size', 'target', 'noise_floor',
                   'length_floor', 'restarts', 'seed', 'prior_A', 'prior_B', 'retrain_period', 'dt_tolerance',
-                  'inline_cycle', 'load_path', 'source_check_period')
+                  'inline_cycle', 'load_path', 'source_check_period', 'data', 'window', 'exact_max')
 
 
 class LearnerNode(Node):
@@ -119,7 +119,7 @@ class LearnerNode(Node):
         self.config = config
         self.log.period = config.warn_period
         for k in ('rule', 'targets_per_cycle', 'gain_threshold', 'reach_tolerance', 'target_timeout',
-                  'refit_every', 'full_fit_growth', 'n_candidates'):
+                  'refit_every', 'full_fit_growth', 'n_candidates', 'coverage_per_cycle', 'guard'):
             setattr(self.learner.config, k, getattr(config, k))
 
     # --- callbacks ---------------------------------------------------------------------------
@@ -239,6 +239,8 @@ class LearnerNode(Node):
             'fit_ms': round(report.fit_seconds * 1e3, 1), 'nll': report.nll,
             'best_gain': report.best_gain, 'converged': report.converged,
             'transitions_accepted': self.pairer.accepted, 'buffer_size': len(self.learner.buffer),
+            'posterior_size': report.n_posterior, 'sparse': report.sparse,
+            'gp_weight': ' '.join(f'{w:.3f}' for w in report.gp_weight),
             **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},
             **report.counts,
             # The settings in effect, so that a bag says how its run was configured (blimp eval).
