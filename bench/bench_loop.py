@@ -1,11 +1,15 @@
 """The closed loop's speed: ``blimp demo`` in simulated seconds per wall second, and the learner's
-cycle time (refit + scoring + publish) against its 2.5 s budget at active sets of 50, 100, 200.
+cycle time against its 2.5 s budget in flight, with every transition in the posterior.
 
-Targets (issue 6): the demo ≥ 20x real time; a cycle at 100 points ≤ 5 % of 2.5 s = 125 ms.
-Peers measured in the same run: the sim node alone (the demo's ceiling) and the numpy closed
-loop (the same learner and LQR without ROS). Run: .venv/bin/python bench/bench_loop.py [--quick]
+Targets (issues 6, 12): the demo ≥ 20x real time; learner cycles at 800 s and over 2 h of flight
+(buffer 20000): mean ≤ 5 % of 2.5 s, p99 ≤ 40 %, memory bounded; the sparse posterior within
+5 % RMSE of exact conditioning on the same data; the update cost per transition. Peers measured
+in the same run: the sim node alone (the demo's ceiling), the numpy closed loop (the same
+learner and LQR without ROS), exact conditioning. Run: .venv/bin/python bench/bench_loop.py [--quick]
 """
+import copy
 import dataclasses
+import os
 import re
 import subprocess
 import sys
@@ -14,11 +18,10 @@ from pathlib import Path
 
 import numpy as np
 import yaml
+from threadpoolctl import threadpool_limits
 
-from blimp_learning import msgs
-from blimp_learning.learner import LearnerConfig, OnlineLearner
-from blimp_learning.loop import ClosedLoop
-from blimp_learning.transitions import Transition
+from blimp_learning.learner import LearnerConfig
+from blimp_learning.loop import ClosedLoop, held_out_set, rmse
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 
@@ -47,70 +50,116 @@ def demo_speed(duration: float, record: bool) -> float:
     return float(found.group(1))
 
 
+def closed_loop(seed: int = 0, **changes) -> ClosedLoop:
+    """The numpy closed loop with config/learner.yaml, its learner's cycles timed in wall seconds."""
+    model = BlimpHeave.realistic()
+    loop = ClosedLoop(Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0)),
+                      learner_config(seed=seed, **changes), np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
+    loop.cycle_wall = []
+    core = loop.learner.cycle
+
+    def timed(t):
+        t0 = time.perf_counter()
+        try:
+            return core(t)
+        finally:
+            loop.cycle_wall.append(time.perf_counter() - t0)
+    loop.learner.cycle = timed
+    return loop
+
+
 def numpy_loop_speed(duration: float) -> float:
     """The same loop without ROS: sim, learner and LQR stepped in one Python loop."""
-    model = BlimpHeave.realistic()
-    loop = ClosedLoop(Simulation(model, [0.0, 0.0], 0, CommandHold([0.0], 1.0)), learner_config(seed=0),
-                      np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
+    loop = closed_loop()
     t0 = time.perf_counter()
     loop.run(duration)
     return duration / (time.perf_counter() - t0)
 
 
-def learner_with(n: int, seed: int = 0, **changes) -> OnlineLearner:
-    """A fitted learner whose active set is n random transitions of the simulated blimp."""
-    model = BlimpHeave.realistic()
-    rng = np.random.default_rng(seed)
-    config = learner_config(**{'seed': seed, 'max_active': max(400, n + 50), **changes})
-    learner = OnlineLearner(config)
-    X = rng.uniform(config.x_lo, config.x_hi, size=(n + 40, 3))
-    S1 = model.transitions(X, rng=rng)
-    trs = [Transition(0.25 * k, x[:2], x[2:], s1) for k, (x, s1) in enumerate(zip(X, S1, strict=True))]
-    learner.active = trs[:n - 1]
-    learner.spare = trs[n:]
-    learner.spare.append(trs[n - 1])
-    timed_cycle(learner, 'full', keep_size=False)   # the first fit
-    return learner
+def rss_mib() -> float:
+    with open('/proc/self/statm') as f:
+        return int(f.read().split()[1]) * os.sysconf('SC_PAGE_SIZE') / 2**20
 
 
-def timed_cycle(learner: OnlineLearner, kind: str, keep_size: bool = True) -> dict:
-    """One cycle in which a target was reached: the new point conditioned on ('add'), a warm-only
-    ('warm') or a restarts ('full') refit; then scoring, linearisation, message conversion."""
-    tr = learner.spare.pop()
-    learner.queue = []                               # every cycle scores (the paper rule queues m)
-    learner.target, learner.best, learner.reached_best = tr.x, tr, True
-    learner._since_refit = 0 if kind == 'add' else learner.config.refit_every
-    learner._full_fit_size = 0 if kind == 'full' else len(learner.active)
-    if keep_size:
-        learner.active.pop(0)
+def cycles_in_flight(hours: float, marks) -> tuple:
+    """Fly ``hours``; cycle-time figures over each (start, end) flight-time span of ``marks``."""
+    loop = closed_loop()
+    out = []
+    for start, end in marks:
+        loop.run(start - loop.sim.t)
+        k0, m0 = len(loop.cycle_wall), rss_mib()
+        loop.run(end - loop.sim.t)
+        w = np.array(loop.cycle_wall[k0:])
+        out.append((start, end, w.mean(), np.percentile(w, 99), w.max(), len(loop.learner.buffer),
+                    len(loop.learner.posterior), m0, rss_mib()))
+    return out, loop
+
+
+def sparse_vs_exact(loop: ClosedLoop) -> tuple:
+    """RMSE of the learner's posterior and of exact conditioning on the same transitions and params."""
+    learner = loop.learner
+    X, S1 = held_out_set(loop.sim.model, 500, seed=77)
+    ref = copy.deepcopy(learner.model)
+    rows = learner._rows(learner.posterior)
     t0 = time.perf_counter()
-    pub, report = learner.cycle(1.0)
-    t1 = time.perf_counter()
-    msgs.target_to_msg(1.0, pub.model_seq, pub.s_star, pub.a_star)
-    msgs.jacobians_to_msg(1.0, pub.model_seq, 0.25, pub.A, pub.B, pub.f)
-    t2 = time.perf_counter()
-    return {'total': t2 - t0, 'fit': report.fit_seconds, 'publish': t2 - t1,
-            'score': t1 - t0 - report.fit_seconds}
+    ref.condition(*rows)
+    t_exact = time.perf_counter() - t0
+    ref.gp_weight = learner.model.gp_weight
+    t0 = time.perf_counter()
+    learner.model.condition(*rows, inducing=learner.model.gp.inducing_inputs)
+    t_sparse = time.perf_counter() - t0
+    return rmse(learner.model, X, S1), rmse(ref, X, S1), t_sparse, t_exact, len(rows[0])
+
+
+def update_costs(loop: ClosedLoop, repeats: int = 200) -> dict:
+    """Seconds per transition added and forgotten, per inducing input moved, per rebuild."""
+    gp = loop.learner.model.gp
+    model = loop.learner.model
+    S, A, S1 = loop.learner._rows(loop.learner.posterior)
+    out = {}
+    t0 = time.perf_counter()
+    for k in range(repeats):
+        model.add(S[k:k + 1], A[k:k + 1], S1[k:k + 1])
+    out['add one transition'] = (time.perf_counter() - t0) / repeats
+    t0 = time.perf_counter()
+    for k in range(repeats):
+        model.forget(S[k:k + 1], A[k:k + 1], S1[k:k + 1])
+    out['forget one transition'] = (time.perf_counter() - t0) / repeats
+    Z = gp.inducing_inputs
+    moved = Z.copy()
+    moved[0] = np.r_[S[-1], A[-1]]
+    t0 = time.perf_counter()
+    model.set_inducing(moved, S, A, S1)
+    out[f'move one inducing input ({len(S)} transitions)'] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    model.condition(S, A, S1, inducing=Z)
+    out[f'rebuild ({len(S)} transitions, {len(Z)} inducing inputs)'] = time.perf_counter() - t0
+    return out
 
 
 def main(quick: bool) -> None:
-    print(f'learner cycle, rule {learner_config().rule}, {learner_config().n_candidates} candidates '
-          f'(budget {BUDGET} s; target at 100 points: ≤ {0.05 * BUDGET * 1e3:.0f} ms)')
-    print(f'{"n":>5} {"kind":>6} {"total ms":>9} {"fit ms":>8} {"score ms":>9} {"publish ms":>11} '
-          f'{"% of 2.5 s":>11}')
-    rows = [(n, kind, {}) for n in (50, 100, 200) for kind in ('add', 'warm', 'full')]
-    rows += [(100, 'add', {'rule': 'mi'}), (100, 'add', {'n_candidates': 2000})]
-    learners = {}
-    for n, kind, changes in rows:
-        key = (n, tuple(sorted(changes.items())))
-        if key not in learners:
-            learners[key] = learner_with(n, **changes)
-        runs = [timed_cycle(learners[key], kind) for _ in range(2 if quick else 5)]
-        med = {k: float(np.median([r[k] for r in runs])) for k in runs[0]}
-        ms = {k: v * 1e3 for k, v in med.items()}
-        label = ', '.join(f'{k} {v}' for k, v in changes.items())
-        print(f'{n:5d} {kind:>6} {ms["total"]:9.1f} {ms["fit"]:8.1f} {ms["score"]:9.1f} '
-              f'{ms["publish"]:11.2f} {100 * med["total"] / BUDGET:10.1f}%  {label}')
+    c = learner_config()
+    print(f'learner cycles in flight: rule {c.rule}, {c.n_candidates} candidates, window {c.window}, '
+          f'max_active {c.max_active}, buffer {c.buffer_size} (budget {BUDGET} s: mean ≤ '
+          f'{0.05 * BUDGET * 1e3:.0f} ms, p99 ≤ {0.4 * BUDGET * 1e3:.0f} ms)')
+    marks = [(0.0, 300.0), (300.0, 1200.0)] if quick else [(0.0, 800.0), (6000.0, 7200.0)]
+    with threadpool_limits(1):
+        spans, loop = cycles_in_flight(marks[-1][1] / 3600.0, marks)
+    print(f'{"flight [s]":>14} {"mean ms":>8} {"% 2.5 s":>8} {"p99 ms":>8} {"% 2.5 s":>8} {"max ms":>8} '
+          f'{"buffer":>7} {"posterior":>9} {"RSS MiB":>14}')
+    for start, end, mean, p99, mx, buf, post, m0, m1 in spans:
+        print(f'{start:6.0f}-{end:<7.0f} {mean * 1e3:8.1f} {100 * mean / BUDGET:7.2f}% {p99 * 1e3:8.1f} '
+              f'{100 * p99 / BUDGET:7.1f}% {mx * 1e3:8.0f} {buf:7d} {post:9d} {m0:6.0f} → {m1:5.0f}')
+    with threadpool_limits(1):
+        sparse, exact, t_sparse, t_exact, n = sparse_vs_exact(loop)
+        costs = update_costs(loop)
+    diff = 100 * (sparse / exact - 1)
+    print(f'\nsparse vs exact on the same {n} transitions and hyperparameters (500 noise-free points): '
+          f'RMSE h {sparse[0]:.5f} vs {exact[0]:.5f} m ({diff[0]:+.1f} %), ḣ {sparse[1]:.5f} vs '
+          f'{exact[1]:.5f} m/s ({diff[1]:+.1f} %); conditioning {t_sparse * 1e3:.0f} ms sparse, '
+          f'{t_exact * 1e3:.0f} ms exact (peer), {t_exact / t_sparse:.1f}x')
+    for name, sec in costs.items():
+        print(f'{name:52s} {sec * 1e3:9.3f} ms')
     duration = 60.0 if quick else 300.0
     print(f'\nclosed loop, {duration:.0f} simulated s (target ≥ 20x real time)')
     sys.path.insert(0, str(ROOT / 'bench'))

@@ -95,7 +95,7 @@ def run(args) -> int:
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
-    from blimp_learning.loop import held_out_set, rmse
+    from blimp_learning.loop import flight_checkpoints, held_out_set, nominal_rmse, rmse
     from blimp_learning.nodes.common import ConfigError
     from blimp_sim.model import ModelError
 
@@ -116,6 +116,11 @@ def run(args) -> int:
         for node in nodes:
             executor.add_node(node)
         test = held_out_set(sim.sim.model, 500, seed=12345)
+        core = learner.learner
+        ns = core.n_states
+        nominal = nominal_rmse(core.config, *test)
+        checkpoints, flight = flight_checkpoints(args.duration), []
+        t0 = sim.sim.t
         t_end = sim.sim.t + args.duration
         next_print = sim.sim.t + args.progress
         wall0 = time.monotonic()
@@ -131,14 +136,19 @@ def run(args) -> int:
                 print(f'blimp demo: simulated time stuck at {last_t:.2f} s for {STALL_SECONDS} wall s',
                       file=sys.stderr)
                 return 1
-            if sim.sim.t >= next_print:
-                next_print += args.progress
-                err = rmse(learner.learner.model, *test) if learner.learner.fitted else [np.nan] * 2
-                n = len(learner.learner.active)
-                if not curve or curve[-1][1] != n:
-                    curve.append((sim.sim.t, n, *err))
-                print(f't={sim.sim.t:6.1f} s  active set {n:3d}  RMSE h {err[0]:.4f} m  '
-                      f'ḣ {err[1]:.4f} m/s  best gain {learner.best_gain:.3f}', file=sys.stderr)
+            at_checkpoint = checkpoints and sim.sim.t - t0 >= checkpoints[0]
+            if sim.sim.t >= next_print or at_checkpoint:
+                err = rmse(core.model, *test) if core.fitted else np.full(ns, np.nan)
+                n = len(core.active)
+                if sim.sim.t >= next_print:
+                    next_print += args.progress
+                    if not curve or curve[-1][1] != n:
+                        curve.append((sim.sim.t, n, *err))
+                    print(f't={sim.sim.t:6.1f} s  active set {n:3d}  transitions {len(core.posterior):5d}  '
+                          f'RMSE h {err[0]:.4f} m ({err[0] / nominal[0]:.2f}x nominal)  ḣ {err[1]:.4f} m/s '
+                          f'({err[1] / nominal[1]:.2f}x)  best gain {learner.best_gain:.3f}', file=sys.stderr)
+                if at_checkpoint:
+                    flight.append((checkpoints.pop(0), *(err / nominal)))
         wall = time.monotonic() - wall0
         ctrl = nodes[2]
         print(f'summary: {args.duration:.0f} simulated s in {wall:.1f} wall s '
@@ -147,6 +157,8 @@ def run(args) -> int:
               f'{learner.learner.counts["abandoned"]}; transitions {learner.pairer.accepted}, '
               f'rejected {dict(learner.pairer.rejected)}; controller fallbacks '
               f'{ {k: v for k, v in ctrl.counts.items() if k.startswith("fallback")} }')
+        print('learning in flight time (RMSE / nominal model\'s, h, ḣ): '
+              + '; '.join(f'{t:.0f} s {h:.2f}, {hd:.2f}' for t, h, hd in flight))
         if bag_dir is not None:
             nodes[-1].close_bag()
             print(f'bag: {bag_dir}')

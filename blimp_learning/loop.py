@@ -52,6 +52,12 @@ def rmse(model, X: np.ndarray, S1: np.ndarray) -> np.ndarray:
     return np.sqrt(np.mean((mean - S1) ** 2, axis=0))
 
 
+def nominal_rmse(config: LearnerConfig, X: np.ndarray, S1: np.ndarray) -> np.ndarray:
+    """Per-output RMSE of the configuration's nominal linear model on a test set: (n_state,)."""
+    ns = S1.shape[1]
+    return np.sqrt(np.mean((config.nominal(X[:, :ns], X[:, ns:]) - S1) ** 2, axis=0))
+
+
 @dataclass
 class LoopRecord:
     """Per-cycle history of a closed-loop run."""

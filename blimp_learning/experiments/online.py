@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from blimp_learning.demo import CONFIG, build_graph
-from blimp_learning.loop import held_out_set, rmse
+from blimp_learning.loop import held_out_set, nominal_rmse, rmse
 
 OUTPUTS = ('h', 'hdot')
 CHECKPOINTS = (60.0, 120.0, 300.0, 600.0, 800.0)
@@ -62,9 +62,7 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
             executor.add_node(node)
         sim, core = nodes[0], nodes[1].learner
         test = held_out_set(sim.sim.model, n_test, seed=10_000 + seed)
-        X, S1 = test
-        ns = core.n_states
-        nominal = np.sqrt(np.mean((core.config.nominal(X[:, :ns], X[:, ns:]) - S1) ** 2, axis=0))
+        nominal = nominal_rmse(core.config, *test)
         checkpoints = [c for c in CHECKPOINTS if c <= duration] or [duration]
         rows, t0 = [], sim.sim.t
         while checkpoints:
