@@ -58,6 +58,9 @@ DATA = ('all', 'active')
 GUARD_WINDOW = 400
 GUARD_MIN = 30
 GUARD_Z = 2.0
+# The change detector: the mean squared standardised prediction error of the newest CHANGE_WINDOW
+# transitions (1 for a calibrated model) above change_threshold means the dynamics moved.
+CHANGE_WINDOW = 40
 FLIGHT_T0 = 2.5   # s added to every flight time of the 'flight' rule: one retrain period
 
 
@@ -97,6 +100,7 @@ class LearnerConfig:
     exact_max: int = 300         # exact conditioning up to this many transitions, sparse beyond
     coverage_per_cycle: int = 1  # new transitions admitted to the active set per cycle for coverage
     guard: bool = True           # per output, the nominal model until the GP predicts better
+    change_threshold: float = 0.0   # mean squared standardised error that means the dynamics changed (0: off)
 
     def validate(self) -> 'LearnerConfig':
         """Raise ValueError naming the first bad setting; return self."""
@@ -120,6 +124,7 @@ class LearnerConfig:
             ('window', self.window >= 1, 'must be at least 1'),
             ('exact_max', self.exact_max >= 0, 'must be non-negative'),
             ('coverage_per_cycle', self.coverage_per_cycle >= 0, 'must be non-negative'),
+            ('change_threshold', self.change_threshold >= 0, 'must be non-negative (0: off)'),
             ('buffer_size', self.buffer_size >= 1, 'must be at least 1'),
             ('target', self.target in TARGETS, f'must be one of {", ".join(TARGETS)}'),
             ('noise_floor', self.noise_floor > 0, 'must be positive'),
@@ -214,6 +219,7 @@ class CycleReport:
     n_posterior: int = 0        # transitions the posterior is conditioned on
     sparse: bool = False        # through the sparse posterior
     gp_weight: tuple = ()       # per output: the share of the GP's residual used (the guard)
+    surprise: float = float('nan')   # mean squared standardised error of the newest transitions
     counts: Counter = field(default_factory=Counter)
 
 
@@ -244,6 +250,7 @@ class OnlineLearner:
         self._sparse = False                    # the posterior is the sparse one
         self._active_changed = False            # inducing inputs to move at the next update
         self._guard = [deque(maxlen=GUARD_WINDOW) for _ in range(self.n_states)]
+        self._surprise = deque(maxlen=CHANGE_WINDOW)   # mean squared standardised errors, per transition
         self._since_refit = 0
         self._full_fit_size = 0   # active-set size at the last fit with restarts (0: none yet)
         self._hold_pub: Optional[Publication] = None
@@ -369,15 +376,43 @@ class OnlineLearner:
                 np.array([tr.a for tr in rows]).reshape(-1, m),
                 np.array([tr.s_next for tr in rows]).reshape(-1, n))
 
-    def _validate(self, rows) -> None:
-        """Record the guard's evidence: GP and observed residuals of transitions not yet in the model."""
-        if not (self.fitted and rows and self.config.target == 'prior' and hasattr(self.model, 'gp_mean')):
+    def _validate(self, rows, report: CycleReport) -> None:
+        """Score transitions not yet in the model: the guard's evidence, the change detector's."""
+        if not rows:
             return
         S, A, S1 = self._rows(rows)
-        nominal = self.config.nominal(S, A)
-        delta, r = self.model.gp_mean(S, A) - nominal, S1 - nominal
-        for i, q in enumerate(self._guard):
-            q.extend(zip(delta[:, i], r[:, i], strict=True))
+        mean, var = self.model.predict(S, A)
+        z2 = (S1 - mean) ** 2 / (var + self.model.gp.noise_var)
+        self._surprise.extend(np.mean(z2, axis=1))
+        report.surprise = float(np.mean(self._surprise))
+        if self.config.target == 'prior' and hasattr(self.model, 'gp_mean'):
+            nominal = self.config.nominal(S, A)
+            delta, r = self.model.gp_mean(S, A) - nominal, S1 - nominal
+            for i, q in enumerate(self._guard):
+                q.extend(zip(delta[:, i], r[:, i], strict=True))
+        if 0 < self.config.change_threshold < report.surprise and len(self._surprise) == CHANGE_WINDOW:
+            self._forget_before_change(report)
+
+    def _forget_before_change(self, report: CycleReport) -> None:
+        """The blimp no longer behaves as the model says: keep only what was flown since."""
+        self.counts['change_detected'] += 1
+        report.reason = f'change detected (mean squared standardised error {report.surprise:.1f})'
+        keep = CHANGE_WINDOW
+        recent = (list(self.posterior) + list(self._pending))[-keep:]
+        t_cut = recent[0].t
+        self.posterior, self._pending = deque(), deque(recent, maxlen=self.config.window)
+        self.active = [tr for tr in self.active if tr.t >= t_cut]
+        for tr in recent[::max(1, keep // (2 * self.config.n_initial))]:
+            if len(self.active) >= 2 * self.config.n_initial:
+                break
+            if not any(tr is a for a in self.active):
+                self.active.append(tr)
+        self._since_refit, self._full_fit_size = self.config.refit_every, 0
+        self._active_changed = True
+        for q in self._guard:
+            q.clear()
+        self._surprise.clear()
+        self.queue, self.target, self.best, self.best_dist, self.reached_best = [], None, None, np.inf, False
 
     def _apply_guard(self) -> None:
         if not (self.config.guard and hasattr(self.model, 'gp_weight')):
@@ -417,6 +452,8 @@ class OnlineLearner:
         last_good, was_fitted = copy.deepcopy(self.model), self.fitted
         posterior = (copy.copy(self.posterior), self._sparse, copy.copy(self._pending))
         try:
+            if self.fitted and self.config.data == 'all':
+                self._validate(self._pending, report)   # the model of the last cycle: not yet seen
             refit = not self.fitted or self._since_refit >= self.config.refit_every
             if refit:
                 if self.model is None:
@@ -435,7 +472,6 @@ class OnlineLearner:
                     report.model_ok = False
                     report.reason = f'optimiser failed ({self.model.gp.fit_message_}); kept the last params'
             if self.config.data == 'all':
-                self._validate(self._pending)
                 self._apply_guard()
                 self._sync_posterior(rebuild=refit)
             elif not refit:

@@ -179,7 +179,7 @@ def test_a_converged_learner_holds_the_blimp_at_the_centre_of_the_box():
 
 def test_every_accepted_transition_informs_the_posterior_within_the_window():
     lp = loop(seed=3, rule='paper', window=400, exact_max=100)
-    lp.run(150.0)
+    lp.run(200.0)
     learner = lp.learner
     report = lp.record.reports[-1]
     assert report.sparse and len(learner.posterior) == 400 < len(learner.buffer)
