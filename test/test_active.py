@@ -102,3 +102,34 @@ def test_random_rule_is_reproducible_and_rules_are_validated():
         select(gp, C, rule='nope')
     with pytest.raises(ValueError, match='k must be'):
         select(gp, C, k=0)
+
+
+def test_flight_time_follows_the_bang_bang_profile():
+    from blimp_learning.active.flight import flight_time
+    acc, v_max = 0.16, 0.6
+    at_rest = np.array([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.3], [0.0, 0.0, 0.0]])
+    t = flight_time([0.0, 0.0], at_rest, acc, v_max)
+    # 0.5 m from rest to rest, never reaching v_max (v_max²/acc = 2.25 m): 2·sqrt(d/acc)
+    np.testing.assert_allclose(t, [2 * np.sqrt(0.5 / acc), 2 * np.sqrt(0.5 / acc), 0.0])
+    far = flight_time([0.0, 0.0], np.array([[4.0, 0.0, 0.0]]), acc, v_max)
+    np.testing.assert_allclose(far, 4.0 / v_max + v_max / acc)      # accelerate, cruise, brake
+    # arriving at speed at the start needs a run-up from 0.4²/(2 acc) = 0.5 m behind it
+    fast = flight_time([0.0, 0.0], np.array([[0.0, 0.4, 0.0]]), acc, v_max)
+    np.testing.assert_allclose(fast, 2 * np.sqrt(0.5 / acc) + 0.4 / acc)
+    # moving away from a target first costs the stop
+    assert flight_time([0.0, -0.3], at_rest[:1], acc, v_max) > t[0]
+
+
+def test_flight_rule_prefers_the_informative_target_it_can_reach():
+    from blimp_learning.active.flight import flight_select
+    from blimp_learning.gp import MOGP
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-0.2, 0.2, (30, 3))
+    gp = MOGP(2, restarts=0).fit(X, np.c_[X[:, 0], X[:, 1]] + 0.01 * rng.standard_normal((30, 2)))
+    cand = np.array([[0.0, 0.0, 0.0],      # where the data is: little to learn
+                     [-0.9, 0.0, 0.9],     # unexplored, far from the blimp
+                     [0.9, 0.0, 0.9]])     # unexplored as much, next to the blimp
+    q, score = flight_select(gp, cand, [0.8, 0.0], acc=0.16, v_max=0.6, t0=2.5)
+    assert q == 2 and score > 0
+    q, _ = flight_select(gp, cand, [-0.8, 0.0], acc=0.16, v_max=0.6, t0=2.5)
+    assert q == 1
