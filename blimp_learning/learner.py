@@ -10,9 +10,10 @@ retrain period the node calls ``cycle(t)``, which
 2. refits the hyperparameters on the active set every ``refit_every`` admissions (with restarts
    when the set grew ``full_fit_growth``-fold since the last such fit, else warm-only);
 3. conditions the posterior on every accepted transition of the last ``window`` (``data='all'``):
-   exactly while they are at most ``exact_max``, beyond that through the sparse posterior whose
-   inducing inputs are the active set (``gp.sparse``), updated per transition and rebuilt only
-   when the hyperparameters change. ``data='active'`` conditions on the active set alone;
+   exactly while they are at most ``exact_max``, beyond that through the sparse posterior
+   (``gp.sparse``) whose ``n_inducing`` inducing inputs are spread over the active set, updated
+   per transition and rebuilt only when the hyperparameters change. ``data='active'``
+   conditions on the active set alone;
 4. scores a candidate set over the box and picks the next target(s) by the configured rule;
 5. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there.
 
@@ -98,6 +99,7 @@ class LearnerConfig:
     data: str = 'all'            # 'all': every accepted transition informs the posterior; 'active'
     window: int = 2400           # transitions in the posterior: the newest (older ones forgotten)
     exact_max: int = 300         # exact conditioning up to this many transitions, sparse beyond
+    n_inducing: int = 64         # inducing inputs of the sparse posterior: spread out over the active set
     coverage_per_cycle: int = 1  # new transitions admitted to the active set per cycle for coverage
     guard: bool = True           # per output, the nominal model until the GP predicts better
     change_threshold: float = 0.0   # mean squared standardised error that means the dynamics changed (0: off)
@@ -123,6 +125,7 @@ class LearnerConfig:
             ('data', self.data in DATA, f'must be one of {", ".join(DATA)}'),
             ('window', self.window >= 1, 'must be at least 1'),
             ('exact_max', self.exact_max >= 0, 'must be non-negative'),
+            ('n_inducing', self.n_inducing >= 1, 'must be at least 1'),
             ('coverage_per_cycle', self.coverage_per_cycle >= 0, 'must be non-negative'),
             ('change_threshold', self.change_threshold >= 0, 'must be non-negative (0: off)'),
             ('buffer_size', self.buffer_size >= 1, 'must be at least 1'),
@@ -441,8 +444,22 @@ class OnlineLearner:
         self._active_changed = False
 
     def _inducing(self) -> np.ndarray:
-        """Inducing inputs: the active set's distinct inputs."""
-        return np.unique(np.array([tr.x for tr in self.active]), axis=0)
+        """Inducing inputs: n_inducing of the active set's distinct inputs, spread out over the box.
+
+        Farthest-point order from the member nearest the box centre (box-scaled distances), so a
+        member joining or leaving changes few of them: ``set_inducing`` then recomputes only those.
+        """
+        X = np.unique(np.array([tr.x for tr in self.active]), axis=0)
+        if len(X) <= self.config.n_inducing:
+            return X
+        C = (X - self.lo) / (self.hi - self.lo)
+        picked = [int(np.argmin(np.sum((C - 0.5) ** 2, axis=1)))]
+        d = np.sum((C - C[picked[0]]) ** 2, axis=1)
+        while len(picked) < self.config.n_inducing:
+            q = int(np.argmax(d))
+            picked.append(q)
+            d = np.minimum(d, np.sum((C - C[q]) ** 2, axis=1))
+        return X[np.sort(picked)]
 
     def _update_model(self, report: CycleReport) -> None:
         S, A, S1 = self._rows(self.active)

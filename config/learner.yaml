@@ -23,6 +23,7 @@
     data: all                    # all: every accepted transition informs the posterior; active: the active set alone
     window: 2400                 # transitions in the posterior (the newest, 10 min at 4 Hz); older ones are forgotten
     exact_max: 300               # exact conditioning up to this many transitions, the sparse posterior beyond
+    n_inducing: 64               # its inducing inputs, spread over the active set (64: within 0.01 % of exact, bench_loop)
     coverage_per_cycle: 1        # new transitions admitted to the active set per cycle, farthest from it first
     guard: true                  # per output, use the GP's residual only as far as new transitions bear it out
     target: prior                # prior (GP on the residual of the model below), delta or next
