@@ -110,9 +110,10 @@ def test_eval_rebuilds_the_run_and_its_learning_curve(evaluated, name):
     assert t[0] == pytest.approx(60.0, abs=2.5) and t == sorted(t) and len(t) >= 2   # flight-time checkpoints
     assert int(rows[-1]['points']) == final_active
     assert int(rows[-1]['transitions']) == int(rec['status']['posterior_size'])
-    ahead = np.array([[float(row[k]) for k in ('ahead_rmse_h', 'ahead_rmse_hdot')] for row in rows[:-1]])
-    sim = np.array([[float(row[k]) for k in ('sim_rmse_h', 'sim_rmse_hdot', 'exact_rmse_h', 'exact_rmse_hdot')]
-                    for row in rows[1:]])
+    ahead = np.array([[float(row[k]) for k in ('ahead_rmse_h', 'ahead_rmse_hdot')]
+                      for row in rows[:-1]])
+    cols = ('sim_rmse_h', 'sim_rmse_hdot', 'exact_rmse_h', 'exact_rmse_hdot')
+    sim = np.array([[float(row[k]) for k in cols] for row in rows[1:]])
     assert np.all(np.isfinite(ahead)) and np.all(ahead > 0) and np.all(np.isfinite(sim)) and np.all(sim > 0)
     assert rows[1]['refit'] in ('0', '1')
     # Measured s' carries the sensor noise; the noise-free sim comparison does not.

@@ -68,7 +68,8 @@ class LearnerNodeConfig(LearnerConfig):
 #: Read once at start-up (the pairer, buffers, model and timers are built from them).
 FIXED_AT_START = ('dt', 'x_lo', 'x_hi', 'n_actions', 'max_active', 'buffer_size', 'target', 'noise_floor',
                   'length_floor', 'restarts', 'seed', 'prior_A', 'prior_B', 'retrain_period', 'dt_tolerance',
-                  'inline_cycle', 'load_path', 'source_check_period', 'data', 'window', 'exact_max', 'n_inducing')
+                  'inline_cycle', 'load_path', 'source_check_period', 'data', 'window', 'exact_max',
+                  'n_inducing')
 
 
 class LearnerNode(Node):
