@@ -115,10 +115,8 @@ def run(args) -> int:
         sim, learner = nodes[0], nodes[1]
         for node in nodes:
             executor.add_node(node)
-        test = held_out_set(sim.sim.model, 500, seed=12345)
         core = learner.learner
         ns = core.n_states
-        nominal = nominal_rmse(core.config, *test)
         checkpoints, flight = flight_checkpoints(args.duration), []
         t0 = sim.sim.t
         t_end = sim.sim.t + args.duration
@@ -138,6 +136,8 @@ def run(args) -> int:
                 return 1
             at_checkpoint = checkpoints and sim.sim.t - t0 >= checkpoints[0]
             if sim.sim.t >= next_print or at_checkpoint:
+                test = held_out_set(sim.sim.model, 500, seed=12345)   # the blimp as it is now (drift)
+                nominal = nominal_rmse(core.config, *test)
                 err = rmse(core.model, *test) if core.fitted else np.full(ns, np.nan)
                 n = len(core.active)
                 if sim.sim.t >= next_print:

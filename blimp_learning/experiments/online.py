@@ -3,7 +3,8 @@
 For each seed and each rule, the demo graph — sim (lockstep, /clock), learner, LQR controller —
 runs in one process over DDS, the controller reaching each target (nothing is teleported). At
 fixed flight times (CHECKPOINTS) the learner's published model is scored on a held-out set of
-the simulated blimp's box against the noise-free simulator, beside
+the simulated blimp's box against the noise-free simulator as it is at that moment (a drifting
+lift's current value), beside
 
 - the nominal linear model (config/learner.yaml's prior_A, prior_B) on the same set, and
 - the reference: the same hyperparameters and guard weights, conditioned exactly on every in-box
@@ -61,13 +62,14 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
         for node in nodes:
             executor.add_node(node)
         sim, core = nodes[0], nodes[1].learner
-        test = held_out_set(sim.sim.model, n_test, seed=10_000 + seed)
-        nominal = nominal_rmse(core.config, *test)
         checkpoints = [c for c in CHECKPOINTS if c <= duration] or [duration]
         rows, t0 = [], sim.sim.t
         while checkpoints:
             executor.spin_once(timeout_sec=0.05)
             if sim.sim.t - t0 >= checkpoints[0]:
+                # The blimp as it is now: with a drifting lift, the dynamics of this moment.
+                test = held_out_set(sim.sim.model, n_test, seed=10_000 + seed)
+                nominal = nominal_rmse(core.config, *test)
                 learned, exact, raw = score(core, test)
                 rows.append((checkpoints.pop(0), len(core.active), len(core.posterior),
                              *learned, *exact, *raw, *nominal))
