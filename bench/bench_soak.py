@@ -1,21 +1,28 @@
 """Soak: the closed loop (sim, learner, LQR controller, recorder: the real nodes of `blimp demo`)
-for 2 simulated hours. Prints the resident memory over time and at its peak, the learner's
-cycle-time percentiles against its 2.5 s budget, the active-set and buffer sizes against their
-caps, and every counter of rejections and fallbacks; fails (exit 1) if a node raised, a command
+for 2 simulated hours, optionally with a fast lift leak. Prints the resident memory over time and
+at its peak, the learner's cycle-time percentiles against its 2.5 s budget, the active-set and
+buffer sizes against their caps, every counter of rejections and fallbacks, and, every minute, the
+published model's error on the blimp's dynamics of that moment (its current lift) beside the
+nominal model's, averaged per 10-minute window. ``--compare`` runs the same flight again with no
+forgetting (the posterior's window = the whole buffer). Fails (exit 1) if a node raised, a command
 left [-1, 1] or the buffer passed its cap.
 
-Run: .venv/bin/python bench/bench_soak.py [--hours 2] [--record DIR]
+Run: .venv/bin/python bench/bench_soak.py [--hours 2] [--leak -1.5e-5] [--compare] [--record DIR]
 """
 import argparse
 import os
 import resource
 import sys
+import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
+WINDOW_S = 600.0   # error windows of the report
+SCORE_S = 60.0     # the model is scored this often
 
 
 def rss_mib() -> float:
@@ -24,92 +31,157 @@ def rss_mib() -> float:
         return int(f.read().split()[1]) * os.sysconf('SC_PAGE_SIZE') / 2**20
 
 
-def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--hours', type=float, default=2.0, help='simulated hours')
-    parser.add_argument('--record', default=None, help='bag directory (default: no recorder)')
-    parser.add_argument('--seed', type=int, default=0)
-    args = parser.parse_args()
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+def config_dir(base: Path, out: Path, sim: dict, learner: dict) -> Path:
+    """A copy of the config folder with these sim and learner parameters changed."""
+    for f in base.glob('*.yaml'):
+        doc = yaml.safe_load(f.read_text())
+        changes = {'sim.yaml': sim, 'learner.yaml': learner}.get(f.name, {})
+        for node in doc.values():
+            node['ros__parameters'].update(changes)
+        (out / f.name).write_text(yaml.safe_dump(doc))
+    return out
+
+
+def soak(cfg: Path, hours: float, record, seed: int) -> dict:
+    """One soak run; what it measured."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64MultiArray
 
-    from blimp_learning.demo import CONFIG, build_graph
+    from blimp_learning.demo import build_graph
+    from blimp_learning.loop import held_out_set, nominal_rmse, rmse
 
     context = Context()
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)
-    nodes = build_graph(context, CONFIG, args.record and Path(args.record), args.seed)
+    nodes = build_graph(context, cfg, record and Path(record), seed)
     sim, learner, controller = nodes[:3]
+    core = learner.learner
     cycle_wall = []
-    core_cycle = learner.learner.cycle
+    core_cycle = core.cycle
 
     def timed(t):   # instrumentation of the bench only: the wall time of each learner cycle
         t0 = time.perf_counter()
         try:
             return core_cycle(t)
         finally:
-            cycle_wall.append((len(learner.learner.active), time.perf_counter() - t0))
+            cycle_wall.append((len(core.active), time.perf_counter() - t0))
 
-    learner.learner.cycle = timed
+    core.cycle = timed
     commands = []
-    controller.create_subscription(Float64MultiArray,
-                                   '/blimp/motor_cmd', lambda m: commands.append(m.data[0]), 10)
+    controller.create_subscription(Float64MultiArray, 'blimp/motor_cmd',
+                                   lambda m: commands.append(m.data[0]), 10)
     for node in nodes:
         executor.add_node(node)
-    duration = args.hours * 3600.0
-    wall0, next_report = time.monotonic(), 0.0
-    memory = []
-    print(f'soak: {duration:.0f} simulated s, rule {learner.config.rule}, caps: active '
-          f'{learner.learner.config.max_active}, buffer {learner.learner.config.buffer_size}', flush=True)
+    duration = hours * 3600.0
+    wall0, next_report, next_score = time.monotonic(), 0.0, SCORE_S
+    memory, errors = [], []
+    print(f'soak: {duration:.0f} simulated s, rule {learner.config.rule}, window {core.config.window}, '
+          f'caps: active {core.config.max_active}, buffer {core.config.buffer_size}, lift drift '
+          f'{sim.sim.model.L0_rate:g} N/s', flush=True)
     try:
         while sim.sim.t < duration:
             executor.spin_once(timeout_sec=0.05)
+            if sim.sim.t >= next_score:
+                next_score += SCORE_S
+                test = held_out_set(sim.sim.model, 300, seed=4321)   # the dynamics of this moment
+                err = rmse(core.model, *test) if core.fitted else np.full(2, np.nan)
+                errors.append((sim.sim.t, *err, *nominal_rmse(core.config, *test)))
             if sim.sim.t >= next_report:
                 memory.append((sim.sim.t, rss_mib()))
-                bag = _size(args.record) if args.record else '-'
+                bag = _size(record) if record else '-'
                 print(f't={sim.sim.t / 60:6.1f} min  wall {time.monotonic() - wall0:6.0f} s  RSS '
-                      f'{memory[-1][1]:6.1f} MiB  active {len(learner.learner.active):3d}  buffer '
-                      f'{len(learner.learner.buffer):5d}  bag {bag}', flush=True)
-                next_report += 600.0
+                      f'{memory[-1][1]:6.1f} MiB  active {len(core.active):3d}  buffer '
+                      f'{len(core.buffer):5d}  posterior {len(core.posterior):5d}  '
+                      f'L0 {sim.sim.model.L0:+.4f} N  bag {bag}', flush=True)
+                next_report += WINDOW_S
     finally:
         wall = time.monotonic() - wall0
-        if args.record:
+        if record:
             nodes[-1].close_bag()
         executor.shutdown()
         for node in nodes:
             node.destroy_node()
         context.try_shutdown()
     memory.append((sim.sim.t, rss_mib()))
+    return dict(t=sim.sim.t, wall=wall, memory=memory, cycles=np.array(cycle_wall), errors=np.array(errors),
+                counts=dict(core.counts), rejected=dict(learner.pairer.rejected),
+                controller=dict(controller.counts), commands=np.array(commands), buffer=len(core.buffer),
+                cap=core.config.buffer_size)
+
+
+def report(r: dict, label: str) -> list:
+    """Print one run's figures; the problems found."""
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    n, c = np.array(cycle_wall).T
-    print(f'\n{sim.sim.t:.0f} simulated s in {wall:.0f} wall s ({sim.sim.t / wall:.1f}x real time)')
-    print(f'RSS: peak {peak:.1f} MiB; at 10 min {memory[1][1] if len(memory) > 1 else memory[0][1]:.1f} MiB, '
-          f'at the end {memory[-1][1]:.1f} MiB')
-    print(f'learner cycles {len(c)}: wall time p50 {np.percentile(c, 50) * 1e3:.1f} ms, p95 '
-          f'{np.percentile(c, 95) * 1e3:.1f} ms, p99 {np.percentile(c, 99) * 1e3:.1f} ms, max '
-          f'{c.max() * 1e3:.1f} ms (at {int(n[np.argmax(c)])} points); over the 2.5 s budget: '
+    n, c = r['cycles'].T
+    mem = r['memory']
+    print(f'\n== {label}: {r["t"]:.0f} simulated s in {r["wall"]:.0f} wall s '
+          f'({r["t"] / r["wall"]:.1f}x real time)')
+    at_10 = mem[1][1] if len(mem) > 1 else mem[0][1]
+    print(f'RSS: peak of the process {peak:.1f} MiB; at 10 min {at_10:.1f} MiB, '
+          f'at the end {mem[-1][1]:.1f} MiB')
+    p99 = np.percentile(c, 99)
+    print(f'learner cycles {len(c)}: wall time mean {c.mean() * 1e3:.1f} ms, p95 '
+          f'{np.percentile(c, 95) * 1e3:.1f} ms, p99 {p99 * 1e3:.1f} ms ({100 * p99 / 2.5:.1f} % of 2.5 s), '
+          f'max {c.max() * 1e3:.1f} ms (at {int(n[np.argmax(c)])} points); over the 2.5 s budget: '
           f'{int(np.sum(c > 2.5))}')
-    for lo, hi in ((0, 50), (50, 100), (100, 150), (150, 10**9)):
-        sel = (n >= lo) & (n < hi)
+    e = r['errors']
+    print(f'{"window [min]":>13} {"h [mm]":>8} {"nominal":>8} {"ratio":>6} {"ḣ [mm/s]":>9} {"nominal":>8} '
+          f'{"ratio":>6}')
+    windows = []
+    for lo in np.arange(0.0, r['t'], WINDOW_S):
+        sel = (e[:, 0] > lo) & (e[:, 0] <= lo + WINDOW_S)
         if sel.any():
-            print(f'  active {lo:3d}-{min(hi, 999):3d}: {sel.sum():5d} cycles, p95 '
-                  f'{np.percentile(c[sel], 95) * 1e3:8.1f} ms, max {c[sel].max() * 1e3:8.1f} ms')
-    counts = dict(learner.learner.counts)
-    print(f'learner counts {counts}; pairing rejected {dict(learner.pairer.rejected)}')
-    print(f'controller counts {dict(controller.counts)}')
-    commands = np.array(commands)
+            m = np.nanmean(e[sel, 1:], axis=0) * 1e3
+            windows.append((lo, *m))
+            print(f'{lo / 60:5.0f}-{(lo + WINDOW_S) / 60:<7.0f} {m[0]:8.2f} {m[2]:8.2f} {m[0] / m[2]:6.2f} '
+                  f'{m[1]:9.2f} {m[3]:8.2f} {m[1] / m[3]:6.2f}')
+    print(f'learner counts {r["counts"]}; pairing rejected {r["rejected"]}')
+    print(f'controller counts {r["controller"]}')
+    cmd = r['commands']
     bad = []
-    if not np.all(np.isfinite(commands)) or np.any(np.abs(commands) > 1):
+    if not np.all(np.isfinite(cmd)) or np.any(np.abs(cmd) > 1):
         bad.append('a command outside [-1, 1]')
-    if len(learner.learner.buffer) > learner.learner.config.buffer_size:
+    if r['buffer'] > r['cap']:
         bad.append('the buffer passed its cap')
-    if counts.get('cycle_failed', 0):
-        bad.append(f'{counts["cycle_failed"]} learner cycles raised')
-    print(f'commands {len(commands)}, range [{commands.min():.3f}, {commands.max():.3f}]')
-    print('FAIL: ' + '; '.join(bad) if bad else 'OK: bounded, finite, nothing raised')
+    if r['counts'].get('cycle_failed', 0):
+        bad.append(f'{r["counts"]["cycle_failed"]} learner cycles raised')
+    print(f'commands {len(cmd)}, range [{cmd.min():.3f}, {cmd.max():.3f}]')
+    w = np.array(windows)
+    if len(w) >= 3:
+        last, second = w[-1], w[1]
+        print(f'ḣ error, last window / 10-20 min: {last[2] / second[2]:.2f}; / nominal: '
+              f'{last[2] / last[4]:.2f}; h worse than nominal in {int(np.sum(w[:, 1] > w[:, 3]))} of '
+              f'{len(w)} windows')
+    return bad
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--hours', type=float, default=2.0, help='simulated hours')
+    parser.add_argument('--leak', type=float, default=None,
+                        help='lift drift L0_rate [N/s] (default: config/sim.yaml)')
+    parser.add_argument('--compare', action='store_true', help='also fly without forgetting')
+    parser.add_argument('--record', default=None, help='bag directory (default: no recorder)')
+    parser.add_argument('--seed', type=int, default=0)
+    args = parser.parse_args()
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+    from blimp_learning.demo import CONFIG
+    sim = {} if args.leak is None else {'L0_rate': args.leak}
+    bad = []
+    with tempfile.TemporaryDirectory() as tmp:
+        runs = [('with forgetting (config/learner.yaml)', {}, args.record)]
+        if args.compare:
+            buffer = yaml.safe_load((Path(CONFIG) / 'learner.yaml').read_text())
+            cap = next(iter(buffer.values()))['ros__parameters']['buffer_size']
+            runs.append(('without forgetting (window = buffer)', {'window': cap}, None))
+        for k, (label, learner, record) in enumerate(runs):
+            out = Path(tmp) / str(k)
+            out.mkdir()
+            r = soak(config_dir(Path(CONFIG), out, sim, learner), args.hours, record, args.seed)
+            bad += [f'{label}: {b}' for b in report(r, label)]
+    print('FAIL: ' + '; '.join(bad) if bad else '\nOK: bounded, finite, nothing raised')
     return 1 if bad else 0
 
 
