@@ -20,7 +20,7 @@ retrain period the node calls ``cycle(t)``, which
 The guard (``guard``, target 'prior'): before new transitions enter the posterior, the GP's
 residual δ = g(x) and the observed residual r = s' − (A0 s + B0 a) are recorded per output. Over
 the last GUARD_WINDOW transitions the least-squares weight β̂ = Σδr / Σδ² says how much of δ the
-data bear out; the model uses the residual scaled by w = clip(β̂ − GUARD_Z·se(β̂), 0, 1). A
+data bear out; the model uses the residual scaled by w = clip(β̂ − guard_z·se(β̂), 0, 1). A
 weight w ≤ β̂ lowers the expected squared error below the nominal model's whenever β̂ > 0
 (the error is quadratic in w with its minimum at β̂), so an output the GP does not improve
 stays nominal, and one it improves moves to the GP as the evidence grows.
@@ -53,12 +53,11 @@ FILE_FORMAT = 'blimp_learning.OnlineLearner/1'
 TARGETS = ('prior', 'delta', 'next')
 RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid', 'flight', 'default')
 DATA = ('all', 'active')
-# The guard's evidence: (GP residual, observed residual) of the newest transitions per output;
-# the weight is the lower GUARD_Z-standard-error bound of their regression slope, 0 below
-# GUARD_MIN of them.
+# The guard's evidence: (GP residual, observed residual) of the newest GUARD_WINDOW transitions
+# per output; the weight is the lower guard_z-standard-error bound of their regression slope, 0
+# below GUARD_MIN of them.
 GUARD_WINDOW = 400
 GUARD_MIN = 30
-GUARD_Z = 2.0
 # The change detector: the mean squared standardised prediction error of the newest CHANGE_WINDOW
 # transitions (1 for a calibrated model) above change_threshold means the dynamics moved.
 CHANGE_WINDOW = 40
@@ -82,7 +81,7 @@ class LearnerConfig:
     targets_per_cycle: int = 1
     n_candidates: int = 1000
     n_initial: int = 4
-    refit_every: int = 4
+    refit_every: int = 8
     full_fit_growth: float = 2.0
     gain_threshold: float = 0.0
     reach_tolerance: float = 0.1
@@ -100,8 +99,9 @@ class LearnerConfig:
     window: int = 2400           # transitions in the posterior: the newest (older ones forgotten)
     exact_max: int = 300         # exact conditioning up to this many transitions, sparse beyond
     n_inducing: int = 64         # inducing inputs of the sparse posterior: spread out over the active set
-    coverage_per_cycle: int = 1  # new transitions admitted to the active set per cycle for coverage
+    coverage_per_cycle: int = 2  # new transitions admitted to the active set per cycle for coverage
     guard: bool = True           # per output, the nominal model until the GP predicts better
+    guard_z: float = 1.0         # standard errors below the slope the guard's weight is taken at
     change_threshold: float = 0.0   # mean squared standardised error that means the dynamics changed (0: off)
 
     def validate(self) -> 'LearnerConfig':
@@ -128,6 +128,7 @@ class LearnerConfig:
             ('n_inducing', self.n_inducing >= 1, 'must be at least 1'),
             ('coverage_per_cycle', self.coverage_per_cycle >= 0, 'must be non-negative'),
             ('change_threshold', self.change_threshold >= 0, 'must be non-negative (0: off)'),
+            ('guard_z', self.guard_z >= 0, 'must be non-negative'),
             ('buffer_size', self.buffer_size >= 1, 'must be at least 1'),
             ('target', self.target in TARGETS, f'must be one of {", ".join(TARGETS)}'),
             ('noise_floor', self.noise_floor > 0, 'must be positive'),
@@ -181,8 +182,8 @@ def plausible(A: np.ndarray, B: np.ndarray, B0: np.ndarray, max_radius: float = 
     return float(np.max(np.abs(np.linalg.eigvals(A)))) <= max_radius
 
 
-def guard_weight(pairs) -> float:
-    """Weight in [0, 1] of a GP residual from (δ, r) pairs: the lower GUARD_Z-se bound of r ~ β δ."""
+def guard_weight(pairs, z: float = 1.0) -> float:
+    """Weight in [0, 1] of a GP residual from (δ, r) pairs: the lower z-se bound of r ~ β δ."""
     if len(pairs) < GUARD_MIN:
         return 0.0
     d, r = np.array(pairs, dtype=float).T
@@ -191,7 +192,7 @@ def guard_weight(pairs) -> float:
         return 0.0
     beta = float(d @ r) / dd
     se = np.sqrt(np.sum((r - beta * d) ** 2) / (d.size - 1) / dd)
-    return float(np.clip(beta - GUARD_Z * se, 0.0, 1.0))
+    return float(np.clip(beta - z * se, 0.0, 1.0))
 
 
 @dataclass
@@ -420,7 +421,7 @@ class OnlineLearner:
     def _apply_guard(self) -> None:
         if not (self.config.guard and hasattr(self.model, 'gp_weight')):
             return
-        self.model.gp_weight = np.array([guard_weight(q) for q in self._guard])
+        self.model.gp_weight = np.array([guard_weight(q, self.config.guard_z) for q in self._guard])
 
     def _sync_posterior(self, rebuild: bool) -> None:
         """Condition on the new transitions, forget those past the window, move inducing inputs."""

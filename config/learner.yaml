@@ -13,7 +13,7 @@
     targets_per_cycle: 1         # targets asked per round (the paper rule asks one per output)
     n_candidates: 1000           # uniform candidates scored per selection (MI: ~100 ms at 100 points)
     n_initial: 4                 # points before the first GP fit (random targets, prior model)
-    refit_every: 4               # hyperparameter refit every k new points (paper: 4), warm-started
+    refit_every: 8               # hyperparameter refit every k admissions to the active set (paper: 4), warm-started
     full_fit_growth: 2.0         # ...with seeded restarts when the set doubled since the last one
     gain_threshold: 0.0          # stop asking for targets below this best gain (0: never)
     reach_tolerance: 0.1         # a transition within 10 % of each box side reached the target
@@ -24,8 +24,9 @@
     window: 2400                 # transitions in the posterior (the newest, 10 min at 4 Hz); older ones are forgotten
     exact_max: 300               # exact conditioning up to this many transitions, the sparse posterior beyond
     n_inducing: 64               # its inducing inputs, spread over the active set (64: within 0.01 % of exact, bench_loop)
-    coverage_per_cycle: 1        # new transitions admitted to the active set per cycle, farthest from it first
+    coverage_per_cycle: 2        # new transitions admitted to the active set per cycle, farthest from it first
     guard: true                  # per output, use the GP's residual only as far as new transitions bear it out
+    guard_z: 1.0                 # ...its weight: the slope of observed on GP residual minus this many standard errors
     target: prior                # prior (GP on the residual of the model below), delta or next
     prior_A: [1.0, 0.25, 0.0, 1.0]   # nominal discrete model s' = A0 s + B0 a (row-major)
     prior_B: [0.0049, 0.04]          # zero-order hold of k_T / m_eff = 0.3 / 1.9: [dt²/2, dt] times it

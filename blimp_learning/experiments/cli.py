@@ -20,6 +20,7 @@ from .runner import read_points, read_rows, run_all
 
 EXPERIMENTS = {'blimp': blimp, 'cartpole': cartpole}
 ONLINE = 'blimp_learning.experiments.online'
+SETTINGS = 'blimp_learning.experiments.settings'
 
 
 class _LazyParser(argparse.ArgumentParser):
@@ -81,12 +82,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         _offline_arguments(sub.choices[name], name)
     sub.add_parser('online', module=ONLINE,
                    help='Fig. 4: online learning through the closed loop (ROS nodes)')
+    sub.add_parser('settings', module=SETTINGS,
+                   help='learner settings compared in flight time on two blimps (numpy loop, no ROS)')
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the experiment (or, with --report-only, redraw its report from the files); 0 on success."""
-    if args.name == 'online':
-        return importlib.import_module(ONLINE).run(args)
+    if args.name in ('online', 'settings'):
+        return importlib.import_module(ONLINE if args.name == 'online' else SETTINGS).run(args)
     exp = EXPERIMENTS[args.name]
     out = Path(args.out)
     meta_path = out / 'run.json'

@@ -120,7 +120,7 @@ class LearnerNode(Node):
         self.config = config
         self.log.period = config.warn_period
         for k in ('rule', 'targets_per_cycle', 'gain_threshold', 'reach_tolerance', 'target_timeout',
-                  'refit_every', 'full_fit_growth', 'n_candidates', 'coverage_per_cycle', 'guard'):
+                  'refit_every', 'full_fit_growth', 'n_candidates', 'coverage_per_cycle', 'guard', 'guard_z'):
             setattr(self.learner.config, k, getattr(config, k))
 
     # --- callbacks ---------------------------------------------------------------------------

@@ -1,0 +1,111 @@
+"""`blimp experiment settings`: learner settings compared in flight time on two blimps, without ROS.
+
+The numpy closed loop (``loop.ClosedLoop``: the sim, pairing, learner and LQR tracker the nodes
+wrap) flies each seed with config/learner.yaml changed by each ``--variant``, on the realistic
+preset and on another blimp none of the defaults were chosen on (HELD_OUT: other mass, thrust,
+drag, lift, asymmetry, motor lag and drift). At the flight-time checkpoints the learner's model is
+scored on 500 held-out state-actions against the noise-free blimp of that moment, as a ratio to
+the nominal model's error. Writes runs.csv and summary.md (mean and max over seeds).
+"""
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from blimp_learning.learner import LearnerConfig
+from blimp_learning.loop import ClosedLoop, flight_checkpoints, held_out_set, nominal_rmse, rmse
+from blimp_learning.share import config_dir
+from blimp_sim.heave import BlimpHeave
+from blimp_sim.simulation import CommandHold, Simulation
+
+#: A blimp for judging, not tuning: heavier, more thrust and drag, more lift, less asymmetric, a
+#: slower motor, a faster leak and a larger temperature walk than the realistic preset.
+HELD_OUT = {'m': 1.5, 'm_a': 0.9, 'k_T': 0.35, 'c1': 0.1, 'c2': 0.6, 'L0': 0.03, 'reverse_thrust_ratio': 0.7,
+            'tau_m': 0.2, 'L0_rate': -1e-5, 'L0_walk': 5e-4}
+BLIMPS = {'realistic': {}, 'held-out': HELD_OUT}
+
+
+def learner_yaml() -> dict:
+    """config/learner.yaml's parameters that are LearnerConfig fields."""
+    doc = yaml.safe_load((config_dir() / 'learner.yaml').read_text())
+    params = next(iter(doc.values()))['ros__parameters']
+    names = set(LearnerConfig.__dataclass_fields__)
+    return {k: v for k, v in params.items() if k in names}
+
+
+def fly(seed: int, blimp: dict, duration: float, changes: dict) -> list:
+    """One flight: (t, learned/nominal h, learned/nominal ḣ) at each checkpoint."""
+    model = BlimpHeave.realistic(**blimp)
+    config = LearnerConfig(**{**learner_yaml(), 'seed': seed, **changes})
+    loop = ClosedLoop(Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0)), config,
+                      np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
+    rows = []
+    for t in flight_checkpoints(duration):
+        loop.run(t - loop.sim.t)
+        test = held_out_set(loop.sim.model, 500, seed=10_000 + seed)
+        nominal = nominal_rmse(config, *test)
+        learned = rmse(loop.learner.model, *test) if loop.learner.fitted else nominal
+        rows.append((t, *(learned / nominal)))
+    return rows
+
+
+def parse_variant(text: str) -> tuple:
+    """'name:key=value,key=value' → (name, {key: value}) with YAML-typed values."""
+    name, _, body = text.partition(':')
+    changes = {}
+    for item in filter(None, body.split(',')):
+        key, _, value = item.partition('=')
+        if key not in LearnerConfig.__dataclass_fields__:
+            raise SystemExit(f'blimp experiment settings: {key!r} is not a learner setting')
+        changes[key] = yaml.safe_load(value)
+    return name, changes
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of `blimp experiment settings`."""
+    parser.add_argument('--seeds', type=int, default=8)
+    parser.add_argument('--duration', type=float, default=300.0, help='simulated seconds per flight')
+    parser.add_argument('--blimps', nargs='+', default=list(BLIMPS), choices=list(BLIMPS))
+    parser.add_argument('--variant', action='append', default=None,
+                        help="name:key=value,... (repeat; default: config/learner.yaml as it is)")
+    parser.add_argument('--out', default='results/settings')
+
+
+def run(args) -> int:
+    """Fly every (blimp, variant, seed); write runs.csv and summary.md under --out."""
+    variants = [parse_variant(v) for v in (args.variant or ['config:'])]
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for blimp in args.blimps:
+        for name, changes in variants:
+            for seed in range(args.seeds):
+                rows += [(blimp, name, seed, *r) for r in fly(seed, BLIMPS[blimp], args.duration, changes)]
+            print(f'{blimp} {name}: done', file=sys.stderr)
+    with open(out / 'runs.csv', 'w', newline='') as f:
+        w = csv.writer(f)
+        w.writerow(['blimp', 'variant', 'seed', 't', 'h_ratio', 'hdot_ratio'])
+        w.writerows(rows)
+    times = sorted({r[3] for r in rows})
+    lines = ['| blimp | variant | ' + ' | '.join(f'{t:.0f} s: h, ḣ (max)' for t in times) + ' |',
+             '|---|---|' + '---|' * len(times)]
+    for blimp in args.blimps:
+        for name, _ in variants:
+            cells = []
+            for t in times:
+                r = np.array([x[4:] for x in rows if x[:2] == (blimp, name) and x[3] == t])
+                mean, top = r.mean(axis=0), r.max(axis=0)
+                cells.append(f'{mean[0]:.2f}, {mean[1]:.2f} ({top[0]:.2f}, {top[1]:.2f})')
+            lines.append(f'| {blimp} | {name} | ' + ' | '.join(cells) + ' |')
+    spec = '; '.join(f'{n}: {c or "config/learner.yaml"}' for n, c in variants)
+    summary = '\n'.join(lines)
+    (out / 'summary.md').write_text(
+        f'# Learner settings in flight time (numpy closed loop)\n\n'
+        f'{args.seeds} seeds, {args.duration:.0f} s, '
+        f'learned / nominal RMSE on 500 noise-free held-out state-actions of the blimp of that moment '
+        f'(mean over seeds, max in brackets). Variants: {spec}.\n\n{summary}\n')
+    print(summary)
+    return 0
