@@ -1,4 +1,4 @@
-"""Public entry to the simulators (DESIGN.md section 7).
+"""Public entry to the simulators (docs/architecture.md §10).
 
 from blimp_sim.dynamics import BlimpHeave, CartPole   # step(state, action, rng=None) -> next state
 """

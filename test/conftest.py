@@ -1,4 +1,4 @@
-"""Shared fixtures: one rclpy Context per test on its own DDS domain (DESIGN.md section 6)."""
+"""Shared fixtures: one rclpy Context per test on its own DDS domain (docs/architecture.md §9)."""
 import os
 import time
 

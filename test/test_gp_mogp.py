@@ -28,7 +28,7 @@ def heterotopic(rng, n, m, D, frac_missing=0.3):
 
 
 def pair_cov(p, A, B):
-    """Noise-free covariance of DESIGN.md section 4 between lists of (x, output) pairs, term by term."""
+    """Noise-free covariance of docs/architecture.md §5 between lists of (x, output) pairs, term by term."""
     K = np.zeros((len(A), len(B)))
     for a, (x, i) in enumerate(A):
         for b, (z, j) in enumerate(B):
@@ -42,7 +42,7 @@ def pair_cov(p, A, B):
 
 
 def formula_K(p, X, Y):
-    """K of DESIGN.md section 4 (noise included) for the observed entries, and their values."""
+    """K of docs/architecture.md §5 (noise included) for the observed entries, and their values."""
     pairs = [(r, i) for i in range(Y.shape[1]) for r in range(len(X)) if np.isfinite(Y[r, i])]
     K = pair_cov(p, [(X[r], i) for r, i in pairs], [(X[r], i) for r, i in pairs])
     K[np.diag_indices_from(K)] += [p['noise'][i] ** 2 for _, i in pairs]

@@ -1,4 +1,4 @@
-"""Information-gain scores of candidate state-actions (DESIGN.md §4; paper §IV).
+"""Information-gain scores of candidate state-actions (docs/architecture.md §5; paper §IV).
 
 IVM score (Lawrence, Seeger & Herbrich 2003): observing output i at x reduces the entropy of the
 posterior by Δ_i(x) = ½ log(1 + var_i(x)/σ_i²). The joint score of observing all m outputs at

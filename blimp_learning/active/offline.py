@@ -1,4 +1,4 @@
-"""The offline active learner: Algorithm 1 of the paper without the robot (DESIGN.md §4, §5).
+"""The offline active learner: Algorithm 1 of the paper without the robot (docs/architecture.md §5, §6).
 
 The learner picks state-actions from a candidate set, observes their next states (from a
 simulator, or from a pool of recorded transitions aligned with the candidates), conditions

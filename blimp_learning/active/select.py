@@ -1,4 +1,4 @@
-"""Selection rules: which candidate state-actions to observe next (DESIGN.md §4; paper §IV).
+"""Selection rules: which candidate state-actions to observe next (docs/architecture.md §5; paper §IV).
 
 Every rule returns indices into ``candidates`` (n, D). Greedy batches (k > 1) condition on the
 points already picked — each pick is treated as a noisy observation of all m outputs, as a

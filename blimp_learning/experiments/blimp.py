@@ -3,7 +3,7 @@
 Paper protocol (§V-A): the same 4 initial points for every method, up to 56 training points,
 hyperparameters refit after every 4 added points, 15 runs, a test set of 4 random points. The
 500-point test set is ours: 4 points cannot support a conclusion. Noise: the paper preset's
-process noise, std 0.01 on h' and ḣ', which is also the MOGP's noise floor (DESIGN.md §4).
+process noise, std 0.01 on h' and ḣ', which is also the MOGP's noise floor (docs/architecture.md §5).
 
 Fits (the run time): the hyperparameters are refit after every 4 added points as in the paper
 (in between, the new points are conditioned on with them held), each refit from the warm,

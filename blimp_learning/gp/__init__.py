@@ -1,4 +1,4 @@
-"""Multi-output Gaussian processes from process convolutions (DESIGN.md section 4), numpy only."""
+"""Multi-output Gaussian processes from process convolutions (docs/architecture.md §5), numpy only."""
 from .dynamics_model import DynamicsModel
 from .kernel import PARAM_KEYS
 from .mogp import MOGP

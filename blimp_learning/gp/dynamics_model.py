@@ -1,4 +1,4 @@
-"""A learned discrete dynamics model s' = f(s, a) on a MOGP over x = [s, a] (DESIGN.md section 4).
+"""A learned discrete dynamics model s' = f(s, a) on a MOGP over x = [s, a] (docs/architecture.md §5).
 
 target='next' learns s' itself (the paper); target='delta' learns s' − s. Delta is the default:
 on the paper-preset blimp it learns faster (figures in bench/bench_gp.py).

@@ -1,4 +1,4 @@
-"""The normalised process-convolution covariance for m outputs (DESIGN.md section 4).
+"""The normalised process-convolution covariance for m outputs (docs/architecture.md §5).
 
 A set of observations is a list of (input, output index) pairs: inputs ``X`` (P, D) and
 output indices ``t`` (P,). Parameters are a dict of arrays (one "params dict"):

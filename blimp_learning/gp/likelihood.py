@@ -1,6 +1,6 @@
 """Log marginal likelihood of the process-convolution MOGP and its analytic gradient.
 
-∂ log p(y)/∂θ = ½ tr((α αᵀ − K⁻¹) ∂K/∂θ) (DESIGN.md section 4; docs notes/mogp-math.md 1.4),
+∂ log p(y)/∂θ = ½ tr((α αᵀ − K⁻¹) ∂K/∂θ) (docs/architecture.md §5),
 with θ the logs of v, L, w, M, σ. The squared differences per input dimension between the
 training pairs are computed once per data set, so one evaluation costs a kernel assembly
 (one small matrix product and one exp per block), one Cholesky, one ``potri`` inverse and one

@@ -1,4 +1,4 @@
-"""Multi-output GP regressor with the process-convolution covariance (DESIGN.md sections 4, 7).
+"""Multi-output GP regressor with the process-convolution covariance (docs/architecture.md §5, §10).
 
 Settings live in the constructor; everything learned ends in ``_`` (sklearn style).
 
