@@ -35,8 +35,8 @@ RANDOM_LENGTH = (0.2, 5.0)   # log-uniform box of the random starts
 RANDOM_AMPLITUDE = (0.2, 1.5)
 # The coupled start nested at the independent fit moves this share of each output's signal
 # variance w² to the shared source (v² = share·w², w'² = (1 − share)·w², L = M): every output's own
-# covariance is the independent fit's, only cross-covariances appear. (v = 0.1 w before: at small v
-# the likelihood is flat in log v, and that start spent ~45 L-BFGS-B iterations leaving it.)
+# covariance is the independent fit's, only cross-covariances appear. A small share is slow: at
+# v = 0.1 w the likelihood is flat in log v, and the start spent ~45 L-BFGS-B iterations leaving it.
 NESTED_SHARE = 0.5
 # Coupled starts are screened: each runs SCREEN_ITER L-BFGS-B iterations, then the SCREEN_KEEP best
 # run on to convergence. Measured on 18 blimp fits (n = 32..100, next and delta, restarts=2): 3923
@@ -493,7 +493,7 @@ class MOGP:
         """(k, W): the cross-covariance to the training pairs (a TrainCovariance) and W = L⁻¹.
 
         Built once per conditioning. With W explicit, the whitened cross-covariance W kᵀ is a
-        triangular matrix product (BLAS trmm), 2.3× faster than the triangular solve it replaced
+        triangular matrix product (BLAS trmm), 2.3× faster than a triangular solve
         (20,000 right-hand sides, P = 200). Measured on a fitted blimp model (cond(K) 8e9): W kᵀ
         agrees with the solve to 2e-11 of its largest entry; variances 1e-9 of the prior agree to
         6e-6 relative, and both paths are ~2e-6 from an extended-precision reference there.
