@@ -146,8 +146,8 @@ def plot(rows: list, rules: list, seeds: list, path: Path) -> None:
             mean, sd = np.nanmean(ratio, axis=1), np.nanstd(ratio, axis=1)
             line, = ax.plot(times, mean, 'o-', label=r)
             ax.fill_between(times, mean - sd, mean + sd, alpha=0.2, color=line.get_color())
-            ref = [np.nanmean(_ratio(rows, r, t, 'exact', 'nominal', o, seeds)) for t in times]
-            ax.plot(times, ref, ':', color=line.get_color(), label=f'{r}: exact all-data reference')
+            raw = [np.nanmean(_ratio(rows, r, t, 'raw', 'nominal', o, seeds)) for t in times]
+            ax.plot(times, raw, ':', color=line.get_color(), label=f'{r}: exact all-data GP, no guard')
         ax.axhline(1.0, color='k', ls='--', lw=1, label='nominal model')
         ax.set_xlabel('flight time [s]')
         ax.set_ylabel(f'RMSE of next {name} / nominal')
