@@ -140,12 +140,13 @@ def test_demo_refuses_a_bad_effect_value_in_one_line_naming_it(tmp_path, capfd, 
 def test_demo_and_eval_run_the_realistic_preset(tmp_path, capfd):
     bag = tmp_path / 'bag'
     assert blimp(['demo', '--duration', '80', '--progress', '40', '--seed', '0', '--output', str(bag)]) == 0
-    progress = re.findall(r'RMSE h (\S+) m  ḣ (\S+) m/s', capfd.readouterr().err)
+    progress = re.findall(r'RMSE h (\S+) m \(\S+ nominal\)  ḣ (\S+) m/s', capfd.readouterr().err)
     assert len(progress) == 2 and np.all(np.isfinite(np.array(progress[-1], float))), progress
     assert blimp(['eval', str(bag), '--out', str(tmp_path)]) == 0
     out = capfd.readouterr()
-    table = (out.out + out.err).split('sim hdot\n')[1].split('  (*')[0].splitlines()
-    sim_errors = np.array([line.replace('*', '').split()[-2:] for line in table[1:]], float)
+    table = (out.out + out.err).split('exact hdot\n')[1].split('  (*')[0].splitlines()
+    # t, points, transitions, next-60-s h and ḣ, sim h and ḣ, exact h and ḣ
+    sim_errors = np.array([line.replace('*', '').split()[5:7] for line in table[1:]], float)
     assert len(sim_errors) >= 1 and np.all(np.isfinite(sim_errors)), table
 
 
