@@ -37,8 +37,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'only, so that two demos at once never hear each other)')
 
 
-def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None):
-    """The four nodes of the demo, configured from ``config_dir`` for a lockstep sim-time run."""
+def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overridden: list = None):
+    """The four nodes of the demo, configured from ``config_dir`` for a lockstep sim-time run.
+
+    ``overridden``, when given, receives one line per YAML value the run replaces.
+    """
     from rclpy.parameter import Parameter
 
     from blimp_learning.nodes.controller import ControllerNode
@@ -47,7 +50,10 @@ def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None):
 
     def params(name, file, **extra):
         base = parameter_overrides_from_yaml(str(config_dir / file), name)
-        return base + [Parameter(k, value=v) for k, v in extra.items()]
+        for p in base:
+            if p.name in extra and p.value != extra[p.name] and overridden is not None:
+                overridden.append(f'{file} {p.name}: {p.value!r} -> {extra[p.name]!r}')
+        return [p for p in base if p.name not in extra] + [Parameter(k, value=v) for k, v in extra.items()]
 
     sim_time = {'use_sim_time': True}
     sim = BlimpSimNode(context=context, parameter_overrides=params(
@@ -95,6 +101,7 @@ def run(args) -> int:
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
 
+    from blimp_learning.bag.writer import BagWriteError
     from blimp_learning.loop import held_out_set, rmse
     from blimp_learning.nodes.common import ConfigError
     from blimp_sim.model import ModelError
@@ -107,24 +114,31 @@ def run(args) -> int:
     executor = SingleThreadedExecutor(context=context)
     nodes = []
     try:
+        overridden = []
         try:
-            nodes = build_graph(context, config_dir, bag_dir, args.seed, args.rule)
-        except (ConfigError, ModelError, ValueError, OSError) as exc:
+            nodes = build_graph(context, config_dir, bag_dir, args.seed, args.rule, overridden)
+        except (ConfigError, ModelError, ValueError, OSError, BagWriteError) as exc:
             print(f'blimp demo: {exc}', file=sys.stderr)
             return 1
+        for line in overridden:
+            print(f'blimp demo: overriding {line} (lockstep sim-time run)', file=sys.stderr)
         sim, learner = nodes[0], nodes[1]
         for node in nodes:
             executor.add_node(node)
-        test = held_out_set(sim.sim.model, 500, seed=12345)
+        with np.errstate(over='ignore', invalid='ignore'):   # diverging physics: the sim reports it
+            test = held_out_set(sim.sim.model, 500, seed=12345)
         t_end = sim.sim.t + args.duration
         next_print = sim.sim.t + args.progress
         wall0 = time.monotonic()
         curve = []
-        print(f'blimp demo: {args.duration:.0f} simulated s, rule '
+        print(f'blimp demo: {args.duration:.0f} simulated s, config {config_dir}, rule '
               f'{learner.config.rule}, bag {bag_dir or "(none)"}', file=sys.stderr)
         last_t, last_progress = sim.sim.t, time.monotonic()
         while sim.sim.t < t_end + 3.0 and rclpy.ok(context=context):   # a little past the end
             executor.spin_once(timeout_sec=0.05)
+            if sim.failed:
+                print(f'blimp demo: sim.yaml: {sim.failure}', file=sys.stderr)
+                return 1
             if sim.sim.t != last_t:
                 last_t, last_progress = sim.sim.t, time.monotonic()
             elif time.monotonic() - last_progress > STALL_SECONDS:
@@ -142,7 +156,8 @@ def run(args) -> int:
         wall = time.monotonic() - wall0
         ctrl = nodes[2]
         print(f'summary: {args.duration:.0f} simulated s in {wall:.1f} wall s '
-              f'({args.duration / wall:.1f}x real time); active set {len(learner.learner.active)}; '
+              f'({args.duration / wall:.1f}x real time), config {config_dir}; '
+              f'active set {len(learner.learner.active)}; '
               f'targets reached {learner.learner.counts["reached"]}, abandoned '
               f'{learner.learner.counts["abandoned"]}; transitions {learner.pairer.accepted}, '
               f'rejected {dict(learner.pairer.rejected)}; controller fallbacks '

@@ -24,7 +24,7 @@ import os
 import time
 import zipfile
 from collections import Counter, deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import List, Optional
 
 import numpy as np
@@ -72,33 +72,48 @@ class LearnerConfig:
     prior_B: tuple = (0.0049, 0.04)          # row-major n×m (zero-order hold, config/learner.yaml)
 
     def validate(self) -> 'LearnerConfig':
-        """Raise ValueError naming the first bad setting; return self."""
-        lo, hi = np.asarray(self.x_lo, float), np.asarray(self.x_hi, float)
+        """Raise ValueError naming the first bad setting; return self.
+
+        Checks run in order and each only once the ones before it hold (a box of the wrong
+        size is blamed on the box, not on the prior sized from it).
+        """
+        lo, hi = np.ravel(np.asarray(self.x_lo, float)), np.ravel(np.asarray(self.x_hi, float))
         n = lo.size - self.n_actions
+        A0, B0 = np.asarray(self.prior_A, float), np.asarray(self.prior_B, float)
         checks = [
-            ('dt', self.dt > 0, 'must be positive'),
-            ('x_lo', lo.shape == hi.shape and n > 0, 'x_lo and x_hi must have the same size > n_actions'),
-            ('x_hi', bool(np.all(hi > lo)), 'every bound of x_hi must exceed x_lo'),
-            ('rule', self.rule in RULES, f'must be one of {", ".join(RULES)}'),
-            ('targets_per_cycle', self.targets_per_cycle >= 1, 'must be at least 1'),
-            ('n_candidates', self.n_candidates >= 1, 'must be at least 1'),
-            ('n_initial', self.n_initial >= 2, 'must be at least 2'),
-            ('refit_every', self.refit_every >= 1, 'must be at least 1'),
-            ('full_fit_growth', self.full_fit_growth >= 1, 'must be at least 1'),
-            ('gain_threshold', self.gain_threshold >= 0, 'must be non-negative'),
-            ('reach_tolerance', 0 < self.reach_tolerance <= 1, 'must be in (0, 1]'),
-            ('target_timeout', self.target_timeout > 0, 'must be positive'),
-            ('max_active', self.max_active > self.n_initial, 'must exceed n_initial'),
-            ('buffer_size', self.buffer_size >= 1, 'must be at least 1'),
-            ('target', self.target in TARGETS, f'must be one of {", ".join(TARGETS)}'),
-            ('noise_floor', self.noise_floor > 0, 'must be positive'),
-            ('length_floor', 0 <= self.length_floor <= 10, 'must be in [0, 10] (fraction of a box side)'),
-            ('prior_A', np.size(self.prior_A) == n * n, f'must have {n * n} values (row-major {n}x{n})'),
-            ('prior_B', np.size(self.prior_B) == n * self.n_actions,
+            ('dt', lambda: 0 < self.dt < np.inf, 'must be positive and finite'),
+            ('n_actions', lambda: self.n_actions >= 1, 'must be at least 1'),
+            ('x_lo', lambda: n > 0, f'must have more than n_actions ({self.n_actions}) values'),
+            ('x_hi', lambda: hi.shape == lo.shape, f'must have as many values as x_lo ({lo.size})'),
+            ('x_lo', lambda: bool(np.all(np.isfinite(lo))), 'must be finite (candidates come from the box)'),
+            ('x_hi', lambda: bool(np.all(np.isfinite(hi))), 'must be finite (candidates come from the box)'),
+            ('x_hi', lambda: bool(np.all(hi > lo)), 'every bound of x_hi must exceed x_lo'),
+            ('rule', lambda: self.rule in RULES, f'must be one of {", ".join(RULES)}'),
+            ('targets_per_cycle', lambda: self.targets_per_cycle >= 1, 'must be at least 1'),
+            ('n_candidates', lambda: self.n_candidates >= 1, 'must be at least 1'),
+            ('n_initial', lambda: self.n_initial >= 2, 'must be at least 2'),
+            ('refit_every', lambda: self.refit_every >= 1, 'must be at least 1'),
+            ('full_fit_growth', lambda: 1 <= self.full_fit_growth < np.inf, 'must be finite and at least 1'),
+            ('gain_threshold', lambda: 0 <= self.gain_threshold < np.inf, 'must be finite and non-negative'),
+            ('reach_tolerance', lambda: 0 < self.reach_tolerance <= 1, 'must be in (0, 1]'),
+            ('target_timeout', lambda: self.target_timeout > 0, 'must be positive'),
+            ('max_active', lambda: self.max_active > self.n_initial, 'must exceed n_initial'),
+            ('buffer_size', lambda: self.buffer_size >= 1, 'must be at least 1'),
+            ('target', lambda: self.target in TARGETS, f'must be one of {", ".join(TARGETS)}'),
+            ('noise_floor', lambda: 0 < self.noise_floor < np.inf, 'must be positive and finite'),
+            ('length_floor', lambda: 0 <= self.length_floor <= 10, 'must be in [0, 10] (of a box side)'),
+            ('restarts', lambda: self.restarts >= 0, 'must be non-negative'),
+            ('seed', lambda: self.seed >= 0, 'must be non-negative'),
+            ('prior_A', lambda: A0.size == n * n, f'must have {n * n} values (row-major {n}x{n})'),
+            ('prior_B', lambda: B0.size == n * self.n_actions,
              f'must have {n * self.n_actions} values (row-major {n}x{self.n_actions})'),
+            ('prior_A', lambda: bool(np.all(np.isfinite(A0))), 'must be finite'),
+            ('prior_B', lambda: bool(np.all(np.isfinite(B0))), 'must be finite'),
+            ('prior_B', lambda: _controllable(*self.prior()),
+             'the nominal model (prior_A, prior_B) is not controllable: the controller cannot steer by it'),
         ]
         for name, ok, why in checks:
-            if not ok:
+            if not ok():
                 raise ValueError(f'parameter {name}: {why}')
         return self
 
@@ -112,6 +127,15 @@ class LearnerConfig:
         """The nominal model's next state A0 s + B0 a for rows S (N, n), A (N, m), or one s, a."""
         A0, B0 = self.prior()
         return np.asarray(S, float) @ A0.T + np.asarray(A, float) @ B0.T
+
+
+def _controllable(A: np.ndarray, B: np.ndarray) -> bool:
+    """Kalman's rank test: [B, AB, ..., A^(n-1) B] has rank n."""
+    blocks, block = [], B
+    for _ in range(A.shape[0]):
+        blocks.append(block)
+        block = A @ block
+    return np.linalg.matrix_rank(np.hstack(blocks)) == A.shape[0]
 
 
 def _non_finite(gp, nll: float) -> str:
@@ -170,6 +194,20 @@ class CycleReport:
 
 class OnlineLearner:
     """Active set, model and target queue of the online loop (thread-safe use: one caller)."""
+
+    #: Settings read at each use, so a change applies from the next cycle; the others build the
+    #: box, random source, buffer and model at construction and are fixed for its lifetime.
+    RECONFIGURABLE = frozenset({'rule', 'targets_per_cycle', 'n_candidates', 'n_initial', 'refit_every',
+                                'full_fit_growth', 'gain_threshold', 'reach_tolerance', 'target_timeout',
+                                'max_active'})
+
+    def reconfigure(self, config: LearnerConfig) -> None:
+        """Use ``config`` from the next cycle; ValueError naming a fixed setting it changes."""
+        new = LearnerConfig(**{f.name: getattr(config, f.name) for f in fields(LearnerConfig)}).validate()
+        for f in fields(LearnerConfig):
+            if f.name not in self.RECONFIGURABLE and getattr(new, f.name) != getattr(self.config, f.name):
+                raise ValueError(f'parameter {f.name}: fixed at start-up; restart the node to change it')
+        self.config = new
 
     def __init__(self, config: LearnerConfig, model: Optional[DynamicsModel] = None):
         self.config = config.validate()

@@ -1,12 +1,16 @@
 """The one ``main()`` body every entry point of the suite shares (sim node included)."""
+import re
 import signal
 import sys
 from contextlib import contextmanager
 from typing import Callable, Tuple, Type
 
 import rclpy
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerOptions
+
+from blimp_learning.params_file import ParamsFileError, ros_args_readable
 
 STOP_POLL_S = 0.1   # how often the spin loop looks for a stop request [wall s]
 
@@ -33,10 +37,18 @@ def stop_requests():
 def ros_session(args=None):
     """Initialise rclpy with the stop handling above; yields (stop requests, executor).
 
+    A params file is read as ``params_file`` reads it (ints and floats may mix in a list);
+    one rcl still refuses is a ParamsFileError with rcl's reason.
+
     Leaving it shuts the executor down, destroys every node added to it and shuts rclpy down.
     """
+    argv = ros_args_readable(sys.argv if args is None else args)
     with stop_requests() as stop:
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        except _rclpy.RCLError as exc:   # e.g. a params file rcl cannot parse
+            # rcl appends ", at /path/file.c:123" per frame: the user needs the first reason only.
+            raise ParamsFileError(re.sub(r',? at /\S+:\d+', '', str(exc))) from None
         executor = SingleThreadedExecutor()
         try:
             yield stop, executor
@@ -48,23 +60,49 @@ def ros_session(args=None):
             rclpy.try_shutdown()
 
 
+def drain(executor, limit: int = 100000) -> None:
+    """Run the callbacks of messages DDS already delivered, then return."""
+    for _ in range(limit):
+        try:
+            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
+        except (TimeoutException, ExternalShutdownException):
+            return
+        handler()
+
+
 def run_node(node_factory: Callable, args=None, prog: str = '',
              config_errors: Tuple[Type[Exception], ...] = (ValueError,)) -> int:
-    """Create the node and spin it until SIGINT or SIGTERM; a bad parameter exits 1 quietly."""
-    with ros_session(args) as (stop, executor):
-        try:
-            node = node_factory()
-        except config_errors as exc:
-            print(f'{prog}: {exc}', file=sys.stderr)
-            return 1
-        executor.add_node(node)
-        try:
-            while not stop and rclpy.ok():
-                executor.spin_once(timeout_sec=STOP_POLL_S)
-        except ExternalShutdownException:
-            pass
-        finally:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-    return 0
+    """Create the node and spin it until SIGINT or SIGTERM; a bad parameter exits 1 with one line.
+
+    On a stop, a node with ``drain_on_stop`` first handles what DDS already delivered; then
+    every node's ``close()`` runs.
+    """
+    try:
+        with ros_session(args) as (stop, executor):
+            return _spin(node_factory, stop, executor, prog, config_errors)
+    except ParamsFileError as exc:
+        print(f'{prog}: {exc}', file=sys.stderr)
+        return 1
+
+
+def _spin(node_factory: Callable, stop, executor, prog: str, config_errors) -> int:
+    try:
+        node = node_factory()
+    except config_errors as exc:
+        print(f'{prog}: {exc}', file=sys.stderr)
+        return 1
+    executor.add_node(node)
+    try:
+        # A node that cannot go on (the sim's state went non-finite, a bag write failed) sets
+        # ``failed``: exit 1.
+        while not stop and rclpy.ok() and not getattr(node, 'failed', False):
+            executor.spin_once(timeout_sec=STOP_POLL_S)
+        if getattr(node, 'drain_on_stop', False) and not getattr(node, 'failed', False):
+            drain(executor)
+    except ExternalShutdownException:
+        pass
+    finally:
+        close = getattr(node, 'close', None)
+        if close is not None:
+            close()
+    return 1 if getattr(node, 'failed', False) else 0

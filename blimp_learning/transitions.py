@@ -4,12 +4,22 @@ A transition is (t, s, a, s'): state s at time t, the command a held until the n
 one period later. The pairer rejects and counts what cannot be a clean transition; a clock
 going backwards (a sim restart, a replayed bag) or a gap resets the pairing so that no
 transition spans it.
+
+The pairer also measures the stream's period (the median of the last PERIOD_WINDOW), and
+refuses every pair while it disagrees with ``dt`` by more than STREAM_TOLERANCE: a sim at
+0.2 s against a learner at 0.25 s sits on the edge of the 20 % per-pair tolerance, where
+float rounding accepted 276 pairs and rejected 225, and the model learnt 0.2 s steps
+labelled 0.25 s.
 """
-from collections import Counter
+from collections import Counter, deque
 from dataclasses import dataclass
 from typing import Optional
 
 import numpy as np
+
+PERIOD_WINDOW = 16       # periods in the median (4 s at 4 Hz): one gap or a late state does not move it
+MIN_PERIODS = 4          # periods before the stream's period is judged
+STREAM_TOLERANCE = 0.05  # relative: a driver's jitter moves the median far less
 
 
 @dataclass(frozen=True)
@@ -39,7 +49,8 @@ class TransitionPairer:
     n_actions : size of the command vector.
 
     ``rejected`` counts rejections by reason: ``non_finite``, ``outside_box``, ``period``,
-    ``time_backwards``, ``no_command``, ``bad_command``.
+    ``stream_period`` (every pair while ``period_error`` is set), ``time_backwards``,
+    ``no_command``, ``bad_command``.
 
     """
 
@@ -58,6 +69,23 @@ class TransitionPairer:
         self.accepted = 0
         self._last: Optional[tuple] = None   # (t, s) of the previous state
         self._a: Optional[np.ndarray] = None  # the command currently held
+        self._periods: deque = deque(maxlen=PERIOD_WINDOW)   # recent positive periods [s]
+
+    @property
+    def measured_period(self) -> float:
+        """Median of the recent state periods [s] (NaN before any)."""
+        return float(np.median(self._periods)) if self._periods else float('nan')
+
+    @property
+    def period_error(self) -> str:
+        """Why the stream is refused ('' while its period agrees with ``dt``)."""
+        if len(self._periods) < MIN_PERIODS:
+            return ''
+        measured = self.measured_period
+        if abs(measured - self.dt) <= STREAM_TOLERANCE * self.dt:
+            return ''
+        return (f'the state stream comes every {measured:.4g} s (median of the last {len(self._periods)} '
+                f'periods) but parameter dt is {self.dt:g} s: every transition refused until they agree')
 
     def reset(self) -> None:
         """Forget the previous state (the held command stays: the actuator still holds it)."""
@@ -87,6 +115,10 @@ class TransitionPairer:
         if period <= 0:
             self.rejected['time_backwards'] += 1
             self._last = (float(t), s)
+            return None
+        self._periods.append(period)
+        if self.period_error:
+            self.rejected['stream_period'] += 1
             return None
         if abs(period - self.dt) > self.dt_tolerance * self.dt:
             self.rejected['period'] += 1

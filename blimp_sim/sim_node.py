@@ -22,14 +22,15 @@ One commander. With more than one publisher on ``/blimp/motor_cmd`` (``source_wa
 ``source_check_period`` wall seconds) the sim applies its safe action and reports ERROR on
 /diagnostics (``blimp_sim/sources``) until one remains.
 """
+import json
 import math
 import sys
 import time
 from typing import Any, Dict, List, Optional
 
 import numpy as np
-import yaml
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
@@ -39,12 +40,12 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning import msgs
+from blimp_learning import msgs, params_file
 from blimp_learning.node_main import run_node
 from blimp_learning.source_watch import SourceWatch
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.model import ModelError
-from blimp_sim.simulation import CommandHold, Simulation
+from blimp_sim.simulation import CommandHold, NonFiniteState, Simulation
 
 # Relative: they resolve in the node's namespace (-r __ns:=/blimp2 moves them); /clock is global.
 STATE_TOPIC = 'blimp/state'
@@ -70,6 +71,11 @@ NODE_DEFAULTS: Dict[str, Any] = {
     'source_check_period': 1.0,    # wall s between looks at the command's publishers; 0: off
 }
 READ_ONLY = ('preset', 'seed', 'initial_state', 'publish_clock', 'start_time', 'source_check_period')
+#: RK4 sub-steps per period at most: 1000 already cost ~100x the default 10 per state.
+MAX_SUBSTEPS = 1000
+#: The physics settings go out on /diagnostics at the first state and every this many steps.
+PHYSICS_STATUS_EVERY = 40
+PHYSICS_STATUS = 'blimp_sim/physics'
 
 
 class SimConfigError(ValueError):
@@ -104,6 +110,8 @@ def build_config(values: Dict[str, Any]) -> Dict[str, Any]:
     cfg: Dict[str, Any] = {'preset': values['preset']}
     physics = {k: values[k] for k in PHYSICS}
     physics['substeps'] = _number('substeps', physics['substeps'], integer=True)
+    if physics['substeps'] > MAX_SUBSTEPS:
+        raise SimConfigError(f"parameter 'substeps': at most {MAX_SUBSTEPS}, got {physics['substeps']}")
     try:
         cfg['model'] = BlimpHeave.from_params({'preset': values['preset'], **physics})
     except ModelError as exc:
@@ -133,14 +141,18 @@ def build_config(values: Dict[str, Any]) -> Dict[str, Any]:
 def parameter_overrides_from_yaml(path: str, node_name: str = 'blimp_sim_node') -> List[Parameter]:
     """Parameters for ``node_name`` from a ROS params file (``/**``, then the node's own keys).
 
-    For in-process use, where ``--params-file`` would apply to every node of the context.
+    For in-process use, where ``--params-file`` would apply to every node of the context. Read
+    by ``params_file`` (ints and floats may mix in a list); ParamsFileError names a bad one.
     """
-    with open(path, encoding='utf-8') as f:
-        doc = yaml.safe_load(f) or {}
-    values: Dict[str, Any] = {}
-    for key in ('/**', '/**/' + node_name, node_name, '/' + node_name):
-        values.update((doc.get(key) or {}).get('ros__parameters', {}))
-    return [Parameter(k, value=v) for k, v in values.items()]
+    values = params_file.node_parameters(path, node_name)
+    out = []
+    for name, value in values.items():
+        try:
+            out.append(Parameter(name, value=value))
+        except TypeError:   # a type no ROS parameter holds (a mapping, a list of lists)
+            raise params_file.ParamsFileError(
+                f'{path}: parameter {name}: not a ROS parameter value: {value!r}') from None
+    return out
 
 
 class BlimpSimNode(Node):
@@ -148,9 +160,10 @@ class BlimpSimNode(Node):
 
     def __init__(self, node_name: str = 'blimp_sim_node', *, start_timer: bool = True, **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('preset', 'realistic', ParameterDescriptor(read_only=True))
+        self.declare_parameter('preset', 'realistic',
+                               ParameterDescriptor(read_only=True, dynamic_typing=True))
         preset = self.get_parameter('preset').value
-        if preset not in BlimpHeave.PRESETS:
+        if not isinstance(preset, str) or preset not in BlimpHeave.PRESETS:
             raise SimConfigError(f"parameter 'preset': must be one of {sorted(BlimpHeave.PRESETS)}, "
                                  f'got {preset!r}')
         defaults = {**{k: BlimpHeave.PRESETS[preset][k] for k in PHYSICS}, **NODE_DEFAULTS}
@@ -168,6 +181,8 @@ class BlimpSimNode(Node):
         self.lockstep_timeouts = 0
         self.held_steps = 0            # steps taken with the safe action: more than one commander
         self.commands_ignored = 0      # good commands not applied for that reason
+        self.failed = False                     # the state went non-finite: no more steps
+        self.failure = ''                       # ...and why
         self._last_warn: Dict[str, float] = {}
         self.warned: Dict[str, int] = {}        # warnings written per kind (rate-limited)
         self._published_first = False
@@ -176,13 +191,15 @@ class BlimpSimNode(Node):
         self._next_due = time.monotonic()
 
         self.state_pub = self.create_publisher(Odometry, STATE_TOPIC, CONTRACT_QOS)
+        self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self._physics_sent = False
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
                           if self.cfg['publish_clock'] else None)
         command_sub = self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
                                                CONTRACT_QOS)
         # One commander (docs/driver_contract.md): with more, hold the safe action.
         self.sources = (SourceWatch(self, [command_sub], 'blimp_sim/sources', self.cfg['source_check_period'],
-                                    on_check=self._on_sources)
+                                    on_check=self._on_sources, diag_pub=self.diag_pub)
                         if self.cfg['source_check_period'] > 0 else None)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = None
@@ -208,6 +225,7 @@ class BlimpSimNode(Node):
         names = {p.name for p in params}
         if names & set(PHYSICS):
             self.sim.replace_model(cfg['model'], keep_lift='L0' not in names)
+            self._physics_sent = False
         self.sim.hold.safe_action = np.asarray(cfg['safe_action'], dtype=float)
         self.sim.hold.timeout = cfg['command_timeout']
         self.cfg = cfg
@@ -247,7 +265,7 @@ class BlimpSimNode(Node):
         return self.state_pub.get_subscription_count() >= n and cmd_ok
 
     def _maybe_step(self, now: float) -> None:
-        if not self._published_first or now < self._next_due:
+        if not self._published_first or self.failed or now < self._next_due:
             return
         if self.cfg['lockstep'] and not self._command_since_publish:
             timeout = self.cfg['lockstep_timeout']
@@ -264,14 +282,25 @@ class BlimpSimNode(Node):
     # --- stepping and publishing ------------------------------------------------------------
 
     def step_once(self, action=None) -> np.ndarray:
-        """Advance one period (``action`` or the held command), publish clock and state; return s."""
+        """Advance one period (``action`` or the held command), publish clock and state; return s.
+
+        A step whose state goes non-finite is not taken: the error is logged and sent on
+        /diagnostics, ``failed`` is set (the entry point exits 1) and the last state is held.
+        """
         if not self._published_first:
             self._publish()
+        if self.failed:
+            return self.sim.observed.copy()
         stale_before = self.sim.stale_steps
         if action is None and self._holding():
             action = self.sim.hold.safe_action
             self.held_steps += 1
-        self.sim.step(action)
+        try:
+            self.sim.step(action)
+        except NonFiniteState as exc:
+            self._fail(f'{exc}: the physics parameters ({", ".join(PHYSICS)}) make the integration '
+                       'diverge; stopped')
+            return self.sim.observed.copy()
         if self.sim.stale_steps > stale_before and self.sim.hold.action_ is not None:
             self._warn('stale', f"command older than {self.cfg['command_timeout']} s; "
                        f'applying the safe action {self.sim.hold.safe_action.tolist()}')
@@ -286,9 +315,29 @@ class BlimpSimNode(Node):
         msg = msgs.state_to_msg(0.0, self.sim.observed, sigma[0] ** 2, sigma[1] ** 2)
         msg.header.stamp = stamp    # exact integer ns; a float of wall seconds would round
         self.state_pub.publish(msg)
+        if not self._physics_sent or self.sim.k % PHYSICS_STATUS_EVERY == 0:
+            self._publish_physics('OK', 'simulating')
         self._published_first = True
         self._command_since_publish = False
         self._published_wall = time.monotonic()
+
+    def _publish_physics(self, level: str, message: str) -> None:
+        """The settings of this run on /diagnostics, so a bag says what it was recorded with."""
+        config = {'preset': self.cfg['preset'], **self.sim.model.params}
+        values = [KeyValue(key='config', value=json.dumps(config)),
+                  KeyValue(key='t', value=f'{self.sim.t:.3f}'),
+                  *(KeyValue(key=k, value=str(v)) for k, v in self.stats.items())]
+        array = DiagnosticArray(status=[DiagnosticStatus(
+            level=getattr(DiagnosticStatus, level), name=PHYSICS_STATUS, message=message,
+            hardware_id=self.get_namespace().strip('/') or 'blimp', values=values)])
+        array.header.stamp = Time(sec=self.sim.t_ns // 1_000_000_000, nanosec=self.sim.t_ns % 1_000_000_000)
+        self.diag_pub.publish(array)
+        self._physics_sent = True
+
+    def _fail(self, text: str) -> None:
+        self.failed, self.failure = True, text
+        self.get_logger().error(text)
+        self._publish_physics('ERROR', text)
 
     def _on_command(self, msg: Float64MultiArray) -> None:
         try:

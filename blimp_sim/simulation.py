@@ -12,6 +12,10 @@ import numpy as np
 from blimp_sim.heave import BlimpHeave
 
 
+class NonFiniteState(ValueError):
+    """A step whose result is not finite (physics that make RK4 diverge); the state is kept."""
+
+
 class CommandHold:
     """Latest accepted command, held until replaced; the safe action when none is fresh.
 
@@ -85,7 +89,8 @@ class Simulation:
     def step(self, action: Optional[Sequence[float]] = None) -> np.ndarray:
         """Advance one period with ``action`` (else the held command or the safe action).
 
-        Returns the new observed state.
+        Returns the new observed state. A step whose state is not finite raises NonFiniteState
+        and leaves the simulation at its last finite state.
         """
         if action is None:
             if self.hold.stale(self.t):
@@ -93,8 +98,13 @@ class Simulation:
             a = self.hold.action(self.t)
         else:
             a = np.clip(np.asarray(action, dtype=float).ravel(), -1.0, 1.0)
+        with np.errstate(over='ignore', invalid='ignore'):   # divergence is reported below
+            new = self.model.step(self.state, a, rng=self.rng)
+        if not np.all(np.isfinite(new)):
+            raise NonFiniteState(f'the state went non-finite in the step from t = {self.t:.3f} s '
+                                 f'(state {np.round(self.state, 4).tolist()}, action {a.tolist()})')
         self.last_action = a
-        self.state = self.model.step(self.state, a, rng=self.rng)
+        self.state = new
         self.model.advance_drift(self.rng)
         self.t_ns += self.dt_ns
         self.k += 1

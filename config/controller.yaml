@@ -10,18 +10,19 @@
     model_timeout: 10.0       # s (node clock): Jacobians older than this are stale
     state_timeout: 1.0        # s (steady clock): no state for this long = stalled stream
     diagnostics_period: 1.0   # s (steady clock)
-    # Targets at speed (|hdot*| > runup_min_speed): first hold a run-up point (h_r, 0) behind h*,
+    source_check_period: 1.0  # wall s between looks at the state's and learner topics' publishers; > 1: safe command; 0: off
+    # Targets at speed (|hdot*| > runup.min_speed): first hold a run-up point (h_r, 0) behind h*,
     # then track a path accelerating to hdot* that ends on s*; far outside the box: recover.
     # The box is x_lo/x_hi's [h, hdot] part. See blimp_learning/control/lqr.py.
-    runup: true               # false: the plain LQR law for every target
-    dt: 0.25                  # s, state period (run-up acceleration = |B_hdot| / dt / runup_scale)
-    runup_min_speed: 0.1      # m/s; slower targets are tracked directly
-    runup_scale: 1.5          # full thrust over the design acceleration (drag: ~1.45 to reach 0.56 m/s)
-    runup_margin: 0.25        # m, the run-up point may lie this far outside the box
-    runup_tolerance: [0.15, 0.1]  # |s - s_r| at which the run-up point counts as reached [m, m/s]
-    overshoot: 0.2            # m past h* (blimp or planned path) without reaching: run up again
-    recover_margin: [0.5, 0.4]    # outside the box by more than this: recover [m, m/s]; h > runup_margin
-    recover_inset: 0.2        # m, the recovery hold lies this far inside the box
-    hold_limit: 0.3           # |feed-forward| cap at the run-up and recovery holds (near hover)
-    nominal_authority: 0.04   # hdot change per period at a = 1 (dt*k_T/m_eff): gain of the holds
-    source_check_period: 1.0  # wall s between looks at the state's and learner topics' publishers; > 1: safe command; 0: off
+    dt: 0.25                  # s, state period (run-up acceleration = |B_hdot| / dt / runup.scale)
+    runup:
+      enabled: true              # false: the plain LQR law for every target
+      min_speed: 0.1             # m/s; slower targets are tracked directly
+      scale: 1.5                 # full thrust over the design acceleration (drag: ~1.45 to reach 0.56 m/s)
+      margin: 0.25               # m, the run-up point may lie this far outside the box
+      tolerance: [0.15, 0.1]     # |s - s_r| at which the run-up point counts as reached [m, m/s]
+      overshoot: 0.2             # m past h* without reaching: run up again
+      recover_margin: [0.5, 0.4] # outside the box by more than this: recover [m, m/s]; h > runup.margin
+      recover_inset: 0.2         # m, the recovery hold lies this far inside the box
+      hold_limit: 0.3            # |feed-forward| cap at the run-up and recovery holds (near hover)
+      nominal_authority: 0.04    # hdot change per period at a = 1 (dt*k_T/m_eff): gain of the holds

@@ -34,8 +34,8 @@ class Peer:
         self.jac.publish(msgs.jacobians_to_msg(t, seq, DT, A, B, f))
 
 
-def start(graph, **params):
-    overrides = [Parameter(k, value=v) for k, v in params.items()]
+def start(graph, params=None, **more):
+    overrides = [Parameter(k, value=v) for k, v in {**(params or {}), **more}.items()]
     ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=overrides))
     peer = Peer(graph)
     assert graph.spin_until(lambda: peer.state.get_subscription_count() > 0
@@ -102,8 +102,8 @@ def test_bad_state_and_target_outside_box_are_counted(graph):
 
 
 def test_target_at_speed_is_run_up_to_and_far_outside_the_box_recovers(graph):
-    ctrl, peer = start(graph, runup_scale=2.0, recover_margin=[1.0, 0.5])
-    assert ctrl.tracker.runup_scale == 2.0 and list(ctrl.tracker.recover_margin) == [1.0, 0.5]
+    ctrl, peer = start(graph, {'runup.scale': 2.0, 'runup.recover_margin': [1.0, 0.5]})
+    assert ctrl.tracker.params.scale == 2.0 and ctrl.tracker.params.recover_margin == (1.0, 0.5)
     peer.send_model(4, np.array([-0.28, -0.56]), np.array([0.0]))
     assert graph.spin_until(lambda: ctrl.model_seq == 4, 10)
     assert ctrl.tracker.law.s_runup[0] > -0.28          # ḣ* < 0: the run-up point is above h*
@@ -114,7 +114,7 @@ def test_target_at_speed_is_run_up_to_and_far_outside_the_box_recovers(graph):
 
 
 def test_runup_off_gives_the_plain_law(graph):
-    ctrl, peer = start(graph, runup=False)
+    ctrl, peer = start(graph, {'runup.enabled': False})
     peer.send_model(4, np.array([-0.28, -0.56]), np.array([0.0]))
     assert graph.spin_until(lambda: ctrl.model_seq == 4, 10)
     assert ctrl.tracker.law.s_runup is None
@@ -135,9 +135,9 @@ def test_stalled_state_stream_gets_one_safe_command(graph):
     ('R', [0.0], 'R must be symmetric positive definite'),
     ('x_hi', [-2.0, 0.6, 1.0], 'x_hi'),
     ('model_timeout', -1.0, 'model_timeout'),
-    ('runup_scale', 0.0, 'runup_scale'),
-    ('recover_margin', [0.2, 0.4], 'recover_margin'),
-    ('runup_tolerance', [0.1], 'runup_tolerance'),
+    ('runup.scale', 0.0, 'runup.scale'),
+    ('runup.recover_margin', [0.2, 0.4], 'runup.recover_margin'),
+    ('runup.tolerance', [0.1], 'runup.tolerance'),
 ])
 def test_bad_parameters_fail_fast_and_are_rejected_at_run_time(graph, name, value, match):
     with pytest.raises(ConfigError, match=match):

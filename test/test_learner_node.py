@@ -169,3 +169,44 @@ def test_a_failing_cycle_or_save_is_counted_and_the_node_goes_on(graph, tmp_path
     assert graph.spin_until(lambda: learner.last_publication is not None, 10)
     assert feed(graph, driver, learner, [(0.25 * k, [0.0, 0.0], 0.0) for k in range(3)])
     assert learner.pairer.accepted == 2
+
+
+def _another(name, value, tmp_path):
+    """A valid value other than ``value`` for the learner parameter ``name``."""
+    if isinstance(value, bool):
+        return not value
+    if isinstance(value, str):
+        return {'rule': 'random', 'target': 'delta'}.get(name, str(tmp_path / f'{name}.npz'))
+    if isinstance(value, int):
+        return value + 1
+    if isinstance(value, float):
+        return value * 1.5 if value > 0 else 0.5
+    return [v * 1.5 for v in value]
+
+
+def test_every_parameter_is_applied_at_run_time_or_refused_as_read_only(ros_context, tmp_path):
+    from dataclasses import fields
+
+    from blimp_learning.nodes.learner import FIXED_AT_START, LearnerNodeConfig
+    node = LearnerNode(context=ros_context, parameter_overrides=[Parameter('inline_cycle', value=True)])
+    try:
+        applied, refused = [], []
+        for f in fields(LearnerNodeConfig):
+            old = node.get_parameter(f.name).value
+            new = _another(f.name, getattr(node.config, f.name), tmp_path)
+            result = node.set_parameters([Parameter(f.name, value=new)])[0]
+            if f.name in FIXED_AT_START:
+                assert not result.successful and 'read-only' in result.reason, (f.name, result.reason)
+                assert node.get_parameter(f.name).value == old
+                refused.append(f.name)
+                continue
+            assert result.successful, (f.name, result.reason)
+            expected = tuple(new) if isinstance(new, list) else new
+            assert getattr(node.config, f.name) == expected, f.name
+            if f.name in LearnerConfig.__dataclass_fields__:
+                assert getattr(node.learner.config, f.name) == expected, f.name   # runs as recorded
+            applied.append(f.name)
+        assert 'n_initial' in applied and 'max_active' in applied and 'x_lo' in refused and 'seed' in refused
+        assert node.learner.config.n_initial == 5
+    finally:
+        node.destroy_node()

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from blimp_learning.control.lqr import LQRTracker, ModelRejected, validate_weights
+from blimp_learning.control.lqr import LQRTracker, ModelRejected, RunupParams, validate_weights
 
 DT = 0.25
 
@@ -82,8 +82,9 @@ B0 = np.array([[0.0], [0.04]])
 TOL = [0.05, 0.05]
 
 
-def nominal_tracker(**kwargs):
-    return LQRTracker(np.diag([10.0, 1.0]), np.eye(1), TOL, **kwargs)
+def nominal_tracker(box_lo=(-1.0, -0.6), **runup):
+    """The tracker with the default settings but ``runup``'s RunupParams fields."""
+    return LQRTracker(np.diag([10.0, 1.0]), np.eye(1), TOL, runup=RunupParams(**runup), box_lo=box_lo)
 
 
 def set_nominal(tr, s_star, a_star):
@@ -118,7 +119,7 @@ def test_runup_point_lies_behind_the_target(v_star):
     h_r = law.s_runup[0]
     assert law.s_runup[1] == 0.0
     assert np.sign(-0.28 - h_r) == np.sign(v_star)      # s* is ahead of h_r in the direction of ḣ*
-    alpha = 0.04 * 1.0 / DT / tr.runup_scale
+    alpha = 0.04 * 1.0 / DT / tr.params.scale
     expected = -0.28 - np.sign(v_star) * v_star ** 2 / (2 * alpha)
     assert h_r == pytest.approx(np.clip(expected, -1.25, 1.25))
 
@@ -127,7 +128,7 @@ def test_slow_targets_and_runup_off_use_the_plain_law():
     tr = nominal_tracker()
     law = set_nominal(tr, [0.3, 0.05], [0.0])
     assert law.s_runup is None and tr.phase == 'direct'
-    plain = nominal_tracker(runup=False)
+    plain = nominal_tracker(enabled=False)
     law = set_nominal(plain, [0.3, 0.5], [0.0])
     assert law.s_runup is None
     s = np.array([0.9, 0.2])
@@ -161,7 +162,7 @@ def heave_step(model):
 def test_from_the_wrong_side_the_nominal_model_drives_the_blimp_to_s_star(s_star, a_star, s0):
     # The tracker knows only the nominal linear model (f* = A0 s* + B0 a*); the plant is BlimpHeave.
     step = heave_step(symmetric_plant())
-    plain = nominal_tracker(runup=False)
+    plain = nominal_tracker(enabled=False)
     set_nominal(plain, s_star, a_star)
     assert run(plain, step, np.array(s0, float), 400)[2] is None       # the problem this solves
     tr = nominal_tracker()
@@ -191,7 +192,7 @@ def test_from_the_wrong_side_the_blimp_reaches_s_star_with_its_own_linearisation
     s_star, a_star = np.array(s_star), np.array(a_star)
     tr = nominal_tracker()
     tr.set_model(*heave_linearisation(model, s_star, a_star), s_star, a_star)
-    plain = nominal_tracker(runup=False)
+    plain = nominal_tracker(enabled=False)
     plain.set_model(*heave_linearisation(model, s_star, a_star), s_star, a_star)
     assert run(plain, heave_step(model), np.array(s0, float), 400)[2] is None
     states, commands, reached_at = run(tr, heave_step(model), np.array(s0, float), 400)
@@ -244,10 +245,11 @@ def test_commands_are_finite_and_saturated_everywhere():
 
 @pytest.mark.parametrize('kwargs,match', [
     (dict(box_lo=(1.0, 0.6)), 'box_hi'),
-    (dict(runup_scale=0.0), 'runup_scale'),
-    (dict(runup_margin=1.0, recover_margin=(0.5, 0.4)), 'recover_margin'),
-    (dict(runup_tolerance=(0.1,)), 'runup_tolerance'),
-    (dict(hold_limit=-1.0), 'hold_limit'),
+    (dict(scale=0.0), 'runup.scale'),
+    (dict(margin=1.0, recover_margin=(0.5, 0.4)), 'runup.recover_margin'),
+    (dict(tolerance=(0.1,)), 'runup.tolerance'),
+    (dict(hold_limit=-1.0), 'runup.hold_limit'),
+    (dict(nominal_authority=float('nan')), 'runup.nominal_authority'),
 ])
 def test_bad_runup_parameters_are_named(kwargs, match):
     with pytest.raises(ValueError, match=match):

@@ -32,15 +32,16 @@ BAD = {
         ('model_timeout', -1.0, 'model_timeout: must be positive'),
         ('state_timeout', -0.5, 'state_timeout: must be positive'),
         ('safe_command', 1.5, 'safe_command: must be in [-1, 1]'),
-        ('diagnostics_period', 2.0, 'diagnostics_period: fixed at start-up'),
+        ('diagnostics_period', 2.0, 'read-only parameter: diagnostics_period'),
     ],
     'learner': [
-        ('retrain_period', -2.5, 'retrain_period: must be positive'),
+        ('n_initial', 1, 'n_initial: must be at least 2'),
+        ('retrain_period', -2.5, 'read-only parameter: retrain_period'),
         ('save_period', 0.0, 'save_period: must be positive'),
         ('rule', 'nope', 'rule: must be one of'),
-        ('x_hi', [-2.0, 0.6, 1.0], 'x_hi: every bound of x_hi must exceed x_lo'),
+        ('max_active', 3, 'max_active: must exceed n_initial'),
         ('target_timeout', -1.0, 'target_timeout: must be positive'),
-        ('x_lo', [-2.0, -0.6, -1.0], 'x_lo: fixed at start-up'),      # valid, but read once
+        ('x_lo', [-2.0, -0.6, -1.0], 'read-only parameter: x_lo'),      # valid, but read once
         ('refit_every', 'four', 'refit_every: expected int'),
     ],
     'sim': [

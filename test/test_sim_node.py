@@ -1,6 +1,7 @@
 """blimp_sim_node in rclpy executors (no launch): fast sim time, lockstep reproducibility,
 parameter validation, command rejection, zero-order hold and the stale fallback."""
 import math
+import os
 import subprocess
 import sys
 import time
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -179,7 +181,7 @@ def test_config_files_load_and_validate(ros_context):
     real = BlimpSimNode(context=ros_context, start_timer=False,
                         parameter_overrides=parameter_overrides_from_yaml(ROOT / 'config/sim.yaml'))
     paper = BlimpSimNode('blimp_sim_paper', context=ros_context, start_timer=False,
-                         parameter_overrides=parameter_overrides_from_yaml(ROOT / 'config/sim_paper.yaml'))
+                         parameter_overrides=parameter_overrides_from_yaml(ROOT / 'config/paper/sim.yaml'))
     try:
         assert real.sim.model.dt == 0.25 and real.sim.model.m_eff == pytest.approx(1.905)
         assert paper.sim.model.dt == 0.2 and paper.sim.model.k_T == 10.0
@@ -194,3 +196,30 @@ def test_entry_point_exits_non_zero_without_traceback_on_a_bad_parameter():
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert "'dt'" in proc.stderr and 'Traceback' not in proc.stderr
+
+
+def test_a_state_gone_non_finite_is_an_error_not_a_stall(graph):
+    sim = graph.add(BlimpSimNode(context=graph.context, start_timer=False,
+                                 parameter_overrides=_params(k_T=1e6)))
+    statuses = []
+    probe = graph.add(Node('probe', context=graph.context))
+    probe.create_subscription(DiagnosticArray, '/diagnostics', lambda m: statuses.extend(m.status), 10)
+    first = sim.step_once([0.0]).copy()
+    held = sim.step_once([1.0])                    # full thrust of 1e6 N: RK4 overflows
+    assert sim.failed and 'k_T' in sim.failure and 'non-finite' in sim.failure
+    np.testing.assert_array_equal(held, first)     # the last finite state, time not advanced
+    assert sim.sim.k == 1 and np.all(np.isfinite(sim.sim.state))
+    np.testing.assert_array_equal(sim.step_once([0.0]), first)   # no more steps
+    assert graph.spin_until(lambda: any(s.level == DiagnosticStatus.ERROR for s in statuses), 5.0)
+    error = next(s for s in statuses if s.level == DiagnosticStatus.ERROR)
+    assert error.name == 'blimp_sim/physics' and 'k_T' in error.message
+
+
+def test_the_entry_point_exits_1_when_the_state_goes_non_finite(ros_domain):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain))
+    proc = subprocess.run([str(Path(sys.executable).parent / 'blimp_sim_node'), '--ros-args',
+                           '-p', 'k_T:=1000000.0', '-p', 'safe_action:=[1.0]',
+                           '-p', 'real_time_factor:=0.0'],
+                          env=env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 1 and 'Traceback' not in proc.stderr
+    assert 'non-finite' in proc.stderr and 'k_T' in proc.stderr

@@ -26,17 +26,19 @@ from pathlib import Path
 from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
-import yaml
 
+from blimp_learning import params_file
 from blimp_learning.bag import decode
 from blimp_learning.bag.run import Run
 from blimp_learning.bag.scan import Bag
 from blimp_learning.contract import CLOCK, COMMAND, DIAGNOSTICS, STATE
 from blimp_learning.learner import RULES, LearnerConfig, OnlineLearner, Publication
 from blimp_learning.loop import held_out_set, rmse
+from blimp_learning.params_file import ParamsFileError
 from blimp_learning.transitions import Transition, TransitionPairer
 
 LEARNER_STATUS = 'blimp_learning/learner'
+SIM_STATUS = 'blimp_sim/physics'   # the sim node's settings (its PHYSICS_STATUS)
 #: Held-out set of the sim comparison: the size and seed ``blimp demo`` uses.
 SIM_TEST_SIZE, SIM_TEST_SEED = 500, 12345
 
@@ -58,20 +60,11 @@ class RunSettings:
 
 
 def _ros_parameters(path: Union[str, Path], node: str) -> dict:
-    """The ``ros__parameters`` of ``node`` (after ``/**``) in a ROS params file."""
-    path = Path(path)
+    """The ``ros__parameters`` of ``node`` (after ``/**``) in a ROS params file, as the nodes read them."""
     try:
-        doc = yaml.safe_load(path.read_text()) or {}
-    except OSError as exc:
-        raise EvalError(f'{path}: cannot read config ({exc.strerror})') from None
-    except yaml.YAMLError as exc:
-        raise EvalError(f'{path}: not YAML ({type(exc).__name__})') from None
-    if not isinstance(doc, dict):
-        raise EvalError(f'{path}: not a ROS params file')
-    values: dict = {}
-    for key in ('/**', '/**/' + node, node, '/' + node):
-        section = doc.get(key) or {}
-        values.update(section.get('ros__parameters', {}) if isinstance(section, dict) else {})
+        values = params_file.node_parameters(path, node)
+    except ParamsFileError as exc:
+        raise EvalError(str(exc)) from None
     if not values:
         raise EvalError(f'{path}: no parameters for {node}')
     return values
@@ -471,13 +464,35 @@ def tracking(run: Run, tolerance) -> Tracking:
     return Tracking(out, tol)
 
 
-def learner_status(run: Run) -> Dict[str, str]:
-    """The key-values of the learner's last recorded /diagnostics status ({} if none)."""
+def learner_status(run: Run, status_name: str = LEARNER_STATUS) -> Dict[str, str]:
+    """The key-values of the last recorded /diagnostics status of that name ({} if none)."""
     d = run.diagnostics
     for name, values in zip(reversed(d.name), reversed(d.values), strict=True):
-        if name == LEARNER_STATUS:
+        if name == status_name:
             return dict(values)
     return {}
+
+
+def recorded_sim_model(run: Run):
+    """The BlimpHeave the sim ran with, from its first /diagnostics physics status; None if absent.
+
+    The first: a run's test set is the physics it started with (a later status may follow a
+    ``ros2 param set``). EvalError if the recorded settings do not make a model.
+    """
+    from blimp_sim.heave import BlimpHeave
+    from blimp_sim.model import ModelError
+    d = run.diagnostics
+    text = next((dict(values).get('config') for name, values in zip(d.name, d.values, strict=True)
+                 if name == SIM_STATUS), None)
+    if not text:
+        return None
+    try:
+        params = json.loads(text)
+        known = set(BlimpHeave.PRESETS.get(params.get('preset'), {})) - {'seed'}   # noise-free use
+        return BlimpHeave.from_params({'preset': params['preset'],
+                                       **{k: v for k, v in params.items() if k in known}})
+    except (ValueError, KeyError, TypeError, AttributeError, ModelError) as exc:
+        raise EvalError(f'the sim settings recorded in the bag do not make a model: {exc}') from None
 
 
 def recorded_config(run: Run) -> Optional[dict]:

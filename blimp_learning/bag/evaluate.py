@@ -24,6 +24,7 @@ from blimp_learning.share import config_dir, samples_dir
 
 CONFIG = config_dir()
 PROG = 'blimp eval'
+RECORDED_SIM = 'the sim settings recorded in the bag'
 
 
 def add_arguments(parser) -> None:
@@ -37,8 +38,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--controller-config', default=str(CONFIG / 'controller.yaml'), metavar='YAML',
                         help='controller params file, for the tracking tolerance')
     parser.add_argument('--sim-config', default=None, metavar='YAML',
-                        help='sim params file for the noise-free comparison (default: '
-                             'config/sim.yaml if the bag ran on sim time)')
+                        help='sim params file for the noise-free comparison (default: the '
+                             'settings the sim recorded in /diagnostics, else config/sim.yaml if '
+                             'the bag ran on sim time)')
     parser.add_argument('--no-sim', action='store_true', help='skip the comparison with the sim')
     parser.add_argument('--rule', default=None, choices=RULES,
                         help='selection rule of the run (default: inferred from the recorded targets)')
@@ -107,8 +109,12 @@ def evaluate(bag, run_, args) -> dict:
     if not cycles:
         cycles = an.periodic_cycles(tr, settings.retrain_period, float(tr.closed_at[-1]))
         cycles_from = f'every retrain_period ({settings.retrain_period} s)'
+    # The sim's physics: given, else as the sim recorded them in /diagnostics, else config/sim.yaml.
     sim_path, sim_test = None, None
-    if not args.no_sim and (args.sim_config or an.came_from_sim(bag)):
+    recorded_sim = None if args.sim_config or args.no_sim else an.recorded_sim_model(run_)
+    if recorded_sim is not None:
+        sim_path, sim_test = RECORDED_SIM, an.sim_test_set(recorded_sim)
+    elif not args.no_sim and (args.sim_config or an.came_from_sim(bag)):
         sim_path = Path(args.sim_config) if args.sim_config else CONFIG / 'sim.yaml'
         if args.sim_config or sim_path.is_file():
             sim_test = an.sim_test_set(an.sim_model_from_yaml(sim_path))
@@ -153,6 +159,8 @@ def evaluate(bag, run_, args) -> dict:
 
 def _shown(path: Path) -> str:
     """``path`` relative to the working directory when it is under it."""
+    if path == RECORDED_SIM:
+        return path
     try:
         return str(Path(path).resolve().relative_to(Path.cwd()))
     except ValueError:

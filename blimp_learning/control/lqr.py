@@ -9,13 +9,13 @@ tolerance of s* it applies a* itself, so the transition observed is the one aske
 Targets at speed (ḣ* ≠ 0) are not fixed points of the plant, and regulating to one from the
 wrong side is ill-posed: the LQR trades the h error against the ḣ error and may push away from
 h* for ever to hold ḣ*. For a state [position, velocity] (n = 2) the tracker therefore runs a
-small phase machine per target (``runup=True``, the default):
+small phase machine per target (``RunupParams.enabled``, the default):
 
-* ``direct``: |ḣ*| ≤ ``runup_min_speed``: the plain law above.
+* ``direct``: |ḣ*| ≤ ``min_speed``: the plain law above.
 * ``runup``: regulate to the equilibrium s_r = (h_r, 0), h_r = h* − sign(ḣ*)·d, with
-  d = ḣ*²/(2 α) the run-up distance at the design acceleration α = |B_ḣ|·a_max/(dt·runup_scale)
-  (the model's full authority over ``runup_scale``), h_r clipped to the box widened by
-  ``runup_margin``. Its feed-forward is the fixed point of the linearisation at s_r,
+  d = ḣ*²/(2 α) the run-up distance at the design acceleration α = |B_ḣ|·a_max/(dt·scale)
+  (the model's full authority over ``scale``), h_r clipped to the box widened by
+  ``margin``. Its feed-forward is the fixed point of the linearisation at s_r,
   u_r = a* + B⁺((s_r − f*) − A (s_r − s*)), capped at ±``hold_limit`` (an extrapolation from
   s* at speed to rest is unreliable); the gain there is that of the nominal kinematics
   (``nominal_authority``), since far from x* the learned linearisation may be wrong.
@@ -92,6 +92,67 @@ def _vector(v, n: int, name: str) -> np.ndarray:
     return v
 
 
+@dataclass(frozen=True)
+class RunupParams:
+    """How a target at speed is approached and a state far outside the box recovered.
+
+    The controller node's parameters ``runup.<field>`` (module docstring for the phases).
+
+    enabled : approach targets with |ḣ*| > min_speed from a run-up point behind them, and
+        recover from far outside the box; False: the plain law for every target.
+    min_speed : |ḣ*| [m/s] up to which the target is tracked directly.
+    scale : full authority over the design acceleration (> 1: drag and the LQR's partial
+        authority lengthen the run; the blimp needs ≈ 1.45 to reach 0.56 m/s).
+    margin : h_r may lie this far [m] outside the box.
+    tolerance : (n,) |s − s_r| under which the run-up point counts as reached.
+    overshoot : [m] past h* by this much, an approach has missed and the run-up restarts.
+    recover_margin : (n,) the state is far outside the box past box ± this margin.
+    recover_inset : [m] the recovery equilibrium's h lies this far inside the box.
+    hold_limit : cap on |feed-forward| at the run-up and recovery equilibria (near hover).
+    nominal_authority : Δḣ per period at a = 1 of the nominal model (dt·k_T/m_eff): the holds
+        at the run-up and recovery equilibria use the dlqr gain of h' = h + dt·ḣ,
+        ḣ' = ḣ + nominal_authority·a, so a wrong learned linearisation cannot run away there.
+    """
+
+    enabled: bool = True
+    min_speed: float = 0.1
+    scale: float = 1.5
+    margin: float = 0.25
+    tolerance: tuple = (0.15, 0.1)
+    overshoot: float = 0.2
+    recover_margin: tuple = (0.5, 0.4)
+    recover_inset: float = 0.2
+    hold_limit: float = 0.3
+    nominal_authority: float = 0.04
+
+    def validate(self, n: int = 2) -> 'RunupParams':
+        """Raise ValueError naming the first bad field (``runup.<field>: ...``); return self."""
+        scalars = ('min_speed', 'scale', 'margin', 'overshoot', 'recover_inset', 'hold_limit',
+                   'nominal_authority')
+        values = {name: getattr(self, name) for name in scalars}
+        checks = [(name, lambda v=v: bool(np.isfinite(v) and v >= 0), 'must be finite and non-negative')
+                  for name, v in values.items()]
+        checks += [
+            ('scale', lambda: self.scale > 0, 'must be positive'),
+            ('nominal_authority', lambda: self.nominal_authority > 0, 'must be positive'),
+            ('tolerance', lambda: _finite(self.tolerance, n) and min(self.tolerance) > 0,
+             f'must be {n} positive values'),
+            ('recover_margin', lambda: _finite(self.recover_margin, n) and min(self.recover_margin) >= 0,
+             f'must be {n} non-negative values'),
+            ('recover_margin', lambda: self.recover_margin[0] > self.margin,
+             'its h entry must exceed runup.margin (run-ups would recover)'),
+        ]
+        for name, ok, why in checks:
+            if not ok():
+                raise ValueError(f'runup.{name}: {why}')
+        return self
+
+
+def _finite(v, n: int) -> bool:
+    v = np.ravel(np.asarray(v, dtype=float))
+    return v.size == n and bool(np.all(np.isfinite(v)))
+
+
 class LQRTracker:
     """Drives the state to s* and applies a* there; targets at speed are approached with a run-up.
 
@@ -100,33 +161,15 @@ class LQRTracker:
     Q, R : state (n, n) and action (m, m) weights of the discrete LQR cost.
     tolerance : (n,) per-state distance |s − s*| under which s counts as reached.
     a_min, a_max : action saturation (the motor command range).
-    runup : approach targets with |ḣ*| > runup_min_speed from a run-up point behind them, and
-        recover from far outside the box (module docstring). Only for n = 2 ([h, ḣ]); with
-        other state sizes, or False, the plain law is used.
-    dt : state period [s] (the design acceleration α = |B_ḣ|·a_max/(dt·runup_scale)).
+    runup : RunupParams (only for n = 2, [h, ḣ]; with other state sizes the plain law is used).
+    dt : state period [s] (the design acceleration α = |B_ḣ|·a_max/(dt·runup.scale)).
     box_lo, box_hi : (n,) state box [h, ḣ] of the targets.
-    runup_min_speed : |ḣ*| [m/s] up to which the target is tracked directly.
-    runup_scale : full authority over the design acceleration (> 1: drag and the LQR's
-        partial authority lengthen the run; the blimp needs ≈ 1.45 to reach 0.56 m/s).
-    runup_margin : h_r may lie this far [m] outside the box.
-    runup_tolerance : (n,) |s − s_r| under which the run-up point counts as reached.
-    overshoot : [m] past h* by this much, an approach has missed and the run-up restarts.
-    recover_margin : (n,) the state is far outside the box past box ± this margin.
-    recover_inset : [m] the recovery equilibrium's h lies this far inside the box.
-    hold_limit : cap on |feed-forward| at the run-up and recovery equilibria (near hover).
-    nominal_authority : Δḣ per period at a = 1 of the nominal model (dt·k_T/m_eff): the holds
-        at the run-up and recovery equilibria use the dlqr gain of h' = h + dt·ḣ,
-        ḣ' = ḣ + nominal_authority·a, so a wrong learned linearisation cannot run away there.
 
     """
 
     def __init__(self, Q, R, tolerance, a_min: float = -1.0, a_max: float = 1.0, *,
-                 runup: bool = True, dt: float = 0.25,
-                 box_lo=(-1.0, -0.6), box_hi=(1.0, 0.6),
-                 runup_min_speed: float = 0.1, runup_scale: float = 1.5, runup_margin: float = 0.25,
-                 runup_tolerance=(0.15, 0.1), overshoot: float = 0.2,
-                 recover_margin=(0.5, 0.4), recover_inset: float = 0.2, hold_limit: float = 0.3,
-                 nominal_authority: float = 0.04):
+                 runup: RunupParams = RunupParams(), dt: float = 0.25,
+                 box_lo=(-1.0, -0.6), box_hi=(1.0, 0.6)):
         self.tolerance = np.asarray(tolerance, dtype=float)
         n = self.tolerance.size
         self.Q, self.R = validate_weights(Q, R, n, np.atleast_2d(R).shape[0])
@@ -135,40 +178,25 @@ class LQRTracker:
         if not a_min < a_max:
             raise ValueError('a_min: must be below a_max')
         self.a_min, self.a_max = float(a_min), float(a_max)
-        self.runup = bool(runup) and n == 2
+        self.params = runup
+        self.runup = bool(runup.enabled) and n == 2
         if self.runup:
+            runup.validate(n)
             self.box_lo, self.box_hi = _vector(box_lo, n, 'box_lo'), _vector(box_hi, n, 'box_hi')
-            self.runup_tolerance = _vector(runup_tolerance, n, 'runup_tolerance')
-            self.recover_margin = _vector(recover_margin, n, 'recover_margin')
-            # One check per setting, named as the controller node's parameter is (it prefixes them).
-            finite = {'dt': dt, 'runup_min_speed': runup_min_speed, 'runup_scale': runup_scale,
-                      'runup_margin': runup_margin, 'overshoot': overshoot, 'recover_inset': recover_inset,
-                      'hold_limit': hold_limit, 'nominal_authority': nominal_authority}
-            checks = [(name, np.isfinite(v) and v >= 0, 'must be finite and non-negative')
-                      for name, v in finite.items()]
-            checks += [
+            checks = [
+                ('dt', np.isfinite(dt) and dt > 0, 'must be positive and finite'),
                 ('box_hi', bool(np.all(self.box_hi > self.box_lo)), 'must exceed box_lo in every entry'),
-                ('dt', dt > 0, 'must be positive'),
-                ('runup_scale', runup_scale > 0, 'must be positive'),
-                ('nominal_authority', nominal_authority > 0, 'must be positive'),
-                ('runup_tolerance', bool(np.all(self.runup_tolerance > 0)), 'must be positive'),
-                ('recover_margin', bool(np.all(self.recover_margin >= 0)), 'must be non-negative'),
-                ('recover_margin', self.recover_margin[0] > runup_margin,
-                 'its h entry must exceed runup_margin (run-ups would recover)'),
-                ('recover_inset', 2 * recover_inset < self.box_hi[0] - self.box_lo[0],
+                ('runup.recover_inset', 2 * runup.recover_inset < self.box_hi[0] - self.box_lo[0],
                  'must be in [0, half the box height)'),
             ]
             for name, ok, why in checks:
                 if not ok:
                     raise ValueError(f'{name}: {why}')
-            self.dt, self.runup_min_speed = float(dt), float(runup_min_speed)
-            self.runup_scale = float(runup_scale)
-            self.runup_margin, self.overshoot = float(runup_margin), float(overshoot)
-            self.recover_inset, self.hold_limit = float(recover_inset), float(hold_limit)
+            self.dt = float(dt)
             # The holds (run-up point, recovery) use the gain of the nominal kinematics, not the
             # target's: far from x* a learned linearisation can even have the wrong sign.
             A_k = np.array([[1.0, self.dt], [0.0, 1.0]])
-            B_k = np.array([[0.0], [float(nominal_authority)]]) @ np.ones((1, self.R.shape[0]))
+            B_k = np.array([[0.0], [float(runup.nominal_authority)]]) @ np.ones((1, self.R.shape[0]))
             self.K_hold = np.asarray(control.dlqr(A_k, B_k, self.Q, self.R)[0], dtype=float)
         self.law: Optional[TrackingLaw] = None
         self.phase = 'direct'
@@ -196,12 +224,12 @@ class LQRTracker:
             raise ModelRejected('dlqr returned non-finite gains')
         u_ff = a_star + np.linalg.pinv(B) @ (s_star - f)
         law = TrackingLaw(K=K, u_ff=u_ff, s_star=s_star, a_star=a_star, A=A, B=B, f=f,
-                          hold_limit=self.hold_limit if self.runup else np.inf)
-        if self.runup and abs(s_star[1]) > self.runup_min_speed:
-            law.accel = float(np.linalg.norm(B[1]) * self.a_max / self.dt / self.runup_scale)
+                          hold_limit=self.params.hold_limit if self.runup else np.inf)
+        if self.runup and abs(s_star[1]) > self.params.min_speed:
+            law.accel = float(np.linalg.norm(B[1]) * self.a_max / self.dt / self.params.scale)
             if law.accel > 0:
                 d = s_star[1] ** 2 / (2 * law.accel)
-                lo, hi = self.box_lo[0] - self.runup_margin, self.box_hi[0] + self.runup_margin
+                lo, hi = self.box_lo[0] - self.params.margin, self.box_hi[0] + self.params.margin
                 h_r = float(np.clip(s_star[0] - np.sign(s_star[1]) * d, lo, hi))
                 law.s_runup = np.array([h_r, 0.0])
                 law.u_runup = law.equilibrium_ff(law.s_runup)
@@ -236,7 +264,8 @@ class LQRTracker:
     # --- the phase machine -------------------------------------------------------------------
 
     def _far_outside(self, s: np.ndarray) -> bool:
-        lo, hi = self.box_lo - self.recover_margin, self.box_hi + self.recover_margin
+        margin = np.asarray(self.params.recover_margin)
+        lo, hi = self.box_lo - margin, self.box_hi + margin
         return bool(np.any(s < lo) or np.any(s > hi))
 
     def _inside(self, s: np.ndarray) -> bool:
@@ -250,7 +279,7 @@ class LQRTracker:
         w = sigma * s[1]                                     # speed in the target's direction
         p_need = (law.s_star[1] ** 2 - w * abs(w)) / (2 * law.accel)
         p_runup = sigma * (law.s_star[0] - law.s_runup[0])  # the (clipped) run-up distance
-        near = bool(np.all(np.abs(s - law.s_runup) <= self.runup_tolerance))
+        near = bool(np.all(np.abs(s - law.s_runup) <= np.asarray(self.params.tolerance)))
         return near or p >= min(p_need, p_runup)
 
     def _update_phase(self, s: np.ndarray) -> None:
@@ -263,7 +292,7 @@ class LQRTracker:
             return
         if self.phase == 'approach':
             passed = np.sign(law.s_star[1]) * (s[0] - law.s_star[0])
-            if passed > self.overshoot and not self.reached(s):
+            if passed > self.params.overshoot and not self.reached(s):
                 self.phase = 'runup'                               # missed: run up again
         if self.phase == 'runup' and self._ready_to_approach(s):
             self.phase = 'approach'
@@ -278,7 +307,8 @@ class LQRTracker:
             self._update_phase(s)
         self.phase_counts[self.phase] += 1
         if self.phase == 'recover':
-            lo, hi = self.box_lo[0] + self.recover_inset, self.box_hi[0] - self.recover_inset
+            inset = self.params.recover_inset
+            lo, hi = self.box_lo[0] + inset, self.box_hi[0] - inset
             s_eq = np.array([float(np.clip(s[0], lo, hi)), 0.0])
             return self._regulate(s, s_eq, law.equilibrium_ff(s_eq), self.K_hold), False
         if self.reached(s):

@@ -7,6 +7,7 @@ safe command with the reason in ``fallback``:
 
 * ``no_model``: nothing paired yet (or the intrusion of a second learner made it forget);
 * ``rejected_model``: the last pair was not trackable (``ModelRejected``);
+* ``dt_mismatch``: the node refused Jacobians of another dt than its own;
 * ``stale_model``: the paired model is older than ``model_timeout`` on the caller's clock;
 * ``non_finite_command``: the law overflowed (a far-off state);
 * any reason the caller passes (e.g. more than one state source).
@@ -145,7 +146,8 @@ class Supervisor:
         if problem:
             self.fallback = problem
         elif self.tracker.law is None or self.model_seq is None:
-            self.fallback = self.fallback if self.fallback == 'rejected_model' else 'no_model'
+            kept = ('rejected_model', 'dt_mismatch')   # why the model went, until a new one pairs
+            self.fallback = self.fallback if self.fallback in kept else 'no_model'
         elif now - self.model_stamp > self.model_timeout:
             self.fallback = 'stale_model'
         else:

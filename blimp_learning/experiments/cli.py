@@ -83,10 +83,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help='Fig. 4: online learning through the closed loop (ROS nodes)')
 
 
+def _run_online(args: argparse.Namespace) -> int:
+    """The online experiment; a bad config folder is one line on stderr and exit 1."""
+    from blimp_learning.nodes.common import ConfigError
+    from blimp_learning.params_file import ParamsFileError
+    from blimp_sim.model import ModelError
+    from blimp_sim.sim_node import SimConfigError
+    try:
+        return importlib.import_module(ONLINE).run(args)
+    except (ConfigError, ParamsFileError, ModelError, SimConfigError, OSError) as exc:
+        print(f'blimp experiment online: {exc}', file=sys.stderr)
+        return 1
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the experiment (or, with --report-only, redraw its report from the files); 0 on success."""
     if args.name == 'online':
-        return importlib.import_module(ONLINE).run(args)
+        return _run_online(args)
     exp = EXPERIMENTS[args.name]
     out = Path(args.out)
     meta_path = out / 'run.json'

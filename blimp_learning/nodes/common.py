@@ -8,6 +8,7 @@ value kept (STYLE.md, ros2/demos).
 import dataclasses
 import time
 from collections import Counter
+from collections.abc import Sequence
 from typing import Callable, Dict, Iterable, Type
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -42,80 +43,137 @@ class ConfigError(ValueError):
 
 
 def _coerce(name: str, value, default):
-    """Value converted to the type of the field's default (YAML ints for floats are fine)."""
+    """Value converted to the type of the field's default; ConfigError naming ``name`` if it cannot be.
+
+    An int is fine for a float and a list mixing ints and floats for a float list (what YAML
+    gives for ``1`` and ``[-1, -0.6, -1]``); a float with an integral value is fine for an int.
+    Text, booleans and lists never stand for numbers.
+    """
+    def number(v):
+        if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
+            raise TypeError
+        return float(v)
+
     try:
         if isinstance(default, bool):
             if not isinstance(value, bool):
                 raise TypeError
             return value
         if isinstance(default, int):
-            if isinstance(value, bool) or float(value) != int(value):
+            v = number(value)
+            if v != int(v):
                 raise TypeError
-            return int(value)
+            return int(v)
         if isinstance(default, float):
-            return float(value)
+            return number(value)
         if isinstance(default, str):
-            return str(value)
+            if not isinstance(value, str):
+                raise TypeError
+            return value
         if isinstance(default, (list, tuple)):
-            return [float(v) for v in value]
-    except (TypeError, ValueError):
+            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
+                raise TypeError
+            if default and isinstance(default[0], str):
+                if not all(isinstance(v, str) for v in value):
+                    raise TypeError
+                return list(value)
+            return [number(v) for v in value]
+    except (TypeError, ValueError, OverflowError):
         pass
-    raise ConfigError(f'parameter {name}: expected {type(default).__name__}, got {value!r}')
+    is_list = isinstance(default, (list, tuple))
+    expected = ('list of text' if is_list and default and isinstance(default[0], str)
+                else 'list of numbers' if is_list else type(default).__name__)
+    raise ConfigError(f'parameter {name}: expected {expected}, got {value!r}')
 
 
 def _param_value(value):
     return list(value) if isinstance(value, tuple) else value
 
 
-def declare_config(node: Node, config_cls: Type, on_change: Callable = None, fixed: Iterable[str] = ()):
+def declare_config(node: Node, config_cls: Type, on_change: Callable = None, read_only=()):
     """Declare one parameter per field of ``config_cls``; return the validated config.
 
-    Raises ConfigError naming the parameter when a start-up value is invalid. When
-    ``on_change`` is given it is called with the new config after an accepted run-time change.
-    A run-time change is rejected (reason given, old value kept) when the new configuration
-    does not validate, or when it changes a parameter of ``fixed``: those are read once at
-    start-up (timers, buffers), so accepting a new value would be a lie.
+    Every parameter has dynamic typing, so that whatever the params file holds reaches the
+    conversion and validation here (rclpy's own check raises InvalidParameterTypeException
+    for a ``1`` where ``1.0`` was declared). Raises ConfigError naming the parameter when a
+    start-up value is invalid.
+
+    A field is read-only (read once at start-up: timers, buffers, the model; ROS refuses a
+    change to it) when it is in ``read_only``, when ``read_only`` is True, or when its field
+    metadata says ``read_only``. A run-time change to the others is validated as a whole new
+    configuration in the on-set callback (refused with the reason, old value kept) and, once
+    ROS has set it, handed to ``on_change`` (the post-set callback), so nothing applies a change
+    that is then refused.
     """
-    fixed = frozenset(fixed)
-    defaults = config_cls()
-    fields = [f.name for f in dataclasses.fields(config_cls)]
-    for name in fields:
-        node.declare_parameter(name, _param_value(getattr(defaults, name)),
-                               ParameterDescriptor(dynamic_typing=True))
-    values = {name: node.get_parameter(name).value for name in fields}
-    config = build_config(config_cls, values)
+    defaults = parameter_defaults(config_cls)
+    names = list(defaults)
+    fixed = set(names) if read_only is True else set(read_only or ())
+    fixed |= {f.name for f in dataclasses.fields(config_cls) if f.metadata.get('read_only')}
+    for name, default in defaults.items():
+        node.declare_parameter(name, _param_value(default), ParameterDescriptor(
+            dynamic_typing=True, read_only=name in fixed or name.split('.')[0] in fixed))
+    config = build_config(config_cls, {name: node.get_parameter(name).value for name in names})
 
     def on_set(params: Iterable) -> SetParametersResult:
-        current = {name: node.get_parameter(name).value for name in fields}
+        current = {name: node.get_parameter(name).value for name in names}
         current.update({p.name: p.value for p in params if p.name in current})
         try:
-            new = build_config(config_cls, current)
+            build_config(config_cls, current)
         except ConfigError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
-        for p in params:
-            if p.name in fixed and getattr(new, p.name) != getattr(config, p.name):
-                return SetParametersResult(successful=False, reason=(
-                    f'parameter {p.name}: fixed at start-up; restart the node to change it'))
-        if on_change is not None:
-            on_change(new)
         return SetParametersResult(successful=True)
 
+    def after_set(params: Iterable) -> None:
+        if any(p.name in names for p in params):
+            on_change(build_config(config_cls, {name: node.get_parameter(name).value for name in names}))
+
     node.add_on_set_parameters_callback(on_set)
+    if on_change is not None:
+        node.add_post_set_parameters_callback(after_set)
     return config
 
 
-def build_config(config_cls: Type, values: Dict):
-    """The dataclass built from parameter values, validated; ConfigError on a bad value."""
+def parameter_defaults(config_cls: Type) -> Dict:
+    """Parameter name -> default, one per field; a field holding a dataclass gives ``field.sub`` ones."""
+    out = {}
     defaults = config_cls()
-    kwargs = {}
     for f in dataclasses.fields(config_cls):
-        default = getattr(defaults, f.name)
-        value = values.get(f.name, default)
-        kwargs[f.name] = _coerce(f.name, value, default)
-        if isinstance(default, tuple):
-            kwargs[f.name] = tuple(kwargs[f.name])
+        value = getattr(defaults, f.name)
+        if dataclasses.is_dataclass(value):
+            out.update({f'{f.name}.{sub.name}': getattr(value, sub.name)
+                        for sub in dataclasses.fields(value)})
+        else:
+            out[f.name] = value
+    return out
+
+
+def read_only_fields(config_cls: Type, read_only=()) -> tuple:
+    """The names ``declare_config`` makes read-only for these arguments."""
+    return tuple(f.name for f in dataclasses.fields(config_cls)
+                 if f.name in set(read_only) or f.metadata.get('read_only'))
+
+
+def build_config(config_cls: Type, values: Dict):
+    """The dataclass built from parameter values, validated; ConfigError on a bad value.
+
+    A field holding a dataclass is built from the ``field.sub`` values.
+    """
+    def build(cls, prefix: str):
+        defaults = cls()
+        kwargs = {}
+        for f in dataclasses.fields(cls):
+            default = getattr(defaults, f.name)
+            if dataclasses.is_dataclass(default):
+                kwargs[f.name] = build(type(default), f'{prefix}{f.name}.')
+                continue
+            name = prefix + f.name
+            kwargs[f.name] = _coerce(name, values.get(name, default), default)
+            if isinstance(default, tuple):
+                kwargs[f.name] = tuple(kwargs[f.name])
+        return cls(**kwargs)
+
     try:
-        return config_cls(**kwargs).validate()
+        return build(config_cls, '').validate()
     except ConfigError:
         raise
     except ValueError as exc:

@@ -12,7 +12,7 @@ the learner's topics (``source_watch``, every ``source_check_period``) it publis
 command until one remains.
 """
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -22,7 +22,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
-from blimp_learning.control.lqr import LQRTracker, validate_weights
+from blimp_learning.control.lqr import LQRTracker, RunupParams, validate_weights
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.nodes.common import (
     LATCHED_QOS,
@@ -36,6 +36,7 @@ from blimp_learning.nodes.common import (
 from blimp_learning.source_watch import SourceWatch
 
 N_STATES, N_ACTIONS = 2, 1
+DT_MATCH = 1e-6   # relative: the Jacobians carry the learner's configured dt, a number like ours
 
 
 def _square(values, n: int, name: str) -> np.ndarray:
@@ -62,29 +63,18 @@ class ControllerConfig:
     state_timeout: float = 1.0
     diagnostics_period: float = 1.0
     warn_period: float = 5.0
-    # Targets at speed and recovery (control.lqr.LQRTracker); the box is x_lo/x_hi's state part.
-    runup: bool = True
+    # Targets at speed and recovery: parameters runup.<field> (control.lqr.RunupParams); the box
+    # is x_lo/x_hi's state part, dt the state period of the design acceleration.
     dt: float = 0.25
-    runup_min_speed: float = 0.1
-    runup_scale: float = 1.5
-    runup_margin: float = 0.25
-    runup_tolerance: tuple = (0.15, 0.1)
-    overshoot: float = 0.2
-    recover_margin: tuple = (0.5, 0.4)
-    recover_inset: float = 0.2
-    hold_limit: float = 0.3
-    nominal_authority: float = 0.04
+    runup: RunupParams = field(default_factory=RunupParams)
     # Wall s between looks at the publishers of the state and the learner's topics; 0: off.
     source_check_period: float = 1.0
 
-    def tracker_kwargs(self) -> dict:
-        """The LQRTracker arguments beyond Q, R and tolerance."""
-        return dict(runup=self.runup, dt=self.dt, box_lo=tuple(self.x_lo[:N_STATES]),
-                    box_hi=tuple(self.x_hi[:N_STATES]), runup_min_speed=self.runup_min_speed,
-                    runup_scale=self.runup_scale, runup_margin=self.runup_margin,
-                    runup_tolerance=self.runup_tolerance, overshoot=self.overshoot,
-                    recover_margin=self.recover_margin, recover_inset=self.recover_inset,
-                    hold_limit=self.hold_limit, nominal_authority=self.nominal_authority)
+    def tracker(self) -> LQRTracker:
+        """The LQRTracker of these settings; ValueError naming a bad one."""
+        return LQRTracker(_square(self.Q, N_STATES, 'Q'), _square(self.R, N_ACTIONS, 'R'), self.tolerance,
+                          runup=self.runup, dt=self.dt,
+                          box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES])
 
     def validate(self) -> 'ControllerConfig':
         """Raise ValueError naming the first bad parameter; return self."""
@@ -94,23 +84,27 @@ class ControllerConfig:
         except ValueError as exc:
             raise ValueError(f'parameter {exc}') from exc
         lo, hi = np.asarray(self.x_lo), np.asarray(self.x_hi)
-        checks = [
-            ('tolerance', len(self.tolerance) == N_STATES and min(self.tolerance) > 0,
+        checks = [   # in order, each only once the ones before it hold
+            ('tolerance', lambda: len(self.tolerance) == N_STATES and min(self.tolerance) > 0,
              f'must be {N_STATES} positive values'),
-            ('x_lo', lo.size == N_STATES + N_ACTIONS, f'must have {N_STATES + N_ACTIONS} values'),
-            ('x_hi', hi.size == lo.size and bool(np.all(hi > lo)), 'must exceed x_lo in every entry'),
-            ('safe_command', -1.0 <= self.safe_command <= 1.0, 'must be in [-1, 1]'),
-            ('model_timeout', self.model_timeout > 0, 'must be positive'),
-            ('state_timeout', self.state_timeout > 0, 'must be positive'),
-            ('diagnostics_period', self.diagnostics_period > 0, 'must be positive'),
-            ('warn_period', self.warn_period >= 0, 'must be non-negative'),
-            ('source_check_period', self.source_check_period >= 0, 'must be non-negative (0 = off)'),
+            ('x_lo', lambda: lo.size == N_STATES + N_ACTIONS, f'must have {N_STATES + N_ACTIONS} values'),
+            ('x_hi', lambda: hi.size == lo.size, f'must have {N_STATES + N_ACTIONS} values'),
+            ('x_lo', lambda: bool(np.all(np.isfinite(lo))), 'must be finite'),
+            ('x_hi', lambda: bool(np.all(np.isfinite(hi))), 'must be finite'),
+            ('x_hi', lambda: bool(np.all(hi > lo)), 'must exceed x_lo in every entry'),
+            ('safe_command', lambda: -1.0 <= self.safe_command <= 1.0, 'must be in [-1, 1]'),
+            ('model_timeout', lambda: self.model_timeout > 0, 'must be positive'),
+            ('state_timeout', lambda: self.state_timeout > 0, 'must be positive'),
+            ('diagnostics_period', lambda: self.diagnostics_period > 0, 'must be positive'),
+            ('warn_period', lambda: self.warn_period >= 0, 'must be non-negative'),
+            ('source_check_period', lambda: 0 <= self.source_check_period < np.inf,
+             'must be finite and non-negative (0 = off)'),
         ]
         for name, ok, why in checks:
-            if not ok:
+            if not ok():
                 raise ValueError(f'parameter {name}: {why}')
         try:   # the tracking settings (all of them, run-up on or off): the core names the one at fault
-            LQRTracker(Qm, Rm, self.tolerance, **{**self.tracker_kwargs(), 'runup': True})
+            replace(self, runup=replace(self.runup, enabled=True)).tracker()
         except ValueError as exc:
             raise ValueError(f'parameter {exc}') from exc
         return self
@@ -122,7 +116,7 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('blimp_controller_node', **kwargs)
         self.config = declare_config(self, ControllerConfig, on_change=self._apply,
-                                     fixed=('diagnostics_period', 'source_check_period'))
+                                     read_only=('diagnostics_period', 'source_check_period'))
         self.log = RateLimitedLog(self.get_logger(), self.config.warn_period)
         self.supervisor = Supervisor(*self._supervisor_settings(self.config), warn=self.log.warn)
         self.counts: Counter = self.supervisor.counts
@@ -146,9 +140,7 @@ class ControllerNode(Node):
 
     @staticmethod
     def _supervisor_settings(config: ControllerConfig) -> tuple:
-        tracker = LQRTracker(_square(config.Q, N_STATES, 'Q'), _square(config.R, N_ACTIONS, 'R'),
-                             config.tolerance, **config.tracker_kwargs())
-        return tracker, config.x_lo, config.x_hi, config.safe_command, config.model_timeout
+        return config.tracker(), config.x_lo, config.x_hi, config.safe_command, config.model_timeout
 
     def _apply(self, config: ControllerConfig) -> None:
         self.config = config
@@ -196,12 +188,21 @@ class ControllerNode(Node):
         """Hand the Jacobians to the supervisor (kept under their model_seq, paired with a target)."""
         self.counts['received_jacobians'] += 1
         try:
-            t, seq, _, A, B, f = msgs.jacobians_from_msg(msg, N_STATES, N_ACTIONS)
+            t, seq, dt, A, B, f = msgs.jacobians_from_msg(msg, N_STATES, N_ACTIONS)
         except ValueError as exc:
             self.supervisor.reject('jacobians', exc)
             return
         if self._learner_intruded():
             self.counts['ignored_jacobians'] += 1
+            return
+        if abs(dt - self.config.dt) > DT_MATCH * self.config.dt:
+            # A model of another period steers wrongly (B and the run-up scale with dt): refuse it.
+            self.counts['rejected_jacobians_dt'] += 1
+            if self.fallback != 'dt_mismatch':
+                self.get_logger().error(f'Jacobians for dt {dt:g} s, but parameter dt is '
+                                        f'{self.config.dt:g} s: model refused (configure the learner '
+                                        'and controller alike)')
+            self.supervisor.model_seq, self.supervisor.fallback = None, 'dt_mismatch'
             return
         self.supervisor.on_jacobians(t, seq, A, B, f)
 
@@ -237,7 +238,7 @@ class ControllerNode(Node):
     def publish_diagnostics(self) -> None:
         """Controller health on /diagnostics."""
         problem = 'state_stalled' if self._stalled else self.fallback
-        level = 'WARN' if problem else 'OK'
+        level = 'ERROR' if problem == 'dt_mismatch' else 'WARN' if problem else 'OK'
         values = {'model_seq': self.model_seq, 'fallback': problem or 'none', 'phase': self.tracker.phase,
                   **self.counts, **{f'phase_{k}': v for k, v in self.tracker.phase_counts.items()}}
         self.diag_pub.publish(diagnostic_array(

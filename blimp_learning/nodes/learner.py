@@ -15,7 +15,7 @@ import threading
 import time
 from collections import Counter, deque
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -33,28 +33,37 @@ from blimp_learning.nodes.common import (
     RateLimitedLog,
     declare_config,
     diagnostic_array,
+    read_only_fields,
     run,
     status,
 )
 from blimp_learning.source_watch import SourceWatch
 from blimp_learning.transitions import TransitionPairer
 
+N_STATES, N_ACTIONS = 2, 1   # the topic contract: state [h, hdot], command data=[a]
+READ_ONLY = {'read_only': True}
+
 
 @dataclass
 class LearnerNodeConfig(LearnerConfig):
     """LearnerConfig plus what only the node needs (periods in the node's clock, paths)."""
 
-    retrain_period: float = 2.5
-    dt_tolerance: float = 0.2
-    inline_cycle: bool = False
+    retrain_period: float = field(default=2.5, metadata=READ_ONLY)    # the timer's period
+    dt_tolerance: float = field(default=0.2, metadata=READ_ONLY)      # the pairer's
+    inline_cycle: bool = field(default=False, metadata=READ_ONLY)     # the worker thread or not
     model_path: str = ''
     save_period: float = 60.0
-    load_path: str = ''
+    load_path: str = field(default='', metadata=READ_ONLY)            # read once, at start-up
     warn_period: float = 5.0
-    source_check_period: float = 1.0   # wall s between looks at the state's and command's publishers; 0: off
+    source_check_period: float = field(default=1.0, metadata=READ_ONLY)   # the watch's timer [wall s]; 0: off
 
     def validate(self) -> 'LearnerNodeConfig':
         """Raise ValueError naming the first bad parameter; return self."""
+        if self.n_actions != N_ACTIONS:
+            raise ValueError(f'parameter n_actions: the motor command carries {N_ACTIONS} action')
+        for name in ('x_lo', 'x_hi'):
+            if len(getattr(self, name)) != N_STATES + N_ACTIONS:
+                raise ValueError(f'parameter {name}: must have {N_STATES + N_ACTIONS} values [h, hdot, a]')
         super().validate()
         for name in ('retrain_period', 'dt_tolerance', 'save_period'):
             if not getattr(self, name) > 0:
@@ -65,10 +74,10 @@ class LearnerNodeConfig(LearnerConfig):
         return self
 
 
-#: Read once at start-up (the pairer, buffers, model and timers are built from them).
-FIXED_AT_START = ('dt', 'x_lo', 'x_hi', 'n_actions', 'max_active', 'buffer_size', 'target', 'noise_floor',
-                  'length_floor', 'restarts', 'seed', 'prior_A', 'prior_B', 'retrain_period', 'dt_tolerance',
-                  'inline_cycle', 'load_path', 'source_check_period')
+#: Read once at start-up (the pairer, buffers, model and timers are built from them): the
+#: learner's settings it cannot reconfigure, and the node's marked read-only.
+FIXED_AT_START = tuple(f.name for f in fields(LearnerConfig) if f.name not in OnlineLearner.RECONFIGURABLE) \
+    + read_only_fields(LearnerNodeConfig)
 
 
 class LearnerNode(Node):
@@ -77,7 +86,7 @@ class LearnerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('blimp_learner_node', **kwargs)
         self.config = declare_config(self, LearnerNodeConfig, on_change=self._on_change,
-                                     fixed=FIXED_AT_START)
+                                     read_only=FIXED_AT_START)
         c = self.config
         self.log = RateLimitedLog(self.get_logger(), c.warn_period)
         self.received: Counter = Counter()     # messages per topic, valid or not
@@ -114,13 +123,11 @@ class LearnerNode(Node):
         self.create_timer(1.0, self.maybe_save, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _on_change(self, config: LearnerNodeConfig) -> None:
-        # Settings read at each use (rule, thresholds, tolerances) apply from the next cycle;
-        # FIXED_AT_START ones are refused at run time by declare_config.
+        # Only fields outside FIXED_AT_START change here (ROS refuses the read-only ones).
+        with self._lock:
+            self.learner.reconfigure(config)
         self.config = config
         self.log.period = config.warn_period
-        for k in ('rule', 'targets_per_cycle', 'gain_threshold', 'reach_tolerance', 'target_timeout',
-                  'refit_every', 'full_fit_growth', 'n_candidates'):
-            setattr(self.learner.config, k, getattr(config, k))
 
     # --- callbacks ---------------------------------------------------------------------------
 
@@ -175,7 +182,17 @@ class LearnerNode(Node):
             self.pairer.rejected['sources'] += 1
             return
         before = sum(self.pairer.rejected.values())
+        refused = bool(self.pairer.period_error)
         tr = self.pairer.on_state(t, s)
+        if self.pairer.period_error and not refused:
+            # The few transitions paired before the period could be judged go too.
+            self.pending.clear()
+            self.get_logger().error(self.pairer.period_error)
+            self.diag_pub.publish(diagnostic_array(self, self._status(self.last_report)))
+            return
+        if refused and not self.pairer.period_error:
+            self.get_logger().info(f'the state period agrees with dt again '
+                                   f'({self.pairer.measured_period:.4g} s)')
         if tr is not None:
             self.pending.append(tr)
             self._queued += 1
@@ -234,17 +251,21 @@ class LearnerNode(Node):
             level = 'OK'
             if not report.model_ok:
                 level = 'ERROR' if not self.learner.fitted else 'WARN'
+            if self.pairer.period_error:
+                level = 'ERROR'
         values = {
             'model_seq': self.learner.model_seq, 'active_set_size': report.active_set_size,
             'fit_ms': round(report.fit_seconds * 1e3, 1), 'nll': report.nll,
             'best_gain': report.best_gain, 'converged': report.converged,
             'transitions_accepted': self.pairer.accepted, 'buffer_size': len(self.learner.buffer),
+            'state_period': self.pairer.measured_period,
             **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},
             **report.counts,
             # The settings in effect, so that a bag says how its run was configured (blimp eval).
             'config': json.dumps(asdict(self.config)),
         }
-        message = report.reason or ('converged' if report.converged else 'learning')
+        message = (self.pairer.period_error or report.reason
+                   or ('converged' if report.converged else 'learning'))
         return status('blimp_learning/learner', level, message, values)
 
     def maybe_save(self) -> None:

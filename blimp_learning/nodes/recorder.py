@@ -5,22 +5,25 @@ the node's clock (sim time under ``use_sim_time``) to the BagWriter. SIGINT and 
 spinning, drain what DDS already delivered, and close the bag (summary and metadata.yaml).
 """
 import importlib
+import math
 import sys
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, TimeoutException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, BagWriteError, BagWriter
+from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, TYPESTORE, BagWriteError, BagWriter
 from blimp_learning.contract import CONTRACT, TopicSpec, relative, topic_spec
-from blimp_learning.node_main import STOP_POLL_S, ros_session
+from blimp_learning.node_main import run_node
+from blimp_learning.nodes.common import ConfigError, declare_config
 from blimp_learning.source_watch import publishers
 from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
+
+MAX_CHUNK_SIZE = 1 << 30      # bytes: a chunk is held in memory until committed
+MAX_QUEUE_DEPTH = 1_000_000   # messages per subscription queue
 
 
 def message_class(msgtype: str):
@@ -44,62 +47,85 @@ def default_output_dir() -> str:
     return str(Path('bags') / time.strftime('blimp_%Y_%m_%d-%H_%M_%S'))
 
 
+@dataclass(frozen=True)
+class RecorderConfig:
+    """Parameters of the recorder node; all read once at start-up (read-only)."""
+
+    output_dir: str = ''              # '' = a timestamped folder under bags/
+    topics: tuple = tuple(relative(name) for name in CONTRACT)   # contract names or name:pkg/msg/Type
+    chunk_size: int = DEFAULT_CHUNK_SIZE   # bytes
+    flush_period: float = 1.0         # s of wall time; 0 = commit only at chunk_size
+    fsync: bool = False
+    queue_depth: int = 1000
+    # s of wall time between looks at each topic's publishers, 0 = off; the nodes seen go into
+    # metadata.yaml's custom_data (sources.SourceLog)
+    source_check_period: float = 1.0
+
+    def specs(self) -> list:
+        """The TopicSpec of every entry of ``topics``; ValueError naming the bad one."""
+        return [topic_spec(entry) for entry in self.topics]
+
+    def validate(self) -> 'RecorderConfig':
+        """Raise ValueError naming the first bad parameter; return self."""
+        checks = [('chunk_size', 1 <= self.chunk_size <= MAX_CHUNK_SIZE, f'must be in [1, {MAX_CHUNK_SIZE}]'),
+                  ('flush_period', 0 <= self.flush_period < math.inf,
+                   'must be finite and non-negative (0 = commit only at chunk_size)'),
+                  ('queue_depth', 1 <= self.queue_depth <= MAX_QUEUE_DEPTH,
+                   f'must be in [1, {MAX_QUEUE_DEPTH}]'),
+                  ('source_check_period', 0 <= self.source_check_period < math.inf,
+                   'must be finite and non-negative (0 = off)'),
+                  ('topics', len(self.topics) > 0, 'must name at least one topic')]
+        for name, ok, why in checks:
+            if not ok:
+                raise ValueError(f'parameter {name}: {why}')
+        try:
+            for spec in self.specs():
+                message_class(spec.msgtype)
+                TYPESTORE.types[spec.msgtype]   # noqa: B018 -- the bag needs its definition too
+        except (ValueError, ImportError, AttributeError, KeyError) as exc:
+            reason = exc if isinstance(exc, ValueError) else f'unknown message type ({exc})'
+            raise ValueError(f'parameter topics: {reason}') from None
+        return self
+
+
 class RecorderNode(Node):
     """Records every topic of ``topics`` into the bag at ``output_dir``.
 
-    Parameters: ``output_dir`` ('' = timestamped folder under bags/), ``topics`` (contract
-    names or ``name:pkg/msg/Type``; relative ones resolve in the node's namespace and the bag
-    holds the resolved names, so in /blimp2 the default records /blimp2/blimp/state),
-    ``chunk_size`` [bytes], ``flush_period`` [s of wall time, 0 = only at chunk_size], ``fsync``,
-    ``queue_depth``, ``source_check_period`` [s of wall
-    time between looks at each topic's publishers, 0 = off; the nodes seen go into
-    metadata.yaml's ``custom_data``, see ``sources.SourceLog``]. All are read once at start-up, so
-    they are read-only: a run-time change is refused with the reason, not silently ignored.
-    A bad value is a BagWriteError naming the parameter.
+    Parameters: the fields of RecorderConfig (relative topic names resolve in the node's
+    namespace and the bag holds the resolved names, so in /blimp2 the default records
+    /blimp2/blimp/state). All are read once at start-up, so they are read-only: a
+    run-time change is refused with the reason, not silently ignored. A bad value is a
+    BagWriteError naming the parameter.
     """
 
     def __init__(self, **kwargs):
         super().__init__('blimp_recorder_node', **kwargs)
-        fixed = ParameterDescriptor(read_only=True)
-        self.declare_parameter('output_dir', '', fixed)
-        self.declare_parameter('topics', [relative(name) for name in CONTRACT], fixed)
-        self.declare_parameter('chunk_size', DEFAULT_CHUNK_SIZE, fixed)
-        self.declare_parameter('flush_period', 1.0, fixed)
-        self.declare_parameter('fsync', False, fixed)
-        self.declare_parameter('queue_depth', 1000, fixed)
-        self.declare_parameter('source_check_period', 1.0, fixed)
-        for name, lowest, why in (('chunk_size', 1, 'must be positive'),
-                                  ('flush_period', 0, 'must be non-negative (0 = commit only at chunk_size)'),
-                                  ('queue_depth', 1, 'must be at least 1'),
-                                  ('source_check_period', 0, 'must be non-negative (0 = off)')):
-            if not self.get_parameter(name).value >= lowest:
-                raise BagWriteError(f'parameter {name}: {why}')
-        output = self.get_parameter('output_dir').value or default_output_dir()
         try:
-            specs = [replace(spec, name=self.resolve_topic_name(spec.name))
-                     for spec in map(topic_spec, self.get_parameter('topics').value)]
-        except (ValueError, RuntimeError) as exc:   # RuntimeError: rcl's name validation
+            config = declare_config(self, RecorderConfig, read_only=True)
+            specs = [replace(spec, name=self.resolve_topic_name(spec.name)) for spec in config.specs()]
+        except ConfigError as exc:
+            raise BagWriteError(str(exc)) from None
+        except RuntimeError as exc:   # rcl's name validation
             raise BagWriteError(f'parameter topics: {exc}') from None
-        self.writer = BagWriter(output, specs, chunk_size=self.get_parameter('chunk_size').value,
-                                fsync=self.get_parameter('fsync').value).open()
+        self.config = config
+        output = config.output_dir or default_output_dir()
+        self.writer = BagWriter(output, specs, chunk_size=config.chunk_size, fsync=config.fsync).open()
         self.failed = False
         self.received = {spec.name: 0 for spec in specs}
-        depth = self.get_parameter('queue_depth').value
         self._resolved = {}      # bag topic name -> the name the subscription resolved to
         for spec in specs:
             sub = self.create_subscription(
                 message_class(spec.msgtype), spec.name,
                 lambda data, topic=spec.name: self._on_message(topic, data),
-                subscription_qos(spec, depth), raw=True)
+                subscription_qos(spec, config.queue_depth), raw=True)
             self._resolved[spec.name] = sub.topic_name
         self.sources = SourceLog()
-        check = self.get_parameter('source_check_period').value
-        if check > 0:
-            self.create_timer(check, self.look_at_sources, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        period = self.get_parameter('flush_period').value
-        if period > 0:
+        if config.source_check_period > 0:
+            self.create_timer(config.source_check_period, self.look_at_sources,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if config.flush_period > 0:
             # Wall time: under sim time a paused /clock must not stop the crash-safety flush.
-            self.create_timer(period, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.create_timer(config.flush_period, self._flush, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f'recording {len(specs)} topics to {self.writer.path}')
 
     def _on_message(self, topic: str, data: bytes) -> None:
@@ -124,10 +150,16 @@ class RecorderNode(Node):
             self.failed = True
             self.get_logger().warning(str(exc))
 
+    drain_on_stop = True   # what DDS delivered before the stop belongs in the bag
+
+    def close(self) -> None:
+        """Close the bag (the entry point's shutdown)."""
+        self.close_bag()
+
     def close_bag(self) -> None:
         """Close the bag and log what it holds."""
         was_open = self.writer.is_open
-        if was_open and self.get_parameter('source_check_period').value > 0:
+        if was_open and self.config.source_check_period > 0:
             if self.context.ok():
                 self.look_at_sources()
             self.writer.custom_data[CUSTOM_DATA_KEY] = self.sources.to_json()
@@ -143,36 +175,10 @@ class RecorderNode(Node):
                                    f'{" (" + counts + ")" if counts else ""}')
 
 
-def _drain(executor, limit: int = 100000) -> None:
-    """Run the callbacks of messages DDS already delivered, then return."""
-    for _ in range(limit):
-        try:
-            handler, _, _ = executor.wait_for_ready_callbacks(timeout_sec=0.0)
-        except (TimeoutException, ExternalShutdownException):
-            return
-        handler()
-
-
 def main(args=None) -> int:
     """Run the recorder until SIGINT/SIGTERM or a write failure; return the exit code."""
     # Our own stop handling (not rclpy's): the context must stay alive to drain and close the bag.
-    with ros_session(args) as (stop, executor):
-        try:
-            node = RecorderNode()
-        except BagWriteError as exc:
-            print(f'blimp_recorder_node: {exc}', file=sys.stderr)
-            return 1
-        executor.add_node(node)
-        try:
-            while not stop and not node.failed:
-                executor.spin_once(timeout_sec=STOP_POLL_S)
-            if not node.failed:
-                _drain(executor)
-            node.close_bag()
-            return 1 if node.failed else 0
-        except ExternalShutdownException:
-            node.close_bag()
-            return 0
+    return run_node(RecorderNode, args, prog='blimp_recorder_node', config_errors=(BagWriteError,))
 
 
 if __name__ == '__main__':

@@ -1,7 +1,8 @@
 # blimp_sim_node, paper preset: the paper's simulated blimp (section IV-A): F_m = 10 N·a on
 # m = 1 kg, δt = 0.2 s (5 samples/s), box h∈[-5,5] m, ḣ∈[-1,1] m/s. The paper states no drag
 # or noise figures: drag as the realistic preset, small Gaussian process noise.
-# Run: blimp_sim_node --ros-args --params-file config/sim_paper.yaml
+# Run: blimp_sim_node --ros-args --params-file config/paper/sim.yaml; the other nodes take the
+# files beside this one (same dt and box), and `blimp demo --config-dir config/paper` runs them all.
 /**/blimp_sim_node:   # any namespace (-r __ns:=/blimp2)
   ros__parameters:
     preset: paper
@@ -30,3 +31,4 @@
     safe_action: [0.0]
     wait_for_subscribers: 1
     warn_period: 5.0
+    source_check_period: 1.0  # wall s between looks at /blimp/motor_cmd's publishers; > 1: safe action; 0: off
