@@ -86,10 +86,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help='learner settings compared in flight time on two blimps (numpy loop, no ROS)')
 
 
+def _run_online(args: argparse.Namespace) -> int:
+    """The online experiment; a bad config folder is one line on stderr and exit 1."""
+    from blimp_learning.nodes.common import ConfigError
+    from blimp_learning.params_file import ParamsFileError
+    from blimp_sim.model import ModelError
+    from blimp_sim.sim_node import SimConfigError
+    try:
+        return importlib.import_module(ONLINE).run(args)
+    except (ConfigError, ParamsFileError, ModelError, SimConfigError, OSError) as exc:
+        print(f'blimp experiment online: {exc}', file=sys.stderr)
+        return 1
+
+
 def run(args: argparse.Namespace) -> int:
     """Run the experiment (or, with --report-only, redraw its report from the files); 0 on success."""
-    if args.name in ('online', 'settings'):
-        return importlib.import_module(ONLINE if args.name == 'online' else SETTINGS).run(args)
+    if args.name == 'online':
+        return _run_online(args)
+    if args.name == 'settings':
+        return importlib.import_module(SETTINGS).run(args)
     exp = EXPERIMENTS[args.name]
     out = Path(args.out)
     meta_path = out / 'run.json'
