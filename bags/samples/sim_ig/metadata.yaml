@@ -1,17 +1,25 @@
 rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
-  custom_data: null
+  custom_data:
+    blimp_learning/publishers: '{"/blimp/learner/jacobians": {"nodes": ["/blimp_learner_node"],
+      "most_at_once": 1, "more_than_one": []}, "/blimp/learner/target": {"nodes":
+      ["/blimp_learner_node"], "most_at_once": 1, "more_than_one": []}, "/blimp/motor_cmd":
+      {"nodes": ["/blimp_controller_node"], "most_at_once": 1, "more_than_one": []},
+      "/blimp/state": {"nodes": ["/blimp_sim_node"], "most_at_once": 1, "more_than_one":
+      []}, "/clock": {"nodes": ["/blimp_sim_node"], "most_at_once": 1, "more_than_one":
+      []}, "/diagnostics": {"nodes": ["/blimp_controller_node", "/blimp_learner_node",
+      "/blimp_sim_node"], "most_at_once": 3, "more_than_one": [[67.5, 122.75000000000001]]}}'
   duration:
     nanoseconds: 122750000000
   files:
   - duration:
       nanoseconds: 122750000000
-    message_count: 1624
+    message_count: 1637
     path: sim_ig.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1624
+  message_count: 1637
   relative_file_paths:
   - sim_ig.mcap
   ros_distro: rosbags
@@ -42,7 +50,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 492
+  - message_count: 491
     topic_metadata:
       name: /blimp/motor_cmd
       offered_qos_profiles:
@@ -111,7 +119,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 50
+  - message_count: 64
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:
