@@ -1,4 +1,4 @@
-"""blimp_sim_node: the simulated blimp standing in for the hardware driver (DESIGN.md 3, 5).
+"""blimp_sim_node: the simulated blimp standing in for the hardware driver (docs/architecture.md §3, §4).
 
 Publishes ``/blimp/state`` (nav_msgs/Odometry) once per period and applies the latest
 ``/blimp/motor_cmd`` with a zero-order hold. Physics lives in blimp_sim.simulation/heave;

@@ -1,6 +1,6 @@
 """Offline evaluation of a recorded run: re-run the learner, learning curve, tracking (no rclpy).
 
-DESIGN.md section 5 (replay): from the state and command topics alone the run's transitions
+docs/architecture.md §8 (replay): from the state and command topics alone the run's transitions
 are rebuilt with the learner's own ``TransitionPairer`` (states and commands fed in recording
 order), then an ``OnlineLearner`` with the run's configuration is cycled at the recorded
 cycle times, each cycle observing exactly as many transitions as the recorded learner had

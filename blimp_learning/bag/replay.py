@@ -1,6 +1,6 @@
 """`blimp replay BAG`: publish a recorded bag in lockstep, with /clock from its timestamps.
 
-Lockstep (DESIGN.md section 5): for each message in recording order the player first
+Lockstep (docs/architecture.md §8): for each message in recording order the player first
 publishes /clock at the message's bag time, then the message, and after each publish waits
 until every matched reliable subscriber has acknowledged it (``wait_for_all_acked``) and runs
 ``spin`` (in-process: the shared executor until idle), so a node started with

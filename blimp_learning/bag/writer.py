@@ -1,7 +1,7 @@
 """Write a rosbag2 directory (MCAP storage, metadata.yaml version 9) from serialized messages.
 
 No rclpy: the recorder node hands over CDR bytes and a timestamp, this module does the rest
-with rosbags' ``Writer`` (DESIGN.md section 5). Two additions make a bag survive a crash:
+with rosbags' ``Writer`` (docs/architecture.md §8). Two additions make a bag survive a crash:
 
 * chunks are committed to disk when they reach ``chunk_size`` bytes or when ``flush()`` is
   called (the node calls it periodically), instead of rosbags' 1 MiB in memory; after a

@@ -1,4 +1,4 @@
-"""LQR tracking of a target state-action from the learned model's linearisation (DESIGN.md §5).
+"""LQR tracking of a target state-action from the learned model's linearisation (docs/architecture.md §3, §6).
 
 The learner publishes, at its target x* = [s*, a*], the discrete model
 s' ≈ f* + A (s − s*) + B (a − a*). The tracker computes K with python-control's ``dlqr``

@@ -3,7 +3,7 @@
 Parameters are declared from a dataclass's defaults (one field, one parameter), read back
 into the dataclass and validated by its ``validate()``; a run-time change is accepted only if
 the whole new configuration validates, otherwise it is rejected with the reason and the old
-value kept (STYLE.md, ros2/demos).
+value kept (as ros2/demos' nodes do).
 """
 import dataclasses
 import time
