@@ -95,9 +95,9 @@ def test_eval_rebuilds_the_run_and_its_learning_curve(evaluated, name):
     assert f'rule {RUNS[name]["rule"]} [' in r['out']
     final_active = int(rec['status']['active_set_size'])
     assert f'final active set {final_active} (recorded {final_active})' in r['out']
-    # The samples predate the recorder's publisher log and no node reported a second source.
-    assert ('sources: publishers not recorded (no publisher log in metadata.yaml); '
-            'no node reported more than one source') in r['out']
+    # The samples carry the recorder's publisher log: one publisher per loop topic, the loop's nodes.
+    assert ('sources: one publisher per loop topic (/blimp/state /blimp_sim_node, /blimp/motor_cmd '
+            '/blimp_controller_node, /blimp/learner/target /blimp_learner_node') in r['out']
     # Transitions: those the recorded learner had accepted at its last cycle, plus at most one per
     # state recorded after it.
     accepted = int(re.search(r'transitions: (\d+) accepted', r['out']).group(1))
