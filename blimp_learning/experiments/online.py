@@ -66,6 +66,8 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
         rows, t0 = [], sim.sim.t
         while checkpoints:
             executor.spin_once(timeout_sec=0.05)
+            if sim.failed:   # non-finite physics: the sim holds its state, so time would stall here
+                raise SystemExit(f'blimp experiment online: sim.yaml: {sim.failure}')
             if sim.sim.t - t0 >= checkpoints[0]:
                 # The blimp as it is now: with a drifting lift, the dynamics of this moment.
                 test = held_out_set(sim.sim.model, n_test, seed=10_000 + seed)
