@@ -341,7 +341,7 @@ class OnlineLearner:
         added = self._collect(t)
         if self.config.data == 'all':
             added = self._cover() or added
-        if len(self.active) >= self.config.n_initial and (added or self.config.data == 'all'):
+        if len(self.active) >= self.config.n_initial and (added or (self.config.data == 'all' and self._pending)):
             self._update_model(report)
         if self.config.data == 'active':
             self._pending.clear()

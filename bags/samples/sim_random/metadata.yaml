@@ -9,17 +9,17 @@ rosbag2_bagfile_information:
       "/blimp/state": {"nodes": ["/blimp_sim_node"], "most_at_once": 1, "more_than_one":
       []}, "/clock": {"nodes": ["/blimp_sim_node"], "most_at_once": 1, "more_than_one":
       []}, "/diagnostics": {"nodes": ["/blimp_controller_node", "/blimp_learner_node",
-      "/blimp_sim_node"], "most_at_once": 3, "more_than_one": [[70.0, 122.75000000000001]]}}'
+      "/blimp_sim_node"], "most_at_once": 3, "more_than_one": [[71.25, 122.75000000000001]]}}'
   duration:
     nanoseconds: 122750000000
   files:
   - duration:
       nanoseconds: 122750000000
-    message_count: 1638
+    message_count: 1637
     path: sim_random.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1638
+  message_count: 1637
   relative_file_paths:
   - sim_random.mcap
   ros_distro: rosbags
@@ -50,7 +50,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 492
+  - message_count: 491
     topic_metadata:
       name: /blimp/motor_cmd
       offered_qos_profiles:
