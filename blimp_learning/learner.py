@@ -341,7 +341,8 @@ class OnlineLearner:
         added = self._collect(t)
         if self.config.data == 'all':
             added = self._cover() or added
-        if len(self.active) >= self.config.n_initial and (added or (self.config.data == 'all' and self._pending)):
+        fresh = self.config.data == 'all' and bool(self._pending)   # new transitions to condition on
+        if len(self.active) >= self.config.n_initial and (added or fresh):
             self._update_model(report)
         if self.config.data == 'active':
             self._pending.clear()
