@@ -11,6 +11,7 @@ import pytest
 from scipy.linalg import LinAlgError
 
 import blimp_learning.gp.mogp as mogp
+import blimp_learning.gp.posterior as posterior
 from blimp_learning.learner import LearnerConfig, OnlineLearner
 from blimp_learning.transitions import Transition
 from blimp_sim.heave import BlimpHeave
@@ -130,7 +131,7 @@ def test_cholesky_failure_keeps_the_last_good_model_then_recovers(base, monkeypa
 
     def not_pd(*args, **kwargs):
         raise LinAlgError('covariance is not positive definite even with jitter 1e-4')
-    monkeypatch.setattr(mogp, 'cholesky', not_pd)
+    monkeypatch.setattr(posterior, 'cholesky', not_pd)
     report = assert_fault_kept_last_good(learner, t + 2.5, before)
     assert 'positive definite' in report.reason
     monkeypatch.undo()
@@ -146,7 +147,7 @@ def test_conditioning_failure_keeps_the_last_good_model(base, monkeypatch):
 
     def fails(*args, **kwargs):
         raise LinAlgError('covariance not positive definite')
-    monkeypatch.setattr(mogp, 'cholesky', fails)   # conditioning on the new transitions, no refit
+    monkeypatch.setattr(posterior, 'cholesky', fails)   # conditioning on the new transitions, no refit
     assert_fault_kept_last_good(learner, t + 2.5, before)
 
 

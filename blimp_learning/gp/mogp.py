@@ -12,20 +12,18 @@ Pairs from ``fit`` are ordered by output; pairs from ``add`` follow in arrival o
 """
 import time
 import warnings
-import zipfile
 
 import numpy as np
-from scipy.linalg import LinAlgError, cho_solve, lapack
-from scipy.linalg.blas import dtrmm
+from scipy.linalg import LinAlgError
 from scipy.optimize import minimize
 
-from .kernel import PARAM_KEYS, TrainCovariance, check_params, cross_cov, mean_gradient, prior_cov
-from .likelihood import LOG_2PI, Layout, MarginalLikelihood
-from .linalg import cholesky, cholesky_append
+from . import io as model_file
+from .kernel import check_params
+from .likelihood import Layout, MarginalLikelihood
+from .posterior import PREDICT_BLOCK, ExactPosterior
 from .sparse import SparsePosterior
 from .validation import check_inputs, check_outputs, check_training_data
 
-FILE_FORMAT = 'blimp_learning.gp.MOGP/1'
 # Search box and starts, in standardised units (inputs and outputs of unit spread).
 LENGTH_BOUNDS = (1e-2, 1e3)
 AMPLITUDE_BOUNDS = (1e-5, 1e2)
@@ -51,11 +49,6 @@ LBFGS_FTOL = 2.220446049250313e-09   # L-BFGS-B relative reduction test (scipy's
 # iterations from the warm params the likelihood is typically within 0.03 nats of where a
 # converged run (15..120 iterations) ends; the full fit is the thorough one.
 WARM_MAX_ITER = 10
-# Candidates per block in predict: a block's cross-covariances (m·256 × P doubles, 0.8 MB at
-# m = 2, P = 200) stay in cache through the kernel, the triangular product and the sums.
-# information_gain of 10,000 candidates at P = 200 (bench_active's setting), best of 10:
-# blocks of 128 35–36 ms, 256 34–35, 512 35–36, 1024 36–38, 2048 41.
-PREDICT_BLOCK = 256
 
 
 class MOGP:
@@ -89,11 +82,14 @@ class MOGP:
         self.max_iter = int(max_iter)
         self.length_floor = length_floor
 
+    _exact = None    # ExactPosterior of the last fit (add extends it while not sparse)
+    sparse_ = None   # SparsePosterior of condition_sparse, or None
+
     # ------------------------------------------------------------------ state helpers
     @property
     def is_fitted(self) -> bool:
         """True once fit has run."""
-        return hasattr(self, 'L_')
+        return self._exact is not None
 
     def _require_fitted(self):
         if not self.is_fitted:
@@ -131,6 +127,11 @@ class MOGP:
         return {'v': p['v'] / ys, 'L': p['L'] / xs, 'w': p['w'] / ys, 'M': p['M'] / xs,
                 'noise': p['noise'] / ys}
 
+    @staticmethod
+    def default_length_floor(X: np.ndarray) -> np.ndarray:
+        """The length scales' lower bound (D,) in data units when length_floor is None."""
+        return LENGTH_BOUNDS[0] * X.std(axis=0)
+
     def _set_transform(self, X: np.ndarray, Y: np.ndarray):
         """Standardisation (normalize) and the data's own spread (for bounds and starts)."""
         x_std = X.std(axis=0)
@@ -151,7 +152,7 @@ class MOGP:
         if not np.all(np.isfinite(floor)) or np.any(floor <= 0):
             raise ValueError(f'noise_floor must be positive and finite, got {self.noise_floor}')
         self.noise_floor_ = np.array(floor, dtype=float)
-        length = LENGTH_BOUNDS[0] * x_std
+        length = self.default_length_floor(X)
         if self.length_floor is not None:
             given = np.broadcast_to(np.asarray(self.length_floor, dtype=float), x_std.shape)
             if not np.all(np.isfinite(given)) or np.any(given < 0):
@@ -365,25 +366,50 @@ class MOGP:
         return layout.unpack(theta), True, 'coupled fit'
 
     # ------------------------------------------------------------------ posterior
-    def _noise_diag(self, t: np.ndarray) -> np.ndarray:
-        return self.params_['noise'][t] ** 2 + self.jitter_
-
     def _condition(self, Z, t, y):
-        """Cholesky factor and α for pairs (Z, t, y) under params_."""
-        K = cross_cov(self.params_, Z, t, Z, t)
-        K[np.diag_indices_from(K)] += self._noise_diag(t)
-        c, extra = cholesky(K)
-        self.jitter_ += extra
-        self.Xt_, self.t_, self.yt_ = Z, t, y
-        self.L_ = np.tril(c)
-        self.sparse_ = None
-        self._update_alpha()
+        """The exact posterior for pairs (Z, t, y) under params_ (any sparse one is dropped)."""
+        exact = ExactPosterior(self.params_, Z, t, y, self.params_['noise'] ** 2 + self.jitter_)
+        self.jitter_ += exact.jitter
+        self._exact, self.sparse_ = exact, None
+        self._update_lml()
 
-    def _update_alpha(self):
-        self._predict_cache = None   # L_ or the pairs changed (fit, add, load): rebuilt when asked
-        self.alpha_ = cho_solve((self.L_, True), self.yt_, check_finite=False)
-        self.lml_ = (-0.5 * float(self.yt_ @ self.alpha_) - float(np.sum(np.log(np.diag(self.L_))))
-                     - 0.5 * self.yt_.size * LOG_2PI - float(np.sum(np.log(self.y_scale_[self.t_]))))
+    def _update_lml(self):
+        self.lml_ = self._exact.log_likelihood() - float(np.sum(np.log(self.y_scale_[self.t_])))
+
+    def _exact_posterior(self) -> ExactPosterior:
+        if self._exact is None:
+            raise AttributeError('this MOGP is not fitted yet: call fit(X, Y) first')
+        return self._exact
+
+    @property
+    def Xt_(self) -> np.ndarray:
+        """(P, D) standardised inputs of the observed pairs of the exact posterior."""
+        return self._exact_posterior().X
+
+    @property
+    def t_(self) -> np.ndarray:
+        """(P,) output index of each pair."""
+        return self._exact_posterior().t
+
+    @property
+    def yt_(self) -> np.ndarray:
+        """(P,) standardised targets."""
+        return self._exact_posterior().y
+
+    @property
+    def L_(self) -> np.ndarray:
+        """(P, P) lower Cholesky factor of K + σ²I."""
+        return self._exact_posterior().L
+
+    @property
+    def alpha_(self) -> np.ndarray:
+        """(P,) (K + σ²I)⁻¹ yt_."""
+        return self._exact_posterior().alpha
+
+    @property
+    def posterior_(self):
+        """The posterior predictions come from: the sparse one if conditioned, else the exact one."""
+        return self.sparse_ if self.sparse_ is not None else self._exact_posterior()
 
     def add(self, X, Y) -> 'MOGP':
         """Condition on more rows X (k, D), Y (k, m) without refitting hyperparameters.
@@ -398,27 +424,18 @@ class MOGP:
             self.sparse_.add(*self._pairs(X, Y))
             return self
         self.X_, self.Y_ = np.vstack([self.X_, X]), np.vstack([self.Y_, Y])
-        Z, t, y = self._pairs(X, Y)
-        if t.size == 0:
-            return self
-        K21 = cross_cov(self.params_, Z, t, self.Xt_, self.t_)
-        K22 = cross_cov(self.params_, Z, t, Z, t)
-        K22[np.diag_indices_from(K22)] += self._noise_diag(t)
-        self.L_, extra = cholesky_append(self.L_, K21, K22)
+        extra = self._exact.add(*self._pairs(X, Y))
         if extra:
             warnings.warn(f'add needed extra jitter {extra:.3g} on the new rows', RuntimeWarning,
                           stacklevel=2)
-        self.Xt_ = np.vstack([self.Xt_, Z])
-        self.t_ = np.concatenate([self.t_, t])
-        self.yt_ = np.concatenate([self.yt_, y])
-        self._update_alpha()
+        self._update_lml()
         return self
 
     # ------------------------------------------------------------------ sparse posterior
     @property
     def is_sparse(self) -> bool:
         """True when the posterior is the sparse one of :meth:`condition_sparse`."""
-        return getattr(self, 'sparse_', None) is not None
+        return self.sparse_ is not None
 
     def condition_sparse(self, Xu, X, Y) -> 'MOGP':
         """Condition on rows X (N, D), Y (N, m) through inducing inputs Xu (M, D), params fixed.
@@ -489,36 +506,6 @@ class MOGP:
     def _standardise(self, Xs) -> np.ndarray:
         return (check_inputs(Xs, self.n_inputs, 'Xs') - self.x_mean_) / self.x_scale_
 
-    def _predictor(self):
-        """(k, W): the cross-covariance to the training pairs (a TrainCovariance) and W = L⁻¹.
-
-        Built once per conditioning. With W explicit, the whitened cross-covariance W kᵀ is a
-        triangular matrix product (BLAS trmm), 2.3× faster than a triangular solve
-        (20,000 right-hand sides, P = 200). Measured on a fitted blimp model (cond(K) 8e9): W kᵀ
-        agrees with the solve to 2e-11 of its largest entry; variances 1e-9 of the prior agree to
-        6e-6 relative, and both paths are ~2e-6 from an extended-precision reference there.
-        """
-        if self._predict_cache is None:
-            W, info = lapack.dtrtri(self.L_, lower=1)
-            if info != 0:
-                raise LinAlgError(f'Cholesky factor is singular (dtrtri info {info})')
-            self._predict_cache = (TrainCovariance(self.params_, self.Xt_, self.t_), np.asfortranarray(W))
-        return self._predict_cache
-
-    def _whitened(self, Z: np.ndarray):
-        """Blocks (rows, mean (c, m), V (m, c, P)) over Z (n, D) in standardised units.
-
-        V[i] = (L⁻¹ k_i(Z, ·)ᵀ)ᵀ for output i, so that the posterior covariance is prior − V Vᵀ.
-        """
-        k, W = self._predictor()
-        m, P = self.n_outputs, self.L_.shape[0]
-        for s in range(0, Z.shape[0], PREDICT_BLOCK):
-            Ks = k(Z[s:s + PREDICT_BLOCK])                       # (m, c, P)
-            mean = (Ks @ self.alpha_).T
-            c = Ks.shape[1]
-            V = dtrmm(1.0, W, Ks.reshape(m * c, P).T, lower=1, overwrite_b=1)   # W Ksᵀ in place
-            yield slice(s, s + c), mean, V.T.reshape(m, c, P)
-
     def predict(self, Xs, full_cov: bool = False, include_noise: bool = False):
         """Predictive mean (n, m) and variance (n, m) of the latent outputs at Xs (n, D).
 
@@ -528,21 +515,15 @@ class MOGP:
         self._require_fitted()
         Z = self._standardise(Xs)
         m, n = self.n_outputs, Z.shape[0]
-        noise = np.diag(self.params_['noise'] ** 2) if include_noise else np.zeros((m, m))
-        C0 = prior_cov(self.params_) + noise
+        noise = np.diag(self.params_['noise'] ** 2)
         mean = np.empty((n, m))
         cov = np.empty((n, m, m) if full_cov else (n, m))
-        if self.is_sparse:
-            for s in range(0, n, PREDICT_BLOCK):
-                rows = slice(s, s + PREDICT_BLOCK)
-                mean[rows], c = self.sparse_.predict(Z[rows], full_cov)
-                cov[rows] = c + (noise[None] if full_cov else np.diag(noise)[None])
-        for rows, mean_rows, V in ([] if self.is_sparse else self._whitened(Z)):
-            mean[rows] = mean_rows
-            if full_cov:
-                cov[rows] = C0[None] - np.einsum('icp,jcp->cij', V, V)
-            else:
-                cov[rows] = np.diag(C0)[None] - np.einsum('icp,icp->ci', V, V)
+        posterior = self.posterior_
+        for s in range(0, n, PREDICT_BLOCK):
+            rows = slice(s, s + PREDICT_BLOCK)
+            mean[rows], cov[rows] = posterior.predict(Z[rows], full_cov)
+        if include_noise:
+            cov += noise[None] if full_cov else np.diag(noise)[None]
         mean = mean * self.y_scale_ + self.y_mean_
         if full_cov:
             idx = np.arange(m)
@@ -560,18 +541,7 @@ class MOGP:
         m = self.n_outputs
         Za = self._standardise(Xa)
         Zb = Za if Xb is None else self._standardise(Xb)
-        if self.is_sparse:
-            cov = self.sparse_.cov(Za, Zb).reshape(m, Za.shape[0], m, Zb.shape[0]).transpose(1, 0, 3, 2)
-            return cov * np.outer(self.y_scale_, self.y_scale_)[None, :, None, :]
-        P = self.L_.shape[0]
-
-        def whitened(Z):   # (m·n, P), output-major rows
-            return np.concatenate([V for _, _, V in self._whitened(Z)], axis=1).reshape(-1, P)
-        Va = whitened(Za)
-        Vb = Va if Xb is None else whitened(Zb)
-        ta, tb = np.repeat(np.arange(m), Za.shape[0]), np.repeat(np.arange(m), Zb.shape[0])
-        prior = cross_cov(self.params_, np.tile(Za, (m, 1)), ta, np.tile(Zb, (m, 1)), tb)
-        cov = (prior - Va @ Vb.T).reshape(m, Za.shape[0], m, Zb.shape[0]).transpose(1, 0, 3, 2)
+        cov = self.posterior_.cov(Za, Zb).reshape(m, Za.shape[0], m, Zb.shape[0]).transpose(1, 0, 3, 2)
         return cov * np.outer(self.y_scale_, self.y_scale_)[None, :, None, :]
 
     def jacobian(self, x) -> np.ndarray:
@@ -580,11 +550,8 @@ class MOGP:
         x = np.asarray(x, dtype=float)
         single = x.ndim == 1
         Z = self._standardise(x[None] if single else x)
-        if self.is_sparse:
-            J = np.stack([self.sparse_.mean_gradient(i, Z) for i in range(self.n_outputs)], axis=1)
-        else:
-            J = np.stack([mean_gradient(self.params_, i, Z, self.Xt_, self.t_, self.alpha_)
-                          for i in range(self.n_outputs)], axis=1)
+        posterior = self.posterior_
+        J = np.stack([posterior.mean_gradient(i, Z) for i in range(self.n_outputs)], axis=1)
         J *= self.y_scale_[None, :, None] / self.x_scale_[None, None, :]
         return J[0] if single else J
 
@@ -592,59 +559,9 @@ class MOGP:
     def save(self, path) -> None:
         """Write settings, data, standardisation and params to ``path`` (.npz, no pickle)."""
         self._require_fitted()
-        arrays = {'format': np.array(FILE_FORMAT),
-                  'settings': np.array([self.n_outputs, self.normalize, self.coupled, self.restarts,
-                                        self.seed, self.max_iter], dtype=np.int64),
-                  'noise_floor': np.array([] if self.noise_floor is None else
-                                          np.broadcast_to(self.noise_floor, (self.n_outputs,)), float),
-                  'length_floor': np.array([] if self.length_floor is None else
-                                           np.broadcast_to(self.length_floor, (self.n_inputs,)), float),
-                  'jitter': np.array(self.jitter_), 'last_fit_ok': np.array(self.last_fit_ok_)}
-        for k in ('X_', 'Y_', 'Xt_', 't_', 'yt_', 'x_mean_', 'x_scale_', 'y_mean_', 'y_scale_',
-                  'noise_floor_', 'length_floor_', '_unit_x', '_unit_y'):
-            arrays['state' + k] = getattr(self, k)
-        for k in PARAM_KEYS:
-            arrays['param_' + k] = self.params_[k]
-        if self.is_sparse:
-            sp = self.sparse_
-            arrays.update(sparse_Z=sp.Z, sparse_S=sp.S, sparse_r=sp.r, sparse_n=np.array(sp.n_obs))
-        with open(path, 'wb') as f:
-            np.savez(f, **arrays)
+        model_file.save(self, path)
 
     @classmethod
     def load(cls, path) -> 'MOGP':
         """A model written by :meth:`save`; ValueError for a corrupt or foreign file."""
-        try:
-            with np.load(path, allow_pickle=False) as f:
-                data = {k: f[k] for k in f.files}
-        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as e:
-            raise ValueError(f'{path} is not a readable MOGP file: {e}') from e
-        if not isinstance(data, dict) or str(data.get('format', '')) != FILE_FORMAT:
-            raise ValueError(f'{path} is not a MOGP file (expected format {FILE_FORMAT!r})')
-        try:
-            n_out, normalize, coupled, restarts, seed, max_iter = (int(s) for s in data['settings'])
-            floor = data['noise_floor']
-            length = data.get('length_floor', np.array([]))   # files before length_floor: none
-            model = cls(n_out, bool(normalize), bool(coupled), restarts, seed,
-                        None if floor.size == 0 else floor, max_iter,
-                        None if length.size == 0 else length)
-            for k in ('X_', 'Y_', 'Xt_', 't_', 'yt_', 'x_mean_', 'x_scale_', 'y_mean_', 'y_scale_',
-                      'noise_floor_', '_unit_x', '_unit_y'):
-                setattr(model, k, data['state' + k])
-            model.length_floor_ = data.get('statelength_floor_', LENGTH_BOUNDS[0] * model.X_.std(axis=0))
-            D = model.Xt_.shape[1]
-            model.params_ = check_params({k: data['param_' + k] for k in PARAM_KEYS}, n_out, D)
-            model.jitter_ = float(data['jitter'])
-            model.last_fit_ok_ = bool(data['last_fit_ok'])
-            model.n_evals_, model.fit_time_, model.fit_message_ = 0, 0.0, f'loaded from {path}'
-            model._condition(model.Xt_, model.t_.astype(np.int64), model.yt_)
-            if 'sparse_Z' in data:
-                noise_var = model.params_['noise'] ** 2 + model.jitter_
-                sp = SparsePosterior(model.params_, data['sparse_Z'], noise_var)
-                if data['sparse_S'].shape != (sp.Q, sp.Q) or data['sparse_r'].shape != (sp.Q,):
-                    raise ValueError('sparse statistics do not match the inducing inputs')
-                sp.S, sp.r, sp.n_obs = data['sparse_S'], data['sparse_r'], int(data['sparse_n'])
-                model.sparse_ = sp
-        except (KeyError, ValueError, IndexError, TypeError, LinAlgError) as e:
-            raise ValueError(f'{path} is a damaged MOGP file: {e}') from e
-        return model
+        return model_file.load(cls, path)
