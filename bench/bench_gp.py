@@ -21,6 +21,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 
 from blimp_learning.gp import MOGP, DynamicsModel
 from blimp_learning.gp.likelihood import MarginalLikelihood
+from blimp_learning.metrics import rms_error
 
 warnings.simplefilter('ignore', ConvergenceWarning)
 RESTARTS = 2
@@ -173,7 +174,7 @@ def learning_curves(seeds, sizes):
             truth = heave_step(St, At)
             for target in err:
                 model = DynamicsModel(target=target, noise_floor=0.005, seed=seed).fit(S, A, S_next)
-                err[target].append(np.sqrt(np.mean((model.predict(St, At)[0] - truth) ** 2, axis=0)))
+                err[target].append(rms_error(model.predict(St, At)[0], truth))
         nx, dl = np.mean(err['next'], 0) * 1e3, np.mean(err['delta'], 0) * 1e3
         print(f'{n:>5}{nx[0]:>9.3f}{nx[1]:>9.3f}{dl[0]:>9.3f}{dl[1]:>9.3f}{dl[0] / nx[0]:>14.2f}'
               f'{dl[1] / nx[1]:>7.2f}')

@@ -13,6 +13,7 @@ import numpy as np
 from blimp_learning.control.lqr import LQRTracker
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner, Publication
+from blimp_learning.metrics import rms_error
 from blimp_learning.transitions import TransitionPairer
 
 #: Flight times [s] at which learning is reported (experiments, blimp eval, the demo's summary).
@@ -48,14 +49,13 @@ def held_out_set(sim_model, n: int, seed: int, L0: Optional[float] = None):
 def rmse(model, X: np.ndarray, S1: np.ndarray) -> np.ndarray:
     """Per-output RMSE of a DynamicsModel's predicted s' on a test set: (n_state,)."""
     ns = S1.shape[1]
-    mean, _ = model.predict(X[:, :ns], X[:, ns:])
-    return np.sqrt(np.mean((mean - S1) ** 2, axis=0))
+    return rms_error(model.predict(X[:, :ns], X[:, ns:])[0], S1)
 
 
 def nominal_rmse(config: LearnerConfig, X: np.ndarray, S1: np.ndarray) -> np.ndarray:
     """Per-output RMSE of the configuration's nominal linear model on a test set: (n_state,)."""
     ns = S1.shape[1]
-    return np.sqrt(np.mean((config.nominal(X[:, :ns], X[:, ns:]) - S1) ** 2, axis=0))
+    return rms_error(config.nominal(X[:, :ns], X[:, ns:]), S1)
 
 
 @dataclass

@@ -12,6 +12,8 @@ from typing import Callable, Dict, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
+from blimp_learning.metrics import rms_error
+
 from .gain import information_gain
 from .select import select
 
@@ -80,8 +82,7 @@ class ActiveLearner:
         n = self.model.n_state
         out = {}
         for name, (X, S_true) in self.test_sets.items():
-            mean, _ = self.model.predict(X[:, :n], X[:, n:])
-            out[name] = np.sqrt(np.mean((mean - S_true) ** 2, axis=0))
+            out[name] = rms_error(self.model.predict(X[:, :n], X[:, n:])[0], S_true)
         return out
 
     def _record(self, max_gain: float, fit_time: float, refit: bool) -> dict:
