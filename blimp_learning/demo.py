@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from blimp_learning.plots import HEAVE_OUTPUTS, learning_curve
 from blimp_learning.share import config_dir
 
 STALL_SECONDS = 120.0
@@ -77,20 +78,9 @@ def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overri
 
 def plot_curve(path: Path, t, active, err, title: str) -> None:
     """Height and speed RMSE against active-set size (the paper's Fig. 4 layout)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
     err = np.asarray(err)
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
-    for ax, j, name in zip(axes, range(2), ('height h [m]', 'speed ḣ [m/s]'), strict=True):
-        ax.plot(active, err[:, j], 'o-')
-        ax.set_xlabel('active-set size')
-        ax.set_ylabel(f'RMSE of next {name}')
-        ax.grid(alpha=0.3)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    learning_curve(path, lambda ax, j: ax.plot(active, err[:, j], 'o-'), 'active-set size',
+                   [f'RMSE of next {name}' for name in HEAVE_OUTPUTS], title, legend='none', figsize=(9, 3.5))
 
 
 def run(args) -> int:

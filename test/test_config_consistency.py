@@ -15,8 +15,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
 from blimp_learning import cli, params_file
-from blimp_learning.bag import analysis
 from blimp_learning.bag.reader import open_bag, read_run
+from blimp_learning.bag.settings import recorded_sim_model
 from blimp_learning.demo import build_graph
 from blimp_learning.loop import held_out_set, rmse
 
@@ -92,7 +92,7 @@ def test_a_bag_is_evaluated_with_the_physics_it_was_recorded_with(graph, tmp_pat
     nodes[-1].close_bag()
     physics = [dict((kv.key, kv.value) for kv in s.values) for s in statuses if s.name == 'blimp_sim/physics']
     assert physics and json.loads(physics[0]['config'])['k_T'] == k_T
-    assert analysis.recorded_sim_model(read_run(open_bag(bag))).k_T == k_T
+    assert recorded_sim_model(read_run(open_bag(bag))).k_T == k_T
     assert cli.main(['eval', str(bag), '--no-plot', '--out', str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert 'noise-free points of the sim settings recorded in the bag' in out

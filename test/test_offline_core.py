@@ -51,8 +51,9 @@ CORE = ['blimp_learning.gp', 'blimp_learning.active', 'blimp_learning.learner', 
         'blimp_learning.contract', 'blimp_learning.sources', 'blimp_learning.prior_model',
         'blimp_sim.dynamics', 'blimp_sim.heave', 'blimp_sim.cartpole', 'blimp_sim.simulation',
         'blimp_sim.model', 'blimp_learning.bag.scan', 'blimp_learning.bag.run', 'blimp_learning.bag.decode',
-        'blimp_learning.bag.reader', 'blimp_learning.bag.analysis', 'blimp_learning.bag.provenance',
-        'blimp_learning.bag.evaluate']
+        'blimp_learning.bag.reader', 'blimp_learning.bag.settings', 'blimp_learning.bag.rerun',
+        'blimp_learning.bag.inference', 'blimp_learning.bag.tracking', 'blimp_learning.bag.provenance',
+        'blimp_learning.bag.evaluate', 'blimp_learning.metrics']
 
 
 def without_ros(code: str, timeout: float = 120) -> subprocess.CompletedProcess:

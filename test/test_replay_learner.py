@@ -148,10 +148,11 @@ def test_replayed_bag_reproduces_the_recorded_learner(graph, name):
         assert any(np.array_equal(tr.a, a) for a in held)
 
     # The offline re-run of `blimp eval` (numpy, no DDS) ends with the same active set and params.
-    from blimp_learning.bag import analysis
-    settings = analysis.load_settings(CONFIG / 'learner.yaml', rule=settings['rule'], seed=settings['seed'])
-    rep = analysis.rerun(analysis.rebuild_transitions(bag, run, settings), analysis.recorded_cycles(bag),
-                         settings, run, curve=False)
+    from blimp_learning.bag import rerun
+    from blimp_learning.bag.settings import load_settings
+    settings = load_settings(CONFIG / 'learner.yaml', rule=settings['rule'], seed=settings['seed'])
+    rep = rerun.rerun(rerun.rebuild_transitions(bag, run, settings), rerun.recorded_cycles(bag),
+                      settings, run, curve=False)
     assert rep.complete
     offline = rep.learner
     assert [tr.t for tr in offline.active] == [tr.t for tr in learner.learner.active]

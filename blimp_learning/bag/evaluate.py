@@ -1,6 +1,6 @@
 """`blimp eval BAG`: learning curve and tracking report of a recorded run, offline (no ROS).
 
-Re-runs the learner on the bag's transitions (``analysis.rerun``), checks that it reproduces
+Re-runs the learner on the bag's transitions (``rerun.rerun``), checks that it reproduces
 the recorded targets, prints the learning curve (RMSE of the next state at each active-set
 size, on the run's held-out transitions and against the noise-free sim) and the controller's
 tracking, says whether a loop topic had more than one publisher (``provenance``), and writes
@@ -15,11 +15,20 @@ from pathlib import Path
 
 import numpy as np
 
-from blimp_learning.bag import analysis as an
+from blimp_learning.bag import inference, rerun, tracking
 from blimp_learning.bag.provenance import provenance
 from blimp_learning.bag.reader import BagError, open_bag, read_run
+from blimp_learning.bag.settings import (
+    EvalError,
+    learner_counts,
+    load_settings,
+    recorded_config,
+    recorded_sim_model,
+    sim_model_from_yaml,
+)
 from blimp_learning.contract import COMMAND, STATE
 from blimp_learning.learner import RULES
+from blimp_learning.plots import HEAVE_OUTPUTS, learning_curve
 from blimp_learning.share import config_dir, samples_dir
 
 CONFIG = config_dir()
@@ -75,7 +84,7 @@ def run(args) -> int:
         reader_log.disabled = disabled
     try:
         report = evaluate(bag, run_, args)
-    except an.EvalError as exc:
+    except EvalError as exc:
         return _fail(str(exc))
     print_report(report, sys.stdout)
     out = Path(args.out) if args.out else bag.path.parent
@@ -96,28 +105,28 @@ def run(args) -> int:
 
 
 def evaluate(bag, run_, args) -> dict:
-    """All the numbers of the report, as a dict (``rep``: the analysis.Reproduction)."""
+    """All the numbers of the report, as a dict (``rep``: the rerun.Reproduction)."""
     # The learner's settings as the run recorded them (its /diagnostics), else the params file.
-    recorded = None if args.learner_config else an.recorded_config(run_)
+    recorded = None if args.learner_config else recorded_config(run_)
     learner_yaml = args.learner_config or CONFIG / 'learner.yaml'
-    settings = an.load_settings(learner_yaml, args.controller_config, args.rule, args.seed, recorded)
-    tr = an.rebuild_transitions(bag, run_, settings)
+    settings = load_settings(learner_yaml, args.controller_config, args.rule, args.seed, recorded)
+    tr = rerun.rebuild_transitions(bag, run_, settings)
     if not len(tr):
-        raise an.EvalError(f'{bag.path}: no usable transitions (pairing rejected {tr.rejected or "all"})')
-    cycles = an.recorded_cycles(bag)
+        raise EvalError(f'{bag.path}: no usable transitions (pairing rejected {tr.rejected or "all"})')
+    cycles = rerun.recorded_cycles(bag)
     cycles_from = 'learner diagnostics'
     if not cycles:
-        cycles = an.periodic_cycles(tr, settings.retrain_period, float(tr.closed_at[-1]))
+        cycles = rerun.periodic_cycles(tr, settings.retrain_period, float(tr.closed_at[-1]))
         cycles_from = f'every retrain_period ({settings.retrain_period} s)'
     # The sim's physics: given, else as the sim recorded them in /diagnostics, else config/sim.yaml.
     sim_path, sim_test = None, None
-    recorded_sim = None if args.sim_config or args.no_sim else an.recorded_sim_model(run_)
+    recorded_sim = None if args.sim_config or args.no_sim else recorded_sim_model(run_)
     if recorded_sim is not None:
-        sim_path, sim_test = RECORDED_SIM, an.sim_test_set(recorded_sim)
-    elif not args.no_sim and (args.sim_config or an.came_from_sim(bag)):
+        sim_path, sim_test = RECORDED_SIM, rerun.sim_test_set(recorded_sim)
+    elif not args.no_sim and (args.sim_config or rerun.came_from_sim(bag)):
         sim_path = Path(args.sim_config) if args.sim_config else CONFIG / 'sim.yaml'
         if args.sim_config or sim_path.is_file():
-            sim_test = an.sim_test_set(an.sim_model_from_yaml(sim_path))
+            sim_test = rerun.sim_test_set(sim_model_from_yaml(sim_path))
         else:
             sim_path = None
     # Rule and seed: given, else as the learner reported them in /diagnostics, else inferred
@@ -126,7 +135,7 @@ def evaluate(bag, run_, args) -> dict:
     if args.seed is None and recorded is not None:
         seed_note = 'recorded'
     elif args.seed is None:
-        seed = an.infer_seed(settings, run_)
+        seed = inference.infer_seed(settings, run_)
         if seed is not None and seed != settings.learner.seed:
             settings.learner.seed, seed_note = seed, 'inferred from the first target'
     recorded_rule = args.rule is None and recorded is not None
@@ -134,7 +143,7 @@ def evaluate(bag, run_, args) -> dict:
     infer = args.rule is None and not recorded_rule and len(run_.targets.t) > 0
     # Inferring, the configured rule goes first and every re-run stops at its first target
     # that differs from the recorded one; the rule that reproduces them all ran in full.
-    rule, rep = an.infer_rule(tr, cycles, settings, run_, sim_test=sim_test,
+    rule, rep = inference.infer_rule(tr, cycles, settings, run_, sim_test=sim_test,
                               rules=[configured] + ([r for r in RULES if r != configured] if infer else []))
     rule_note = 'given' if args.rule else 'recorded' if recorded_rule else 'config'
     if rep.stopped_early:   # nothing reproduced the run: the closest rule, re-run to the end
@@ -145,7 +154,7 @@ def evaluate(bag, run_, args) -> dict:
         else:
             rule_note = 'config; no rule reproduces the recorded targets'
         settings.learner.rule = rule
-        rep = an.rerun(tr, cycles, settings, run_, sim_test=sim_test)
+        rep = rerun.rerun(tr, cycles, settings, run_, sim_test=sim_test)
     elif rule != configured:
         rule_note = 'inferred from the recorded targets'
     settings.learner.rule = rule
@@ -153,7 +162,7 @@ def evaluate(bag, run_, args) -> dict:
             'rule_note': rule_note, 'seed_note': seed_note, 'sim_path': sim_path, 'rep': rep,
             'settings_from': ('the learner settings recorded in the bag' if recorded is not None
                               else _shown(learner_yaml)),
-            'tracking': an.tracking(run_, settings.tolerance), 'counts': an.learner_counts(run_),
+            'tracking': tracking.tracking(run_, settings.tolerance), 'counts': learner_counts(run_),
             'sources': provenance(bag, run_)}
 
 
@@ -190,9 +199,9 @@ def print_report(r: dict, out) -> None:
       + f'; final active set {len(rep.learner.active)}'
       + (f' (recorded {r["counts"]["active_set_size"]})' if 'active_set_size' in r['counts'] else '') + '\n')
     sim = r['sim_path'] is not None
-    w(f'learning curve in flight time: RMSE of the next state on the transitions of the {an.AHEAD:.0f} s '
+    w(f'learning curve in flight time: RMSE of the next state on the transitions of the {rerun.AHEAD:.0f} s '
       'after each checkpoint (not yet seen by the model)'
-      + (f', and on {an.SIM_TEST_SIZE} noise-free points of {_shown(r["sim_path"])}, beside the exact '
+      + (f', and on {rerun.SIM_TEST_SIZE} noise-free points of {_shown(r["sim_path"])}, beside the exact '
          'all-data reference' if sim else '') + '\n')
     head = f'{"t [s]":>7} {"points":>6} {"trans.":>6}  {"h [m]":>8} {"hdot [m/s]":>10}'
     if sim:
@@ -245,17 +254,14 @@ def write_csv(path: Path, r: dict) -> Path:
 
 def plot(path: Path, r: dict) -> Path:
     """Height and speed RMSE against flight time: measured ahead, noise-free sim, exact reference."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
     rep = r['rep']
     t = np.array([p.t for p in rep.curve])
     held = np.array([p.heldout for p in rep.curve])
     sim = np.array([p.sim for p in rep.curve]) if rep.curve[0].sim is not None else None
     exact = [p.exact for p in rep.curve]
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6))
-    for j, (ax, name) in enumerate(zip(axes, ('height $h$ [m]', r'speed $\dot{h}$ [m/s]'), strict=True)):
-        ax.plot(t, held[:, j], 'o-', label=f'next {an.AHEAD:.0f} s of flight (measured)')
+
+    def draw(ax, j):
+        ax.plot(t, held[:, j], 'o-', label=f'next {rerun.AHEAD:.0f} s of flight (measured)')
         if sim is not None:
             ax.plot(t, sim[:, j], 's-', label='noise-free sim')
             done = [k for k, e in enumerate(exact) if e is not None]
@@ -265,14 +271,7 @@ def plot(path: Path, r: dict) -> Path:
             ax.axhline(rep.prior_error[0][j], color='C0', ls=':', lw=1, label='nominal model, measured')
             if rep.prior_error[1] is not None:
                 ax.axhline(rep.prior_error[1][j], color='C1', ls=':', lw=1, label='nominal model, sim')
-        ax.set_xlabel('flight time [s]')
-        ax.set_ylabel(f'RMSE of next {name}')
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
     c = r['settings'].learner
-    fig.suptitle(f'{r["bag"].path.name}: rule {c.rule}, {len(rep.learner.active)} points, '
-                 f'{len(rep.learner.posterior)} transitions in the posterior')
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
+    return learning_curve(path, draw, 'flight time [s]', [f'RMSE of next {name}' for name in HEAVE_OUTPUTS],
+                          f'{r["bag"].path.name}: rule {c.rule}, {len(rep.learner.active)} points, '
+                          f'{len(rep.learner.posterior)} transitions in the posterior')

@@ -27,6 +27,7 @@ import numpy as np
 
 from blimp_learning.demo import CONFIG, build_graph
 from blimp_learning.loop import held_out_set, nominal_rmse, rmse
+from blimp_learning.plots import learning_curve
 
 OUTPUTS = ('h', 'hdot')
 CHECKPOINTS = (60.0, 120.0, 300.0, 600.0, 800.0)
@@ -137,12 +138,10 @@ def summarise(rows: list, rules: list, seeds: list) -> str:
 
 def plot(rows: list, rules: list, seeds: list, path: Path) -> None:
     """Mean learned / nominal error ± std against flight time, one panel per output."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
     times = sorted({row[2] for row in rows})
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
-    for ax, o, name in zip(axes, OUTPUTS, ('$h$', r'$\dot h$'), strict=True):
+
+    def draw(ax, j):
+        o = OUTPUTS[j]
         for r in rules:
             ratio = np.array([_ratio(rows, r, t, 'learned', 'nominal', o, seeds) for t in times])
             mean, sd = np.nanmean(ratio, axis=1), np.nanstd(ratio, axis=1)
@@ -151,14 +150,10 @@ def plot(rows: list, rules: list, seeds: list, path: Path) -> None:
             raw = [np.nanmean(_ratio(rows, r, t, 'raw', 'nominal', o, seeds)) for t in times]
             ax.plot(times, raw, ':', color=line.get_color(), label=f'{r}: exact all-data GP, no guard')
         ax.axhline(1.0, color='k', ls='--', lw=1, label='nominal model')
-        ax.set_xlabel('flight time [s]')
-        ax.set_ylabel(f'RMSE of next {name} / nominal')
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.suptitle('online learning through the closed loop, in flight time')
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    labels = [f'RMSE of next {name} / nominal' for name in ('$h$', r'$\dot h$')]
+    learning_curve(path, draw, 'flight time [s]', labels,
+                   'online learning through the closed loop, in flight time', legend='each',
+                   figsize=(10, 3.8))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
