@@ -51,6 +51,11 @@ LBFGS_FTOL = 2.220446049250313e-09   # L-BFGS-B relative reduction test (scipy's
 WARM_MAX_ITER = 10
 
 
+def _exact_attribute(name: str, doc: str) -> property:
+    """A read-only MOGP attribute that is the exact posterior's ``name``."""
+    return property(lambda self: getattr(self._exact_posterior(), name), doc=doc)
+
+
 class MOGP:
     """Process-convolution multi-output GP: one shared source, one own source per output.
 
@@ -381,30 +386,12 @@ class MOGP:
             raise AttributeError('this MOGP is not fitted yet: call fit(X, Y) first')
         return self._exact
 
-    @property
-    def Xt_(self) -> np.ndarray:
-        """(P, D) standardised inputs of the observed pairs of the exact posterior."""
-        return self._exact_posterior().X
-
-    @property
-    def t_(self) -> np.ndarray:
-        """(P,) output index of each pair."""
-        return self._exact_posterior().t
-
-    @property
-    def yt_(self) -> np.ndarray:
-        """(P,) standardised targets."""
-        return self._exact_posterior().y
-
-    @property
-    def L_(self) -> np.ndarray:
-        """(P, P) lower Cholesky factor of K + σ²I."""
-        return self._exact_posterior().L
-
-    @property
-    def alpha_(self) -> np.ndarray:
-        """(P,) (K + σ²I)⁻¹ yt_."""
-        return self._exact_posterior().alpha
+    # The exact posterior's state under the names of the module docstring (bench/ and tests read them).
+    Xt_ = _exact_attribute('X', '(P, D) standardised inputs of the observed pairs.')
+    t_ = _exact_attribute('t', '(P,) output index of each pair.')
+    yt_ = _exact_attribute('y', '(P,) standardised targets.')
+    L_ = _exact_attribute('L', '(P, P) lower Cholesky factor of K + σ²I.')
+    alpha_ = _exact_attribute('alpha', '(P,) (K + σ²I)⁻¹ yt_.')
 
     @property
     def posterior_(self):
