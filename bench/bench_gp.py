@@ -173,7 +173,7 @@ def learning_curves(seeds, sizes):
             St, At, _ = blimp_data(rng, 500)
             truth = heave_step(St, At)
             for target in err:
-                model = DynamicsModel(target=target, noise_floor=0.005, seed=seed).fit(S, A, S_next)
+                model = DynamicsModel(output=target, noise_floor=0.005, seed=seed).fit(S, A, S_next)
                 err[target].append(rms_error(model.predict(St, At)[0], truth))
         nx, dl = np.mean(err['next'], 0) * 1e3, np.mean(err['delta'], 0) * 1e3
         print(f'{n:>5}{nx[0]:>9.3f}{nx[1]:>9.3f}{dl[0]:>9.3f}{dl[1]:>9.3f}{dl[0] / nx[0]:>14.2f}'

@@ -45,8 +45,7 @@ import numpy as np
 
 from blimp_learning.active import select
 from blimp_learning.active.flight import flight_select
-from blimp_learning.gp import MOGP, DynamicsModel
-from blimp_learning.prior_model import PriorMeanModel
+from blimp_learning.gp import MOGP, DynamicsModel, LinearMean
 from blimp_learning.transitions import Transition
 
 FILE_FORMAT = 'blimp_learning.OnlineLearner/1'
@@ -349,7 +348,7 @@ class OnlineLearner:
         report.active_set_size = len(self.active)
         report.n_posterior = len(self.posterior) if self.config.data == 'all' else len(self.active)
         report.sparse = self._sparse
-        report.gp_weight = tuple(float(w) for w in getattr(self.model, 'gp_weight', ()))
+        report.gp_weight = tuple(float(w) for w in self.model.gp_weight) if self._guarded() else ()
         if self.target is None and not self.converged:
             try:
                 self._next_target(t, report)
@@ -428,7 +427,7 @@ class OnlineLearner:
         z2 = (S1 - mean) ** 2 / (var + self.model.gp.noise_var)
         self._surprise.extend(np.mean(z2, axis=1))
         report.surprise = float(np.mean(self._surprise))
-        if self.config.target == 'prior' and hasattr(self.model, 'gp_mean'):
+        if self._guarded():
             nominal = self.config.nominal(S, A)
             delta, r = self.model.gp_mean(S, A) - nominal, S1 - nominal
             for i, q in enumerate(self._guard):
@@ -457,8 +456,12 @@ class OnlineLearner:
         self._surprise.clear()
         self.queue, self.target, self.best, self.best_dist, self.reached_best = [], None, None, np.inf, False
 
+    def _guarded(self) -> bool:
+        """Whether the model has a mean function for the guard to fall back to."""
+        return getattr(self.model, 'mean', None) is not None
+
     def _apply_guard(self) -> None:
-        if not (self.config.guard and hasattr(self.model, 'gp_weight')):
+        if not (self.config.guard and self._guarded()):
             return
         self.model.gp_weight = np.array([guard_weight(q, self.config.guard_z) for q in self._guard])
 
@@ -556,8 +559,9 @@ class OnlineLearner:
         gp_kwargs = dict(restarts=c.restarts, seed=c.seed, noise_floor=c.noise_floor,
                          length_floor=length_floor)
         if c.target == 'prior':
-            return PriorMeanModel(*c.prior(), **gp_kwargs)
-        return DynamicsModel(n_state=self.n_states, n_action=c.n_actions, target=c.target, **gp_kwargs)
+            return DynamicsModel(self.n_states, c.n_actions, output='next', mean=LinearMean(*c.prior()),
+                                 **gp_kwargs)
+        return DynamicsModel(self.n_states, c.n_actions, output=c.target, **gp_kwargs)
 
     def _candidates(self) -> np.ndarray:
         u = self.rng.random((self.config.n_candidates, self.lo.size))
@@ -642,7 +646,7 @@ class OnlineLearner:
             arrays.update({prefix + 't': t, prefix + 'S': S, prefix + 'A': A, prefix + 'S1': S1})
         pad = [(np.nan, np.nan)]
         arrays['guard'] = np.array([list(q) + pad * (GUARD_WINDOW - len(q)) for q in self._guard])
-        if hasattr(self.model, 'gp_weight'):
+        if self._guarded():
             arrays['gp_weight'] = np.asarray(self.model.gp_weight)
         if self.fitted:   # the GP's own file, embedded: its exact posterior, not just its params
             gp_tmp = f'{path}.gp.tmp'
@@ -682,9 +686,7 @@ class OnlineLearner:
             self.model = self._new_model()
             gp = MOGP.load(io.BytesIO(data['gp'].tobytes()))
             self.model.gp = gp
-            if hasattr(self.model, 'inner'):
-                self.model.inner.gp = gp
-            if 'gp_weight' in data and hasattr(self.model, 'gp_weight'):
+            if 'gp_weight' in data:
                 self.model.gp_weight = data['gp_weight'].astype(float)
             self._sparse = gp.is_sparse
             self.fitted = True

@@ -28,8 +28,8 @@ class FixedModel(DynamicsModel):
 
 def make_model(fitted=False):
     if fitted:
-        return DynamicsModel(2, 1, target='delta', restarts=0, noise_floor=[0.01, 0.01], max_iter=30)
-    return FixedModel(2, 1, target='delta', noise_floor=[0.01, 0.01])
+        return DynamicsModel(2, 1, output='delta', restarts=0, noise_floor=[0.01, 0.01], max_iter=30)
+    return FixedModel(2, 1, output='delta', noise_floor=[0.01, 0.01])
 
 
 def problem(seed=0, n_cand=150):

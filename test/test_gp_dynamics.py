@@ -8,7 +8,7 @@ from sklearn.gaussian_process import GaussianProcessRegressor
 from sklearn.gaussian_process.kernels import RBF, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 
-from blimp_learning.gp import DynamicsModel
+from blimp_learning.gp import DynamicsModel, LinearMean
 
 DT = 0.2
 
@@ -41,10 +41,10 @@ def test_rmse_within_ten_percent_of_independent_sklearn_gps():
     S_next = heave_step(S, A) + 0.01 * rng.normal(size=S.shape)
     St, At = box(rng, 500)
     truth = heave_step(St, At)
-    model = DynamicsModel(target='next', noise_floor=0.005).fit(S, A, S_next)
+    model = DynamicsModel(output='next', noise_floor=0.005).fit(S, A, S_next)
     rmse = np.sqrt(np.mean((model.predict(St, At)[0] - truth) ** 2, axis=0))
     X, Xt = np.column_stack([S, A]), np.column_stack([St, At])
-    offset = S if model.target == 'delta' else 0.0
+    offset = S if model.output == 'delta' else 0.0
     sk = []
     with warnings.catch_warnings():
         warnings.simplefilter('ignore', ConvergenceWarning)
@@ -52,7 +52,7 @@ def test_rmse_within_ten_percent_of_independent_sklearn_gps():
             gp = GaussianProcessRegressor(C() * RBF(np.ones(3)) + WhiteKernel(), normalize_y=True,
                                           n_restarts_optimizer=2, random_state=0)
             sk.append(gp.fit(X, (S_next - offset)[:, i]).predict(Xt))
-    sk_pred = np.column_stack(sk) + (St if model.target == 'delta' else 0.0)
+    sk_pred = np.column_stack(sk) + (St if model.output == 'delta' else 0.0)
     sk_rmse = np.sqrt(np.mean((sk_pred - truth) ** 2, axis=0))
     assert np.all(rmse <= 1.1 * sk_rmse), (rmse, sk_rmse)
 
@@ -61,7 +61,7 @@ def test_rmse_within_ten_percent_of_independent_sklearn_gps():
 def test_linearize_matches_finite_differences(target):
     rng = np.random.default_rng(1)
     S, A = box(rng, 60)
-    model = DynamicsModel(target=target, restarts=0, noise_floor=0.005).fit(S, A, heave_step(S, A))
+    model = DynamicsModel(output=target, restarts=0, noise_floor=0.005).fit(S, A, heave_step(S, A))
     s, a = np.array([0.5, -0.2]), np.array([0.3])
     Jac_A, Jac_B, f = model.linearize(s, a)
     np.testing.assert_allclose(f, model.predict(s, a)[0], atol=1e-12)
@@ -92,9 +92,45 @@ def test_add_and_shapes():
     m1, v1 = model.predict(S[0], A[:1])
     assert m1.shape == (2,) and v1.shape == (2,)
     assert model.predict(S[:3], A[:3], full_cov=True)[1].shape == (3, 2, 2)
-    with pytest.raises(ValueError, match='target'):
-        DynamicsModel(target='velocity')
+    with pytest.raises(ValueError, match='output'):
+        DynamicsModel(output='velocity')
     with pytest.raises(ValueError, match='S_next'):
         model.add(S[:2], A[:2], S_next[:3])
     with pytest.raises(ValueError, match='A must have shape'):
         model.predict(S[:2], A[:3])
+
+
+def test_linear_mean_is_added_to_the_residual_and_its_jacobian_to_linearize():
+    rng = np.random.default_rng(3)
+    S, A = box(rng, 40)
+    S_next = heave_step(S, A)
+    A0, B0 = np.array([[1.0, DT], [0.0, 1.0]]), np.array([[0.5 * 10 * DT ** 2], [10 * DT]])
+    model = DynamicsModel(output='next', mean=LinearMean(A0, B0), restarts=0).fit(S, A, S_next)
+    # The GP holds the residual s' − (A0 s + B0 a), nothing else.
+    residual = DynamicsModel(output='next', restarts=0)
+    residual.fit(S, A, S_next - (S @ A0.T + A[:, None] @ B0.T), params=model.gp.params, optimize=False)
+    s, a = np.array([0.5, -0.2]), np.array([0.3])
+    nominal = A0 @ s + B0 @ a
+    np.testing.assert_allclose(model.predict(s, a)[0], residual.predict(s, a)[0] + nominal, atol=1e-10)
+    # gp_weight 0 on an output: its mean and derivatives are the nominal model's, the variance the GP's.
+    model.gp_weight = np.array([0.0, 1.0])
+    Jac_A, Jac_B, f = model.linearize(s, a)
+    np.testing.assert_allclose(Jac_A[0], A0[0])
+    np.testing.assert_allclose(Jac_B[0], B0[0])
+    assert f[0] == pytest.approx(nominal[0])
+    np.testing.assert_allclose(model.predict(s, a)[1], residual.predict(s, a)[1], atol=1e-10)
+    np.testing.assert_allclose(model.gp_mean(s, a), residual.predict(s, a)[0] + nominal, atol=1e-10)
+    with pytest.raises(ValueError, match='mean maps 2 states and 1 actions'):
+        DynamicsModel(n_state=3, mean=LinearMean(A0, B0))
+
+
+def test_delta_output_is_next_output_with_identity_mean():
+    rng = np.random.default_rng(4)
+    S, A = box(rng, 30)
+    S_next = heave_step(S, A)
+    delta = DynamicsModel(output='delta', restarts=0).fit(S, A, S_next)
+    nominal = DynamicsModel(output='next', mean=LinearMean(np.eye(2), np.zeros((2, 1))))
+    nominal.fit(S, A, S_next, params=delta.gp.params, optimize=False)
+    s, a = np.array([-0.3, 0.4]), np.array([-0.6])
+    for got, want in zip(nominal.linearize(s, a), delta.linearize(s, a), strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-10)

@@ -48,7 +48,7 @@ BLOCK = textwrap.dedent('''
 
 CORE = ['blimp_learning.gp', 'blimp_learning.active', 'blimp_learning.learner', 'blimp_learning.transitions',
         'blimp_learning.control.lqr', 'blimp_learning.control.supervisor', 'blimp_learning.loop',
-        'blimp_learning.contract', 'blimp_learning.sources', 'blimp_learning.prior_model',
+        'blimp_learning.contract', 'blimp_learning.sources', 'blimp_learning.gp.mean',
         'blimp_sim.dynamics', 'blimp_sim.heave', 'blimp_sim.cartpole', 'blimp_sim.simulation',
         'blimp_sim.model', 'blimp_learning.bag.scan', 'blimp_learning.bag.run', 'blimp_learning.bag.decode',
         'blimp_learning.bag.reader', 'blimp_learning.bag.settings', 'blimp_learning.bag.rerun',

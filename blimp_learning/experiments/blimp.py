@@ -24,11 +24,11 @@ METHODS = (
     Method('joint', 'joint', label='MOGP + joint gain'),
     Method('alc', 'alc', label='MOGP + ALC'),
     Method('mi', 'mi', label='MOGP + MI'),
-    Method('ig-delta', 'paper', target='delta', label='Δ: MOGP + information gain'),
-    Method('random-delta', 'random', target='delta', label='Δ: MOGP + random'),
-    Method('joint-delta', 'joint', target='delta', label='Δ: MOGP + joint gain'),
-    Method('alc-delta', 'alc', target='delta', label='Δ: MOGP + ALC'),
-    Method('mi-delta', 'mi', target='delta', label='Δ: MOGP + MI'),
+    Method('ig-delta', 'paper', output='delta', label='Δ: MOGP + information gain'),
+    Method('random-delta', 'random', output='delta', label='Δ: MOGP + random'),
+    Method('joint-delta', 'joint', output='delta', label='Δ: MOGP + joint gain'),
+    Method('alc-delta', 'alc', output='delta', label='Δ: MOGP + ALC'),
+    Method('mi-delta', 'mi', output='delta', label='Δ: MOGP + MI'),
 )
 MAIN = ('ig', 'random', 'indep-random')          # the paper's three rows
 QUICK = MAIN
@@ -37,7 +37,7 @@ QUICK = MAIN
 FULL = tuple(m.name for m in METHODS if m.name not in ('alc', 'mi'))
 PAIRS = (('ig', 'random'), ('ig', 'indep-random'), ('random', 'indep-random'),
          ('ig-delta', 'random-delta'), ('mi-delta', 'random-delta'), ('ig-delta', 'ig'))
-REFERENCE = {m.name: ('random-delta' if m.target == 'delta' else 'random') for m in METHODS}
+REFERENCE = {m.name: ('random-delta' if m.output == 'delta' else 'random') for m in METHODS}
 # DEFAULT_RULE candidates: the informative rules with the DynamicsModel's default (Δ) targets.
 DEFAULT_GROUP = ('ig-delta', 'joint-delta', 'alc-delta', 'mi-delta')
 PLOT_DIMS = (0, 1, 2)

@@ -18,11 +18,11 @@ from blimp_learning.gp import DynamicsModel
 
 @dataclass(frozen=True)
 class Method:
-    """One row of a figure: a model (target, coupled) with a selection rule over a pool."""
+    """One row of a figure: a model (output, coupled) with a selection rule over a pool."""
 
     name: str
     rule: str
-    target: str = 'next'
+    output: str = 'next'
     coupled: bool = True
     pool: str = 'uniform'          # 'uniform' candidates from the box, or 'lattice' (grid_design)
     label: str = ''
@@ -69,7 +69,7 @@ def run_method(setup: Setup, method: Method, seed: int, data: dict, index: int):
     """One learning curve: (rows of the CSV, the ActiveLearner after the run)."""
     box = setup.sim.box
     length_floor = setup.length_floor * (box.high - box.low) if setup.length_floor > 0 else None
-    model = DynamicsModel(box.n_states, box.n_actions, target=method.target, coupled=method.coupled,
+    model = DynamicsModel(box.n_states, box.n_actions, output=method.output, coupled=method.coupled,
                           restarts=setup.restarts, seed=seed, noise_floor=list(setup.noise_floor),
                           max_iter=setup.max_iter, length_floor=length_floor)
     candidates = data['uniform'] if method.pool == 'uniform' else setup.lattice

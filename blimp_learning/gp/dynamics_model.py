@@ -1,31 +1,47 @@
 """A learned discrete dynamics model s' = f(s, a) on a MOGP over x = [s, a] (docs/architecture.md §5).
 
-target='next' learns s' itself (the paper); target='delta' learns s' − s. Delta is the default:
-on the paper-preset blimp it learns faster (figures in bench/bench_gp.py).
+The model's output is s' itself (``output='next'``, the paper) or its change s' − s
+(``output='delta'``; the default: on the paper-preset blimp it learns faster, figures in
+bench/bench_gp.py). An optional mean function m(s, a) (e.g. :class:`LinearMean`) is the part of
+that output the GP does not learn: the GP is fit to the residual output − m(s, a), and the
+model's mean is m + gp_weight · residual. The variance is the residual GP's, so information
+gain is unchanged.
+
+``gp_weight`` (n,) in [0, 1] scales each output's GP residual, mean and derivatives: 0 makes the
+output the mean function's, 1 the full GP's (the learner's guard sets it from how well the
+residual predicts new transitions). The variance stays the GP's.
 """
+from typing import Optional
+
 import numpy as np
 
+from .mean import LinearMean
 from .mogp import MOGP
 
-TARGETS = ('next', 'delta')
-DEFAULT_TARGET = 'delta'
+OUTPUTS = ('next', 'delta')
+DEFAULT_OUTPUT = 'delta'
 
 
 class DynamicsModel:
     """s' ≈ f(s, a) with n_state outputs over D = n_state + n_action inputs.
 
     gp_kwargs go to :class:`MOGP` (normalize, coupled, restarts, seed, noise_floor, ...).
-    The fitted GP is ``gp``; its outputs are s' (next) or s' − s (delta).
+    The fitted GP is ``gp``; it learns the output (s' or s' − s) minus ``mean`` (if any).
     """
 
-    def __init__(self, n_state: int = 2, n_action: int = 1, target: str = DEFAULT_TARGET, **gp_kwargs):
-        if target not in TARGETS:
-            raise ValueError(f'target must be one of {TARGETS}, got {target!r}')
-        self.n_state, self.n_action, self.target = int(n_state), int(n_action), target
+    def __init__(self, n_state: int = 2, n_action: int = 1, output: str = DEFAULT_OUTPUT,
+                 mean: Optional[LinearMean] = None, **gp_kwargs):
+        if output not in OUTPUTS:
+            raise ValueError(f'output must be one of {OUTPUTS}, got {output!r}')
+        if mean is not None and (mean.n_state, mean.n_action) != (int(n_state), int(n_action)):
+            raise ValueError(f'mean maps {mean.n_state} states and {mean.n_action} actions, '
+                             f'the model {n_state} and {n_action}')
+        self.n_state, self.n_action, self.output, self.mean = int(n_state), int(n_action), output, mean
         self.gp = MOGP(n_outputs=self.n_state, **gp_kwargs)
+        self.gp_weight = np.ones(self.n_state)
 
     def _split(self, S, A, S_next=None):
-        """Inputs X (N, n+m) and GP targets (N, n), validated."""
+        """Inputs X (N, n+m) and GP targets (N, n): the output minus the mean, validated."""
         S = np.atleast_2d(np.asarray(S, dtype=float))
         A = np.asarray(A, dtype=float)
         A = A.reshape(-1, 1) if A.ndim == 1 and self.n_action == 1 else np.atleast_2d(A)
@@ -39,7 +55,15 @@ class DynamicsModel:
         S_next = np.atleast_2d(np.asarray(S_next, dtype=float))
         if S_next.shape != S.shape:
             raise ValueError(f'S_next must have shape {S.shape} like S, got {S_next.shape}')
-        return X, (S_next - S if self.target == 'delta' else S_next)
+        return X, S_next - self._offset(X)
+
+    def _offset(self, X) -> np.ndarray:
+        """The part of s' the GP does not learn at inputs X (N, n+m): s (delta) plus the mean."""
+        S = X[:, :self.n_state]
+        offset = S if self.output == 'delta' else np.zeros_like(S)
+        if self.mean is not None:
+            offset = offset + self.mean(S, X[:, self.n_state:])
+        return offset
 
     def fit(self, S, A, S_next, **fit_kwargs) -> 'DynamicsModel':
         """Fit to transitions S (N, n), A (N, m) → S_next (N, n) (NaN = not observed)."""
@@ -70,31 +94,40 @@ class DynamicsModel:
         self.gp.set_inducing(inducing, *self._split(S, A, S_next))
         return self
 
-    def predict(self, s, a, full_cov: bool = False):
-        """Mean and variance of s' at (s, a): (n, n_state) each, or (n_state,) for one point.
-
-        full_cov=True gives the (n, n_state, n_state) cross-covariance (s is known, so the
-        variance of s' equals that of s' − s).
-        """
+    def _predict(self, s, a, weight, full_cov: bool):
         single = np.ndim(s) == 1
         X, _ = self._split(s, a)
         mean, var = self.gp.predict(X, full_cov=full_cov)
-        if self.target == 'delta':
-            mean = mean + X[:, :self.n_state]
+        mean = mean * weight + self._offset(X)
         return (mean[0], var[0]) if single else (mean, var)
+
+    def predict(self, s, a, full_cov: bool = False):
+        """Mean and variance of s' at (s, a): (n, n_state) each, or (n_state,) for one point.
+
+        The GP's residual is scaled by ``gp_weight``. full_cov=True gives the (n, n_state,
+        n_state) cross-covariance (s is known, so the variance of s' equals that of s' − s).
+        """
+        return self._predict(s, a, self.gp_weight, full_cov)
+
+    def gp_mean(self, s, a) -> np.ndarray:
+        """The model's mean with the GP's full residual on every output, whatever ``gp_weight``."""
+        return self._predict(s, a, 1.0, False)[0]
 
     def linearize(self, s, a):
         """(A, B, f) of s' ≈ f + A (s − s*) + B (a − a*) at one point (s*, a*).
 
-        A = ∂s'/∂s (n, n), B = ∂s'/∂a (n, m), f = predicted s' (n,); for delta targets
-        A = I + ∂μ/∂s.
+        A = ∂s'/∂s (n, n), B = ∂s'/∂a (n, m), f = predicted s' (n,): the GP's derivatives scaled
+        by ``gp_weight``, plus I in A for delta outputs, plus the mean function's Jacobian.
         """
         X, _ = self._split(np.asarray(s, dtype=float).reshape(1, -1),
                            np.asarray(a, dtype=float).reshape(1, -1))
+        w = self.gp_weight[:, None]
         J = self.gp.jacobian(X[0])
-        A, B = J[:, :self.n_state].copy(), J[:, self.n_state:].copy()
-        f = self.gp.predict(X)[0][0]
-        if self.target == 'delta':
-            A += np.eye(self.n_state)
-            f = f + X[0, :self.n_state]
+        A, B = J[:, :self.n_state] * w, J[:, self.n_state:] * w
+        f = self.gp.predict(X)[0][0] * self.gp_weight + self._offset(X)[0]
+        if self.output == 'delta':
+            A = A + np.eye(self.n_state)
+        if self.mean is not None:
+            A0, B0 = self.mean.jacobian()
+            A, B = A + A0, B + B0
         return A, B, f
