@@ -17,7 +17,7 @@ retrain period the node calls ``cycle(t)``, which
 4. scores a candidate set over the box and picks the next target(s) by the configured rule;
 5. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there.
 
-The guard (``guard``, target 'prior'): before new transitions enter the posterior, the GP's
+The guard (``guard``, model_output 'residual'): before new transitions enter the posterior, the GP's
 residual δ = g(x) and the observed residual r = s' − (A0 s + B0 a) are recorded per output. Over
 the last GUARD_WINDOW transitions the least-squares weight β̂ = Σδr / Σδ² says how much of δ the
 data bear out; the model uses the residual scaled by w = clip(β̂ − guard_z·se(β̂), 0, 1). A
@@ -27,10 +27,10 @@ stays nominal, and one it improves moves to the GP as the evidence grows.
 
 Until ``n_initial`` points are in the active set there is no GP: targets are drawn at random
 from the box (seeded, so every method starts from the same points) and the Jacobians come from
-the nominal linear model ``prior_A``, ``prior_B`` of the configuration. With ``target='prior'``
-(the default) that model is also the GP's prior mean: measured in the closed loop, a zero-mean
+the nominal linear model ``prior_A``, ``prior_B`` of the configuration. With ``model_output='residual'``
+(the default) that model is also the GP's mean function: measured in the closed loop, a zero-mean
 GP's Jacobians at 4-10 points drove the blimp out of its box (344 of 800 transitions), the
-prior-mean model's kept it flying.
+nominal-mean model's kept it flying.
 """
 import copy
 import io
@@ -49,7 +49,11 @@ from blimp_learning.gp import MOGP, DynamicsModel, LinearMean
 from blimp_learning.transitions import Transition
 
 FILE_FORMAT = 'blimp_learning.OnlineLearner/1'
-TARGETS = ('prior', 'delta', 'next')
+# What the model outputs: 'residual' is s' with the nominal linear model (prior_A, prior_B) as the
+# GP's mean function, 'delta' s' − s, 'next' s' (the paper).
+MODEL_OUTPUTS = ('residual', 'delta', 'next')
+# Settings renamed since runs were recorded: old name -> (new name, old value -> new value).
+RENAMED = {'target': ('model_output', {'prior': 'residual'})}
 RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid', 'flight', 'default')
 DATA = ('all', 'active')
 # The guard's evidence: (GP residual, observed residual) of the newest GUARD_WINDOW transitions
@@ -61,6 +65,21 @@ GUARD_MIN = 30
 # transitions (1 for a calibrated model) above change_threshold means the dynamics moved.
 CHANGE_WINDOW = 40
 FLIGHT_T0 = 2.5   # s added to every flight time of the 'flight' rule: one retrain period
+
+
+def renamed_settings(values: dict) -> dict:
+    """A copy of learner settings by name with the names and values of RENAMED brought up to date.
+
+    ValueError if a setting is given under both its old and its new name.
+    """
+    out = dict(values)
+    for old, (new, value_map) in RENAMED.items():
+        if old in out:
+            if new in out:
+                raise ValueError(f'parameter {old}: renamed {new}, and both are given')
+            value = out.pop(old)
+            out[new] = value_map.get(value, value) if isinstance(value, str) else value
+    return out
 
 
 @dataclass
@@ -87,7 +106,7 @@ class LearnerConfig:
     target_timeout: float = 15.0
     max_active: int = 200
     buffer_size: int = 20000
-    target: str = 'prior'
+    model_output: str = 'residual'   # what the GP learns: MODEL_OUTPUTS
     noise_floor: float = 1e-3
     length_floor: float = 0.0   # GP length scales ≥ this fraction of each box side (0: the GP's own)
     restarts: int = 2
@@ -138,7 +157,8 @@ class LearnerConfig:
             ('change_threshold', lambda: 0 <= self.change_threshold < np.inf, 'must be finite, ≥ 0 (0: off)'),
             ('guard_z', lambda: 0 <= self.guard_z < np.inf, 'must be finite and non-negative'),
             ('buffer_size', lambda: self.buffer_size >= 1, 'must be at least 1'),
-            ('target', lambda: self.target in TARGETS, f'must be one of {", ".join(TARGETS)}'),
+            ('model_output', lambda: self.model_output in MODEL_OUTPUTS,
+             f'must be one of {", ".join(MODEL_OUTPUTS)}'),
             ('noise_floor', lambda: 0 < self.noise_floor < np.inf, 'must be positive and finite'),
             ('length_floor', lambda: 0 <= self.length_floor <= 10, 'must be in [0, 10] (of a box side)'),
             ('restarts', lambda: self.restarts >= 0, 'must be non-negative'),
@@ -558,10 +578,10 @@ class OnlineLearner:
         length_floor = c.length_floor * (self.hi - self.lo) if c.length_floor > 0 else None
         gp_kwargs = dict(restarts=c.restarts, seed=c.seed, noise_floor=c.noise_floor,
                          length_floor=length_floor)
-        if c.target == 'prior':
+        if c.model_output == 'residual':
             return DynamicsModel(self.n_states, c.n_actions, output='next', mean=LinearMean(*c.prior()),
                                  **gp_kwargs)
-        return DynamicsModel(self.n_states, c.n_actions, output=c.target, **gp_kwargs)
+        return DynamicsModel(self.n_states, c.n_actions, output=c.model_output, **gp_kwargs)
 
     def _candidates(self) -> np.ndarray:
         u = self.rng.random((self.config.n_candidates, self.lo.size))
@@ -639,7 +659,7 @@ class OnlineLearner:
     def save(self, path) -> None:
         """Write the active set and the model's params to ``path`` (.npz, no pickle; atomic)."""
         arrays = {'format': np.array(FILE_FORMAT), 'model_seq': np.array(self.model_seq),
-                  'target': np.array(self.config.target)}
+                  'model_output': np.array(self.config.model_output)}
         for prefix, rows in (('', self.active), ('post_', self.posterior)):
             S, A, S1 = self._rows(rows)
             t = np.array([tr.t for tr in rows], dtype=float).reshape(-1, 1)
@@ -668,8 +688,10 @@ class OnlineLearner:
             raise ValueError(f'{path}: not a readable learner state ({exc})') from exc
         if str(data.get('format', '')) != FILE_FORMAT:
             raise ValueError(f'{path}: not a learner state file (expected {FILE_FORMAT})')
-        if str(data['target']) != self.config.target:
-            raise ValueError(f'{path}: saved with target {data["target"]}, configured {self.config.target}')
+        saved = renamed_settings({k: str(data[k]) for k in ('model_output', 'target') if k in data})
+        if saved.get('model_output') != self.config.model_output:
+            raise ValueError(f'{path}: saved with model_output {saved.get("model_output")}, '
+                             f'configured {self.config.model_output}')
         S, A, S1, t = data['S'], data['A'], data['S1'], data['t']
         if S.shape[1:] != (self.n_states,) and len(S):
             raise ValueError(f'{path}: states have {S.shape[1]} entries, expected {self.n_states}')

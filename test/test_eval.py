@@ -178,6 +178,20 @@ def test_the_recorded_learner_settings_are_used_unless_a_params_file_is_given(ev
         assert (f'{n_targets} of {n_targets} recorded targets reproduced' in out) == reproduced, out
 
 
+def test_settings_recorded_under_the_old_name_target_are_read_as_model_output():
+    from blimp_learning.bag.reader import read_run
+    from blimp_learning.bag.settings import EvalError, load_settings, recorded_config
+    values = recorded_config(read_run(sample(IG)))
+    value = values.pop('model_output', None) or {'prior': 'residual'}.get(values['target'], values['target'])
+    old = {k: v for k, v in values.items() if k != 'target'}
+    new = load_settings(None, recorded={**old, 'model_output': value}).learner
+    assert new.model_output == 'residual'
+    assert load_settings(None, recorded={**old, 'target': 'prior'}).learner == new
+    assert load_settings(None, recorded={**old, 'target': 'delta'}).learner.model_output == 'delta'
+    with pytest.raises(EvalError, match='parameter target: renamed model_output, and both are given'):
+        load_settings(None, recorded={**old, 'target': 'prior', 'model_output': 'residual'})
+
+
 # --- bad input -------------------------------------------------------------------------------
 
 def write_bag(path, topics, state_msg=state_of, n=20):

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from blimp_learning.learner import LearnerConfig, OnlineLearner
+from blimp_learning.learner import LearnerConfig, OnlineLearner, renamed_settings
 from blimp_learning.loop import ClosedLoop, held_out_set, rmse
 from blimp_learning.transitions import Transition
 from blimp_sim.heave import BlimpHeave
@@ -42,6 +42,26 @@ def test_save_and_restore_give_the_same_model(tmp_path):
     assert len(b.active) == len(a.learner.active) and b.model_seq == a.learner.model_seq
     X, S1 = held_out_set(BlimpHeave.realistic(), 50, seed=3)
     np.testing.assert_allclose(rmse(b.model, X, S1), rmse(a.learner.model, X, S1), rtol=1e-9)
+    np.testing.assert_array_equal(b.model.gp_weight, a.learner.model.gp_weight)
+    # A file written before model_output was named target (value 'prior') restores the same.
+    with np.load(path) as f:
+        data = {k: f[k] for k in f.files}
+    assert str(data.pop('model_output')) == 'residual'
+    old = tmp_path / 'old.npz'
+    np.savez(old, target=np.array('prior'), **data)
+    c = OnlineLearner(a.learner.config)
+    c.restore(old)
+    np.testing.assert_allclose(rmse(c.model, X, S1), rmse(a.learner.model, X, S1), rtol=1e-9)
+    with pytest.raises(ValueError, match='saved with model_output residual, configured delta'):
+        OnlineLearner(LearnerConfig(model_output='delta')).restore(old)
+
+
+def test_settings_recorded_before_the_rename_are_brought_up_to_date():
+    assert renamed_settings({'target': 'prior', 'seed': 3}) == {'model_output': 'residual', 'seed': 3}
+    assert renamed_settings({'target': 'delta'}) == {'model_output': 'delta'}
+    assert renamed_settings({'model_output': 'next'}) == {'model_output': 'next'}
+    with pytest.raises(ValueError, match='parameter target: renamed model_output, and both are given'):
+        renamed_settings({'target': 'prior', 'model_output': 'residual'})
 
 
 def test_restore_rejects_foreign_files(tmp_path):
@@ -91,7 +111,7 @@ def test_timed_out_target_takes_the_closest_transition():
 
 @pytest.mark.parametrize('field,value,match', [
     ('rule', 'best', 'parameter rule'), ('x_hi', (-2.0, 0.6, 1.0), 'parameter x_hi'),
-    ('dt', -0.1, 'parameter dt'), ('target', 'other', 'parameter target'),
+    ('dt', -0.1, 'parameter dt'), ('model_output', 'prior', 'parameter model_output'),
     ('prior_B', (1.0,), 'parameter prior_B'), ('length_floor', -0.5, 'parameter length_floor'),
 ])
 def test_config_errors_name_the_parameter(field, value, match):

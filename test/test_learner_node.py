@@ -141,6 +141,18 @@ def test_bad_parameters_fail_fast_and_are_rejected_at_run_time(graph, name, valu
     assert learner.learner.config.rule == 'random'
 
 
+def test_the_renamed_parameter_target_is_refused_naming_model_output(graph):
+    # rclpy ignores an undeclared parameter: a params file written before the rename would
+    # otherwise run with the default output whatever it said.
+    with pytest.raises(ConfigError, match='parameter target: renamed model_output'):
+        LearnerNode(context=graph.context, parameter_overrides=[Parameter('target', value='delta')])
+    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[
+        Parameter('model_output', value='delta')]))
+    assert learner.learner.config.model_output == 'delta'
+    result = learner.set_parameters([Parameter('target', value='next')])[0]
+    assert not result.successful and learner.learner.config.model_output == 'delta'
+
+
 def test_a_corrupt_saved_model_is_a_clear_start_up_error(graph, tmp_path):
     bad = tmp_path / 'bad.npz'
     bad.write_bytes(b'garbage')
@@ -176,7 +188,7 @@ def _another(name, value, tmp_path):
     if isinstance(value, bool):
         return not value
     if isinstance(value, str):
-        return {'rule': 'random', 'target': 'delta'}.get(name, str(tmp_path / f'{name}.npz'))
+        return {'rule': 'random', 'model_output': 'delta'}.get(name, str(tmp_path / f'{name}.npz'))
     if isinstance(value, int):
         return value + 1
     if isinstance(value, float):

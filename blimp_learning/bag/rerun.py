@@ -229,7 +229,7 @@ def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: 
             while checkpoints and flown >= checkpoints[0] - 1e-9:
                 checkpoints.pop(0)
             out.curve.append(_curve_point(learner, tr, X_all, S1_all, cyc.t, flown, report.refit, sim_test))
-    if curve and c.target == 'prior':   # the nominal model the learner starts from: the curve's origin
+    if curve and c.model_output == 'residual':   # the nominal model the learner starts from: the origin
         sim = None
         if sim_test is not None:
             X, S1 = sim_test

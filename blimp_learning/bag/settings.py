@@ -13,7 +13,7 @@ import numpy as np
 
 from blimp_learning import params_file
 from blimp_learning.bag.run import Run
-from blimp_learning.learner import LearnerConfig
+from blimp_learning.learner import LearnerConfig, renamed_settings
 from blimp_learning.params_file import ParamsFileError
 
 LEARNER_STATUS = 'blimp_learning/learner'
@@ -54,6 +54,10 @@ def load_settings(learner_yaml, controller_yaml=None, rule: Optional[str] = None
     """
     values = _ros_parameters(learner_yaml, 'blimp_learner_node') if recorded is None else recorded
     source = learner_yaml if recorded is None else 'the recorded learner config'
+    try:   # runs recorded before a rename carry the old name (``target: prior``)
+        values = renamed_settings(values)
+    except ValueError as exc:
+        raise EvalError(f'{source}: {exc}') from None
     fields = LearnerConfig.__dataclass_fields__
     kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in fields}
     if rule is not None:

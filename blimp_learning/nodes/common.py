@@ -90,7 +90,7 @@ def _param_value(value):
     return list(value) if isinstance(value, tuple) else value
 
 
-def declare_config(node: Node, config_cls: Type, on_change: Callable = None, read_only=()):
+def declare_config(node: Node, config_cls: Type, on_change: Callable = None, read_only=(), renamed=None):
     """Declare one parameter per field of ``config_cls``; return the validated config.
 
     Every parameter has dynamic typing, so that whatever the params file holds reaches the
@@ -104,7 +104,15 @@ def declare_config(node: Node, config_cls: Type, on_change: Callable = None, rea
     configuration in the on-set callback (refused with the reason, old value kept) and, once
     ROS has set it, handed to ``on_change`` (the post-set callback), so nothing applies a change
     that is then refused.
+
+    ``renamed`` (old name -> new name): a value under an old name is refused at start-up naming
+    the new one (rclpy would ignore it silently); the old names are read-only placeholders.
     """
+    for old, new in (renamed or {}).items():
+        node.declare_parameter(old, '', ParameterDescriptor(
+            dynamic_typing=True, read_only=True, description=f'renamed {new}'))
+        if node.get_parameter(old).value != '':
+            raise ConfigError(f'parameter {old}: renamed {new}')
     defaults = parameter_defaults(config_cls)
     names = list(defaults)
     fixed = set(names) if read_only is True else set(read_only or ())

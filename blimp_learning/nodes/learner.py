@@ -25,7 +25,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
-from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner, Publication
+from blimp_learning.learner import RENAMED, CycleReport, LearnerConfig, OnlineLearner, Publication
 from blimp_learning.nodes.common import (
     LATCHED_QOS,
     STATE_QOS,
@@ -86,7 +86,8 @@ class LearnerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('blimp_learner_node', **kwargs)
         self.config = declare_config(self, LearnerNodeConfig, on_change=self._on_change,
-                                     read_only=FIXED_AT_START)
+                                     read_only=FIXED_AT_START,
+                                     renamed={old: new for old, (new, _) in RENAMED.items()})
         c = self.config
         self.log = RateLimitedLog(self.get_logger(), c.warn_period)
         self.received: Counter = Counter()     # messages per topic, valid or not

@@ -20,7 +20,7 @@
     target_timeout: 15.0         # s; then the closest transition seen is taken instead
     max_active: 200              # active-set cap: at it the learner stops asking for targets
     buffer_size: 20000           # transitions kept (a ring buffer: the oldest go first)
-    target: prior                # prior (GP on the residual of the model below), delta or next
+    model_output: residual       # residual (s', the GP on the residual of the model below), delta (s' − s) or next (s')
     prior_A: [1.0, 0.2, 0.0, 1.0]    # nominal discrete model s' = A0 s + B0 a (row-major), dt 0.2
     prior_B: [0.2, 2.0]              # zero-order hold of k_T / m = 10 / 1: [dt²/2, dt] times it
     noise_floor: 0.01            # lower bound of the fitted noise std: the sensor's noise
