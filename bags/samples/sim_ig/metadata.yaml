@@ -15,11 +15,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 122750000000
-    message_count: 1637
+    message_count: 1636
     path: sim_ig.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1637
+  message_count: 1636
   relative_file_paths:
   - sim_ig.mcap
   ros_distro: rosbags
@@ -119,7 +119,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 64
+  - message_count: 63
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:
