@@ -44,8 +44,7 @@ def score(learner, test) -> tuple:
     ref = copy.deepcopy(learner.model)
     ref.condition(*learner._rows(learner.buffer))
     exact = rmse(ref, *test)
-    if hasattr(ref, 'gp_weight'):
-        ref.gp_weight = np.ones_like(ref.gp_weight)
+    ref.gp_weight = np.ones_like(ref.gp_weight)
     return learned, exact, rmse(ref, *test)
 
 
