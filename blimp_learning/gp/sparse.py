@@ -13,8 +13,8 @@ multi-output form of Álvarez & Lawrence 2011 with the outputs' own values as in
 
 With Z = the observed inputs (every output observed at each) this is the exact posterior.
 Adding or removing observations is a rank update of S and r, O(Q²) each; changing inducing
-inputs recomputes only their rows, O(P·Q) for P observations; new hyperparameters need a rebuild,
-O(P·Q²). All arrays are in the MOGP's standardised units.
+inputs recomputes only their rows, O(P·Q) for P observations; new hyperparameters need a new
+posterior built from the observations, O(P·Q²). All arrays are in the MOGP's standardised units.
 """
 import numpy as np
 from scipy.linalg import LinAlgError, solve_triangular
@@ -98,11 +98,6 @@ class SparsePosterior:
     def remove(self, X: np.ndarray, t: np.ndarray, y: np.ndarray) -> None:
         """Forget observations added before (the same pairs): the exact downdate of S and r."""
         self._fold(X, t, y, -1.0)
-
-    def rebuild(self, X: np.ndarray, t: np.ndarray, y: np.ndarray) -> None:
-        """Statistics from scratch over these observations (after new hyperparameters)."""
-        self.S, self.r, self.n_obs = np.zeros((self.Q, self.Q)), np.zeros(self.Q), 0
-        self._fold(X, t, y, 1.0)
 
     def set_inducing(self, Z: np.ndarray, X: np.ndarray, t: np.ndarray, y: np.ndarray) -> None:
         """Move the inducing inputs to Z (M', D), given the observations the statistics hold.
