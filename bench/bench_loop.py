@@ -8,7 +8,6 @@ in the same run: the sim node alone (the demo's ceiling), the numpy closed loop 
 learner and LQR without ROS), exact conditioning. Run: .venv/bin/python bench/bench_loop.py [--quick]
 """
 import copy
-import dataclasses
 import os
 import re
 import subprocess
@@ -17,9 +16,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-import yaml
 from threadpoolctl import threadpool_limits
 
+from blimp_learning.bag.settings import load_settings, with_changes
 from blimp_learning.learner import LearnerConfig
 from blimp_learning.loop import ClosedLoop, held_out_set, rmse
 from blimp_sim.heave import BlimpHeave
@@ -30,11 +29,8 @@ BUDGET = 2.5
 
 
 def learner_config(**changes) -> LearnerConfig:
-    """config/learner.yaml as a LearnerConfig (the node-only keys dropped)."""
-    doc = yaml.safe_load((ROOT / 'config/learner.yaml').read_text())
-    params = doc['/**/blimp_learner_node']['ros__parameters']
-    names = {f.name for f in dataclasses.fields(LearnerConfig)}
-    return LearnerConfig(**{**{k: v for k, v in params.items() if k in names}, **changes})
+    """config/learner.yaml as a LearnerConfig, read as the learner node reads it, with changes."""
+    return with_changes(load_settings(ROOT / 'config/learner.yaml').learner, **changes)
 
 
 def demo_speed(duration: float, record: bool) -> float:

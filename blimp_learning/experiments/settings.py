@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from blimp_learning.bag.settings import load_settings, with_changes
 from blimp_learning.learner import LearnerConfig
 from blimp_learning.loop import ClosedLoop, flight_checkpoints, held_out_set, nominal_rmse, rmse
 from blimp_learning.share import config_dir
@@ -28,18 +29,15 @@ HELD_OUT = {'m': 1.5, 'm_a': 0.9, 'k_T': 0.35, 'c1': 0.1, 'c2': 0.6, 'L0': 0.03,
 BLIMPS = {'realistic': {}, 'held-out': HELD_OUT}
 
 
-def learner_yaml() -> dict:
-    """config/learner.yaml's parameters that are LearnerConfig fields."""
-    doc = yaml.safe_load((config_dir() / 'learner.yaml').read_text())
-    params = next(iter(doc.values()))['ros__parameters']
-    names = set(LearnerConfig.__dataclass_fields__)
-    return {k: v for k, v in params.items() if k in names}
+def learner_config() -> LearnerConfig:
+    """config/learner.yaml as a validated LearnerConfig, read as the learner node reads it."""
+    return load_settings(config_dir() / 'learner.yaml').learner
 
 
 def fly(seed: int, blimp: dict, duration: float, changes: dict) -> list:
     """One flight: (t, learned/nominal h, learned/nominal ḣ) at each checkpoint."""
     model = BlimpHeave.realistic(**blimp)
-    config = LearnerConfig(**{**learner_yaml(), 'seed': seed, **changes})
+    config = with_changes(learner_config(), seed=seed, **changes).validate()
     loop = ClosedLoop(Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0)), config,
                       np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
     rows = []
