@@ -248,3 +248,24 @@ def test_guard_weight_keeps_noise_out_and_lets_a_real_residual_in():
     noise = 0.01 * rng.standard_normal(400)           # a GP residual that is noise
     assert guard_weight(list(zip(noise, r, strict=True))) == 0.0
     assert guard_weight(list(zip(truth, r, strict=True))[:GUARD_MIN - 1]) == 0.0   # too little evidence
+
+
+def test_a_detected_change_keeps_only_what_was_flown_since_and_the_learner_goes_on():
+    # A threshold under a calibrated model's mean squared standardised error (about 1-2.5 here)
+    # makes the detector fire: this tests what the learner does then, not the detector's power.
+    from blimp_learning.learner import CHANGE_WINDOW
+    lp = loop(seed=1, rule='paper', change_threshold=0.5)
+    learner = lp.learner
+    while not learner.counts['change_detected'] and lp.sim.t < 120.0:
+        lp.run(2.5)
+    assert learner.counts['change_detected'] >= 1
+    report = next(r for r in lp.record.reports if r.reason.startswith('change detected'))
+    assert report.surprise > 0.5
+    # the model holds the newest CHANGE_WINDOW transitions of that cycle, and those flown since
+    since = sum(tr.t + learner.config.dt > report.t + 1e-9 for tr in learner.buffer)
+    held = list(learner.posterior) + list(learner._pending)
+    assert len(held) == CHANGE_WINDOW + since < len(learner.buffer)
+    assert [tr.t for tr in held] == [tr.t for tr in list(learner.buffer)[-len(held):]]
+    assert len(learner.active) >= learner.config.n_initial and learner.fitted
+    pub, report = learner.cycle(lp.sim.t + 2.5)
+    assert report.model_ok and pub is not None and np.all(np.isfinite(pub.f)) and np.all(np.isfinite(pub.A))
