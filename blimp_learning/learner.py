@@ -438,6 +438,15 @@ class OnlineLearner:
                 np.array([tr.a for tr in rows]).reshape(-1, m),
                 np.array([tr.s_next for tr in rows]).reshape(-1, n))
 
+    def exact_reference(self):
+        """The model conditioned exactly on every buffered transition, hyperparameters and guard kept.
+
+        What the learner would publish with no budget: the reference of docs/architecture.md §7.
+        """
+        ref = copy.deepcopy(self.model)
+        ref.condition(*self._rows(self.buffer))
+        return ref
+
     def _validate(self, rows, report: CycleReport) -> None:
         """Score transitions not yet in the model: the guard's evidence, the change detector's."""
         if not rows:

@@ -246,9 +246,7 @@ def _curve_point(learner, tr, X_all, S1_all, t, flown, refit, sim_test) -> Curve
     if sim_test is not None:
         sim = rmse(learner.model, *sim_test)
     if sim_test is not None and len(learner.buffer) <= EXACT_REFERENCE_MAX:
-        ref = copy.deepcopy(learner.model)
-        ref.condition(*learner._rows(learner.buffer))
-        exact = rmse(ref, *sim_test)
+        exact = rmse(learner.exact_reference(), *sim_test)
     return CurvePoint(flown, len(learner.active), len(learner.posterior), rms_error(mean, S1_all[ahead]), sim,
                       exact, refit)
 

@@ -16,7 +16,6 @@ error against flight time) and summary.md (the ratios, and paired Wilcoxon tests
 against random targets).
 """
 import argparse
-import copy
 import csv
 import os
 import sys
@@ -41,8 +40,7 @@ def score(learner, test) -> tuple:
     if not learner.fitted:
         return nan, nan, nan
     learned = rmse(learner.model, *test)
-    ref = copy.deepcopy(learner.model)
-    ref.condition(*learner._rows(learner.buffer))
+    ref = learner.exact_reference()
     exact = rmse(ref, *test)
     ref.gp_weight = np.ones_like(ref.gp_weight)
     return learned, exact, rmse(ref, *test)
