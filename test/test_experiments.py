@@ -108,3 +108,58 @@ def test_points_to_reach_and_paired_statistics_on_known_numbers():
     assert p_t < 1e-6
     assert verdict(ratio, p) == 'lower' and verdict(1 / ratio, p) == 'higher'
     assert verdict(0.5, 0.2) == 'no significant difference'
+
+
+def test_rules_smoke_run_writes_runs_summary_and_plot(tmp_path):
+    out = tmp_path / 'rules'
+    assert main(['experiment', 'rules', '--quick', '--seeds', '2', '--rules', 'paper', 'mi', 'random',
+                 '--out', str(out)]) == 0
+    rows = read_csv(out / 'runs.csv')
+    outputs = {'blimp': {'h', 'hdot'}, 'held-out': {'h', 'hdot'},
+               'cartpole': {'x', 'xdot', 'theta', 'thetadot'}}
+    final = {'blimp': 8, 'held-out': 8, 'cartpole': 12}      # quick: 4 points past the initial ones
+    for system, names in outputs.items():
+        mine = [r for r in rows if r['system'] == system]
+        assert {r['output'] for r in mine} == names
+        assert {r['rule'] for r in mine} == {'paper', 'mi', 'random'}
+        assert {r['seed'] for r in mine} == {'100', '101'}
+        assert {int(r['n_points']) for r in mine} == {final[system]}
+        assert all(0 < float(r['rmse']) < 100 for r in mine)
+    # The held-out blimp is another system: the same seed's initial points, other errors.
+    err = {(r['system'], r['rule'], r['seed'], r['output']): r['rmse'] for r in rows}
+    assert err[('blimp', 'random', '100', 'h')] != err[('held-out', 'random', '100', 'h')]
+    text = (out / 'summary.md').read_text()
+    assert 'Chosen: **' in text and '## held-out' in text and '## cartpole' in text
+    assert "'k_T': 0.35" in text                                # the held-out constants are stated
+    assert (out / 'ratios.png').read_bytes()[:8] == PNG
+    (out / 'summary.md').unlink()
+    assert main(['experiment', 'rules', '--report-only', '--out', str(out)]) == 0
+    assert (out / 'summary.md').read_text() == text
+
+
+def test_rules_choice_never_loses_significantly_and_is_best_on_average():
+    from blimp_learning.experiments.rules import choose, compare, score
+    rows = []
+    for seed in range(10):
+        for system in ('a', 'b'):
+            base = 1.0 + 0.1 * seed
+            # steady: 0.9 of random on both systems; bold: 0.5 on a but 1.2 (every seed) on b.
+            jitter = 1.0 + 0.01 * (seed % 3)
+            bold = 0.5 if system == 'a' else 1.2
+            for rule, factor in (('random', 1.0), ('steady', 0.9 * jitter), ('bold', bold * jitter)):
+                rows.append({'system': system, 'rule': rule, 'seed': seed, 'n_points': 20, 'output': 'y',
+                             'rmse': base * factor})
+    cells = compare(rows)
+    assert {c['rule'] for c in cells} == {'steady', 'bold'}       # random is the reference
+    scores = score(cells)
+    assert scores['bold']['mean_ratio'] < scores['steady']['mean_ratio']    # sqrt(0.6) < 0.9
+    assert scores['bold']['losses'] == 1 and scores['steady']['losses'] == 0
+    assert scores['steady']['wins'] == 2
+    assert choose(scores) == 'steady'
+
+
+def test_rules_needs_random_and_report_only_needs_its_files(tmp_path):
+    with pytest.raises(SystemExit, match="must include 'random'"):
+        main(['experiment', 'rules', '--quick', '--rules', 'mi', '--out', str(tmp_path)])
+    with pytest.raises(SystemExit, match='--report-only needs'):
+        main(['experiment', 'rules', '--report-only', '--out', str(tmp_path / 'empty')])

@@ -21,6 +21,7 @@ from .runner import read_points, read_rows, run_all
 EXPERIMENTS = {'blimp': blimp, 'cartpole': cartpole}
 ONLINE = 'blimp_learning.experiments.online'
 SETTINGS = 'blimp_learning.experiments.settings'
+RULES = 'blimp_learning.experiments.rules'
 
 
 class _LazyParser(argparse.ArgumentParser):
@@ -84,6 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                    help='Fig. 4: online learning through the closed loop (ROS nodes)')
     sub.add_parser('settings', module=SETTINGS,
                    help='learner settings compared in flight time on two blimps (numpy loop, no ROS)')
+    sub.add_parser('rules', module=RULES,
+                   help='offline selection rules vs random points on three systems (the default rule)')
 
 
 def _run_online(args: argparse.Namespace) -> int:
@@ -105,6 +108,8 @@ def run(args: argparse.Namespace) -> int:
         return _run_online(args)
     if args.name == 'settings':
         return importlib.import_module(SETTINGS).run(args)
+    if args.name == 'rules':
+        return importlib.import_module(RULES).run(args)
     exp = EXPERIMENTS[args.name]
     out = Path(args.out)
     meta_path = out / 'run.json'

@@ -69,3 +69,33 @@ def plot_points(kept: Dict[str, np.ndarray], n_init: int, path, names: Sequence[
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+def plot_rule_ratios(cells: List[dict], path, systems: Sequence[str]) -> None:
+    """Each rule's RMSE ratio to random (median over seeds) vs training points: a panel per system.
+
+    cells: rows of ``rules.compare`` (system, n_points, output, rule, ratio); a line per rule and
+    output, outputs told apart by marker.
+    """
+    fig, axes = plt.subplots(1, len(systems), figsize=(4.8 * len(systems), 3.8), squeeze=False)
+    rules = sorted({c['rule'] for c in cells})
+    markers = 'osD^v<>'
+    for ax, s in zip(axes[0], systems, strict=True):
+        outputs = list(dict.fromkeys(c['output'] for c in cells if c['system'] == s))
+        for j, rule in enumerate(rules):
+            for k, o in enumerate(outputs):
+                pts = sorted((c['n_points'], c['ratio']) for c in cells
+                             if (c['system'], c['rule'], c['output']) == (s, rule, o))
+                if pts:
+                    ax.plot(*zip(*pts, strict=True), marker=markers[k % len(markers)], ms=4, lw=1,
+                            color=f'C{j}', label=rule if k == 0 else None)
+        ax.axhline(1.0, color='k', lw=0.8)
+        ax.set_yscale('log')
+        ax.set_title(f'{s} (markers: {", ".join(outputs)})', fontsize=9)
+        ax.set_xlabel('number of training points')
+        ax.set_ylabel('RMSE / random (median over seeds)')
+        ax.grid(alpha=0.3, which='both')
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=80)
+    plt.close(fig)
