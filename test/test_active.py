@@ -133,3 +133,13 @@ def test_flight_rule_prefers_the_informative_target_it_can_reach():
     assert q == 2 and score > 0
     q, _ = flight_select(gp, cand, [-0.8, 0.0], acc=0.16, v_max=0.6, t0=2.5)
     assert q == 1
+
+
+def test_the_default_rule_is_alc_as_measured_across_systems():
+    from blimp_learning.active import DEFAULT_RULE
+    gp, C = random_model()
+    default = select(gp, C, k=4, rng=3)
+    np.testing.assert_array_equal(default, select(gp, C, k=4, rule='alc', rng=3))
+    # Not the rule it replaced: MI picks other points from the same reference set.
+    assert not np.array_equal(default, select(gp, C, k=4, rule='mi', rng=3))
+    assert DEFAULT_RULE == 'alc'

@@ -143,3 +143,10 @@ def test_grid_rule_on_the_cartpole_lattice_reaches_every_face_of_the_box():
 
     assert cover(np.vstack([X, picked])) <= 1 / 3 + 1e-9
     assert cover(np.vstack([X, G[rng.choice(len(G), 32, replace=False)]])) > 1 / 3 + 1e-9
+
+
+def test_the_loop_without_a_rule_runs_the_default_alc():
+    default, alc = learner(None, seed=2), learner('alc', seed=2)
+    assert default.batch == alc.batch == 1
+    assert default.picked_ == alc.picked_
+    assert default.picked_ != learner('mi', seed=2).picked_

@@ -26,9 +26,11 @@ from scipy.linalg import solve_triangular
 from .gain import gp_of, joint_gain
 
 RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid')
-# Measured (docs/results/blimp/summary.md, 15 seeds, Δ targets): MI reaches random's 56-point
-# error on both outputs with 31 points (medians: 33), ALC 36 (44), joint 46 (37), paper 48 (56).
-DEFAULT_RULE = 'mi'
+# Measured across systems (docs/results/offline_rules/summary.md: paper blimp, cart-pole, held-out
+# heave model, 20 seeds, Δ targets, 20/40/final points): ALC is the only rule never significantly
+# worse than random points (0 of 24 comparisons; geometric-mean error ratio 0.83). MI, best on the
+# paper blimp alone (0.74), is 1.3–20× random on the cart-pole's x and ẋ at 40 and 48 points.
+DEFAULT_RULE = 'alc'
 DEFAULT_REF_SIZE = 200
 
 
@@ -106,7 +108,7 @@ def _grid_pick(gp, candidates: np.ndarray, k: int) -> np.ndarray:
 
 def select(model, candidates, k: int = 1, rule: Optional[str] = None, rng=None,
            return_gains: bool = False, ref_size: int = DEFAULT_REF_SIZE):
-    """Indices (k,) of the candidates (n, D) to observe next, by ``rule`` (None = the default).
+    """Indices (k,) of the candidates (n, D) to observe next, by ``rule`` (None = ``DEFAULT_RULE``, alc).
 
     ``return_gains`` also returns the score of each pick at the time it was picked (for the
     stop rule: in nats for paper, joint and mi; a variance reduction for alc; 0 for the

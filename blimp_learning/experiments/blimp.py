@@ -38,7 +38,8 @@ FULL = tuple(m.name for m in METHODS if m.name not in ('alc', 'mi'))
 PAIRS = (('ig', 'random'), ('ig', 'indep-random'), ('random', 'indep-random'),
          ('ig-delta', 'random-delta'), ('mi-delta', 'random-delta'), ('ig-delta', 'ig'))
 REFERENCE = {m.name: ('random-delta' if m.output == 'delta' else 'random') for m in METHODS}
-# DEFAULT_RULE candidates: the informative rules with the DynamicsModel's default (Δ) targets.
+# The informative rules with the DynamicsModel's default (Δ) targets, ranked by points to random's
+# error on this blimp; DEFAULT_RULE itself is chosen across systems (experiments/rules.py).
 DEFAULT_GROUP = ('ig-delta', 'joint-delta', 'alc-delta', 'mi-delta')
 PLOT_DIMS = (0, 1, 2)
 
