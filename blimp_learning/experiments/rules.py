@@ -182,7 +182,8 @@ def summary(rows: List[dict], setups: Dict[str, Setup], header: str) -> Tuple[st
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of `blimp experiment rules`."""
-    parser.add_argument('--seeds', type=int, default=10, help='seeds per system (default 10)')
+    parser.add_argument('--seeds', type=int, default=20,
+                        help='seeds per system (default 20: the committed run)')
     parser.add_argument('--first-seed', type=int, default=100,
                         help='the first seed (default 100: not the seeds 0–14 the blimp experiment chose on)')
     parser.add_argument('--systems', nargs='+', default=['blimp', 'cartpole', 'held-out'],
