@@ -162,3 +162,28 @@ def test_target_and_jacobians_pair_only_from_one_publication(graph):
     assert ctrl.model_seq is None
     peer.jac.publish(msgs.jacobians_to_msg(2.0, 5, DT, A, B, A @ s_star))
     assert graph.spin_until(lambda: ctrl.model_seq == 5, 10)
+
+
+OLD_RUNUP = """/**/blimp_controller_node:
+  ros__parameters:
+    Q: [10.0, 1.0]
+    {line}
+"""
+
+
+@pytest.mark.parametrize('line,old,new', [
+    ('runup_scale: 2.0', 'runup_scale', 'runup.scale'),
+    ('runup: false', 'runup', 'runup.enabled'),
+    ('recover_margin: [1.0, 0.5]', 'recover_margin', 'runup.recover_margin'),
+])
+def test_a_params_file_with_a_run_up_setting_under_its_old_name_is_refused(graph, tmp_path, line, old, new):
+    # rclpy ignores an undeclared parameter: the file would otherwise run on the default run-up.
+    from blimp_sim.sim_node import parameter_overrides_from_yaml
+    path = tmp_path / 'controller.yaml'
+    path.write_text(OLD_RUNUP.format(line=line))
+    overrides = parameter_overrides_from_yaml(str(path), 'blimp_controller_node')
+    with pytest.raises(ConfigError, match=f'^parameter {old}: renamed {new}$'):
+        ControllerNode(context=graph.context, parameter_overrides=overrides)
+    ctrl = graph.add(ControllerNode(context=graph.context))
+    result = ctrl.set_parameters([Parameter(old, value=2.0)])[0]
+    assert not result.successful and ctrl.config.runup.scale == 1.5

@@ -36,6 +36,21 @@ from typing import Optional, Tuple
 import control
 import numpy as np
 
+# The run-up settings' parameter names before they moved under ``runup.``: old -> new. rclpy
+# ignores an undeclared parameter, so a params file with an old name would run on the default.
+RENAMED = {
+    'runup': 'runup.enabled',
+    'runup_min_speed': 'runup.min_speed',
+    'runup_scale': 'runup.scale',
+    'runup_margin': 'runup.margin',
+    'runup_tolerance': 'runup.tolerance',
+    'overshoot': 'runup.overshoot',
+    'recover_margin': 'runup.recover_margin',
+    'recover_inset': 'runup.recover_inset',
+    'hold_limit': 'runup.hold_limit',
+    'nominal_authority': 'runup.nominal_authority',
+}
+
 
 class ModelRejected(ValueError):
     """The linear model cannot be tracked (non-finite, wrong shape or uncontrollable)."""

@@ -22,7 +22,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
-from blimp_learning.control.lqr import LQRTracker, RunupParams, validate_weights
+from blimp_learning.control.lqr import RENAMED, LQRTracker, RunupParams, validate_weights
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.nodes.common import (
     LATCHED_QOS,
@@ -116,7 +116,8 @@ class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__('blimp_controller_node', **kwargs)
         self.config = declare_config(self, ControllerConfig, on_change=self._apply,
-                                     read_only=('diagnostics_period', 'source_check_period'))
+                                     read_only=('diagnostics_period', 'source_check_period'),
+                                     renamed=RENAMED)
         self.log = RateLimitedLog(self.get_logger(), self.config.warn_period)
         self.supervisor = Supervisor(*self._supervisor_settings(self.config), warn=self.log.warn)
         self.counts: Counter = self.supervisor.counts
