@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from blimp_learning.bag.settings import load_settings, with_changes
+from blimp_learning.bag.settings import load_settings, tracker_settings, with_changes
 from blimp_learning.learner import LearnerConfig
 from blimp_learning.loop import ClosedLoop, held_out_set, rmse
 from blimp_sim.heave import BlimpHeave
@@ -50,7 +50,8 @@ def closed_loop(seed: int = 0, **changes) -> ClosedLoop:
     """The numpy closed loop with config/learner.yaml, its learner's cycles timed in wall seconds."""
     model = BlimpHeave.realistic()
     loop = ClosedLoop(Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0)),
-                      learner_config(seed=seed, **changes), np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
+                      learner_config(seed=seed, **changes),
+                      *tracker_settings(ROOT / 'config/controller.yaml'))
     loop.cycle_wall = []
     core = loop.learner.cycle
 

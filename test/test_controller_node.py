@@ -1,14 +1,25 @@
 """The controller node over real DDS: tracking, model_seq pairing and every fallback."""
+from pathlib import Path
+
 import numpy as np
 import pytest
+import yaml
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
+from blimp_learning.bag.settings import EvalError, tracker_settings
+from blimp_learning.learner import LearnerConfig
+from blimp_learning.loop import ClosedLoop
 from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS, ConfigError
 from blimp_learning.nodes.controller import ControllerNode
+from blimp_sim.heave import BlimpHeave
+from blimp_sim.sim_node import parameter_overrides_from_yaml
+from blimp_sim.simulation import CommandHold, Simulation
+
+CONFIG = Path(__file__).resolve().parents[1] / 'config'
 
 DT = 0.25
 A = np.array([[1.0, DT], [0.0, 1.0]])
@@ -178,7 +189,6 @@ OLD_RUNUP = """/**/blimp_controller_node:
 ])
 def test_a_params_file_with_a_run_up_setting_under_its_old_name_is_refused(graph, tmp_path, line, old, new):
     # rclpy ignores an undeclared parameter: the file would otherwise run on the default run-up.
-    from blimp_sim.sim_node import parameter_overrides_from_yaml
     path = tmp_path / 'controller.yaml'
     path.write_text(OLD_RUNUP.format(line=line))
     overrides = parameter_overrides_from_yaml(str(path), 'blimp_controller_node')
@@ -187,3 +197,31 @@ def test_a_params_file_with_a_run_up_setting_under_its_old_name_is_refused(graph
     ctrl = graph.add(ControllerNode(context=graph.context))
     result = ctrl.set_parameters([Parameter(old, value=2.0)])[0]
     assert not result.successful and ctrl.config.runup.scale == 1.5
+
+
+@pytest.mark.parametrize('edit', [{}, {'Q': [4.0, 1.0, 1.0, 2.0], 'R': [0.5], 'tolerance': [0.1, 0.2]}])
+def test_the_numpy_loop_reads_the_controller_yaml_as_the_node_does(graph, tmp_path, edit):
+    doc = yaml.safe_load((CONFIG / 'controller.yaml').read_text())
+    doc['/**/blimp_controller_node']['ros__parameters'].update(edit)
+    path = tmp_path / 'controller.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=parameter_overrides_from_yaml(
+        str(path), 'blimp_controller_node')))
+    loop = ClosedLoop(Simulation(BlimpHeave.realistic(), [0.0, 0.0], 0, CommandHold([0.0], 1.0)),
+                      LearnerConfig(), *tracker_settings(path))
+    for name in ('Q', 'R', 'tolerance'):
+        np.testing.assert_array_equal(getattr(loop.tracker, name), getattr(ctrl.tracker, name), err_msg=name)
+    if edit:
+        np.testing.assert_array_equal(loop.tracker.Q, [[4.0, 1.0], [1.0, 2.0]])
+        np.testing.assert_array_equal(loop.tracker.tolerance, [0.1, 0.2])
+
+
+def test_the_numpy_loop_reader_names_a_bad_weight_and_defaults_a_missing_one(tmp_path):
+    path = tmp_path / 'controller.yaml'
+    path.write_text(OLD_RUNUP.format(line='R: [1.0, 2.0]'))
+    with pytest.raises(EvalError, match='controller.yaml: parameter R: expected 1'):
+        tracker_settings(path)
+    path.write_text(OLD_RUNUP.format(line='tolerance: [0.1, 0.1]'))
+    settings = tracker_settings(path)   # R left out: the node's default
+    np.testing.assert_array_equal(settings.R, [[1.0]])
+    np.testing.assert_array_equal(settings.tolerance, [0.1, 0.1])

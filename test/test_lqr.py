@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from blimp_learning.control.lqr import LQRTracker, ModelRejected, RunupParams, validate_weights
+from blimp_learning.control.lqr import LQRTracker, ModelRejected, RunupParams, validate_weights, weight_matrix
 
 DT = 0.25
 
@@ -273,3 +273,11 @@ def test_recovery_survives_a_wrong_learned_linearisation():
         if tr.phase != 'recover':
             break
     assert np.all(np.abs(s) <= [1.0, 0.6])
+
+
+def test_weight_matrix_of_a_diagonal_or_a_row_major_parameter():
+    np.testing.assert_array_equal(weight_matrix([10, 1], 2, 'Q'), [[10.0, 0.0], [0.0, 1.0]])
+    np.testing.assert_array_equal(weight_matrix([4.0, 1.0, 1.0, 2.0], 2, 'Q'), [[4.0, 1.0], [1.0, 2.0]])
+    np.testing.assert_array_equal(weight_matrix([0.5], 1, 'R'), [[0.5]])
+    with pytest.raises(ValueError, match=r'^parameter Q: expected 2 \(diagonal\) or 4 values, got 3$'):
+        weight_matrix([1.0, 2.0, 3.0], 2, 'Q')

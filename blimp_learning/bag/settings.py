@@ -7,12 +7,19 @@ the robot ran (docs/architecture.md §8). No rclpy.
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, Optional, Union
+from typing import Dict, NamedTuple, Optional, Union
 
 import numpy as np
 
 from blimp_learning import params_file
 from blimp_learning.bag.run import Run
+from blimp_learning.control.lqr import (
+    DEFAULT_Q,
+    DEFAULT_R,
+    DEFAULT_TOLERANCE,
+    validate_weights,
+    weight_matrix,
+)
 from blimp_learning.learner import LearnerConfig, renamed_settings
 from blimp_learning.params_file import ParamsFileError
 
@@ -31,7 +38,15 @@ class RunSettings:
     learner: LearnerConfig
     retrain_period: float = 2.5
     dt_tolerance: float = 0.2
-    tolerance: np.ndarray = field(default_factory=lambda: np.array([0.05, 0.05]))
+    tolerance: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_TOLERANCE))
+
+
+class TrackerSettings(NamedTuple):
+    """The controller's LQR weights and tolerance, in the order ``loop.ClosedLoop`` takes them."""
+
+    Q: np.ndarray          # (n, n)
+    R: np.ndarray          # (m, m)
+    tolerance: np.ndarray  # (n,)
 
 
 def _ros_parameters(path: Union[str, Path], node: str) -> dict:
@@ -71,10 +86,27 @@ def load_settings(learner_yaml, controller_yaml=None, rule: Optional[str] = None
     settings = RunSettings(config, float(values.get('retrain_period', 2.5)),
                            float(values.get('dt_tolerance', 0.2)))
     if controller_yaml is not None:
-        tol = _ros_parameters(controller_yaml, 'blimp_controller_node').get('tolerance')
-        if tol is not None:
-            settings.tolerance = np.asarray(tol, dtype=float)
+        settings.tolerance = tracker_settings(controller_yaml).tolerance
     return settings
+
+
+def tracker_settings(controller_yaml, n_states: int = 2, n_actions: int = 1) -> TrackerSettings:
+    """Q, R and tolerance of a controller params file, as the controller node reads them.
+
+    A parameter the file leaves out has the node's default; EvalError naming the file and the
+    parameter for a wrong size or a weight that is not positive (semi-)definite.
+    """
+    values = _ros_parameters(controller_yaml, 'blimp_controller_node')
+    try:
+        Q = weight_matrix(values.get('Q', DEFAULT_Q), n_states, 'Q')
+        R = weight_matrix(values.get('R', DEFAULT_R), n_actions, 'R')
+        validate_weights(Q, R, n_states, n_actions)
+        tolerance = np.asarray(values.get('tolerance', DEFAULT_TOLERANCE), dtype=float)
+        if tolerance.shape != (n_states,) or not np.all(tolerance > 0):
+            raise ValueError(f'parameter tolerance: must be {n_states} positive values')
+    except (TypeError, ValueError) as exc:
+        raise EvalError(f'{controller_yaml}: {exc}') from None
+    return TrackerSettings(Q, R, tolerance)
 
 
 

@@ -52,8 +52,25 @@ RENAMED = {
 }
 
 
+# The controller node's defaults for the parameters Q, R (diagonals) and tolerance.
+DEFAULT_Q, DEFAULT_R, DEFAULT_TOLERANCE = (10.0, 1.0), (1.0,), (0.05, 0.05)
+
+
 class ModelRejected(ValueError):
     """The linear model cannot be tracked (non-finite, wrong shape or uncontrollable)."""
+
+
+def weight_matrix(values, n: int, name: str) -> np.ndarray:
+    """The (n, n) weight matrix of a parameter: n values (its diagonal) or n*n (row-major).
+
+    ValueError naming ``name`` for any other number of values.
+    """
+    v = np.ravel(np.asarray(values, dtype=float))
+    if v.size == n:
+        return np.diag(v)
+    if v.size == n * n:
+        return v.reshape(n, n)
+    raise ValueError(f'parameter {name}: expected {n} (diagonal) or {n * n} values, got {v.size}')
 
 
 def validate_weights(Q, R, n_states: int, n_actions: int) -> Tuple[np.ndarray, np.ndarray]:

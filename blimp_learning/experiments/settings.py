@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from blimp_learning.bag.settings import load_settings, with_changes
+from blimp_learning.bag.settings import load_settings, tracker_settings, with_changes
 from blimp_learning.learner import LearnerConfig
 from blimp_learning.loop import ClosedLoop, flight_checkpoints, held_out_set, nominal_rmse, rmse
 from blimp_learning.share import config_dir
@@ -39,7 +39,7 @@ def fly(seed: int, blimp: dict, duration: float, changes: dict) -> list:
     model = BlimpHeave.realistic(**blimp)
     config = with_changes(learner_config(), seed=seed, **changes).validate()
     loop = ClosedLoop(Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0)), config,
-                      np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
+                      *tracker_settings(config_dir() / 'controller.yaml'))
     rows = []
     for t in flight_checkpoints(duration):
         loop.run(t - loop.sim.t)

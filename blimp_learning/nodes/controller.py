@@ -22,7 +22,16 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
-from blimp_learning.control.lqr import RENAMED, LQRTracker, RunupParams, validate_weights
+from blimp_learning.control.lqr import (
+    DEFAULT_Q,
+    DEFAULT_R,
+    DEFAULT_TOLERANCE,
+    RENAMED,
+    LQRTracker,
+    RunupParams,
+    validate_weights,
+    weight_matrix,
+)
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.nodes.common import (
     LATCHED_QOS,
@@ -39,23 +48,13 @@ N_STATES, N_ACTIONS = 2, 1
 DT_MATCH = 1e-6   # relative: the Jacobians carry the learner's configured dt, a number like ours
 
 
-def _square(values, n: int, name: str) -> np.ndarray:
-    """A weight matrix from a parameter: n values (diagonal) or n*n (row-major)."""
-    v = np.asarray(values, dtype=float)
-    if v.size == n:
-        return np.diag(v)
-    if v.size == n * n:
-        return v.reshape(n, n)
-    raise ValueError(f'parameter {name}: expected {n} (diagonal) or {n * n} values, got {v.size}')
-
-
 @dataclass
 class ControllerConfig:
     """Parameters of the controller node (SI units)."""
 
-    Q: tuple = (10.0, 1.0)
-    R: tuple = (1.0,)
-    tolerance: tuple = (0.05, 0.05)
+    Q: tuple = DEFAULT_Q
+    R: tuple = DEFAULT_R
+    tolerance: tuple = DEFAULT_TOLERANCE
     x_lo: tuple = (-1.0, -0.6, -1.0)
     x_hi: tuple = (1.0, 0.6, 1.0)
     safe_command: float = 0.0
@@ -70,15 +69,18 @@ class ControllerConfig:
     # Wall s between looks at the publishers of the state and the learner's topics; 0: off.
     source_check_period: float = 1.0
 
+    def weights(self) -> tuple:
+        """The matrices (Q, R) of parameters Q and R; ValueError naming a wrong size."""
+        return weight_matrix(self.Q, N_STATES, 'Q'), weight_matrix(self.R, N_ACTIONS, 'R')
+
     def tracker(self) -> LQRTracker:
         """The LQRTracker of these settings; ValueError naming a bad one."""
-        return LQRTracker(_square(self.Q, N_STATES, 'Q'), _square(self.R, N_ACTIONS, 'R'), self.tolerance,
-                          runup=self.runup, dt=self.dt,
+        return LQRTracker(*self.weights(), self.tolerance, runup=self.runup, dt=self.dt,
                           box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES])
 
     def validate(self) -> 'ControllerConfig':
         """Raise ValueError naming the first bad parameter; return self."""
-        Qm, Rm = _square(self.Q, N_STATES, 'Q'), _square(self.R, N_ACTIONS, 'R')
+        Qm, Rm = self.weights()
         try:
             validate_weights(Qm, Rm, N_STATES, N_ACTIONS)
         except ValueError as exc:
