@@ -92,12 +92,17 @@ def cycles_in_flight(hours: float, marks) -> tuple:
     return out, loop
 
 
+def transition_arrays(transitions) -> tuple:
+    """(S (N, n), A (N, m), S' (N, n)) of a non-empty sequence of transitions."""
+    return tuple(np.stack([getattr(tr, name) for tr in transitions]) for name in ('s', 'a', 's_next'))
+
+
 def sparse_vs_exact(loop: ClosedLoop) -> tuple:
     """RMSE of the learner's posterior and of exact conditioning on the same transitions and params."""
     learner = loop.learner
     X, S1 = held_out_set(loop.sim.model, 500, seed=77)
     ref = copy.deepcopy(learner.model)
-    rows = learner._rows(learner.posterior)
+    rows = transition_arrays(learner.posterior)
     t0 = time.perf_counter()
     ref.condition(*rows)
     t_exact = time.perf_counter() - t0
@@ -112,7 +117,7 @@ def update_costs(loop: ClosedLoop, repeats: int = 200) -> dict:
     """Seconds per transition added and forgotten, per inducing input moved, per rebuild."""
     gp = loop.learner.model.gp
     model = loop.learner.model
-    S, A, S1 = loop.learner._rows(loop.learner.posterior)
+    S, A, S1 = transition_arrays(loop.learner.posterior)
     out = {}
     t0 = time.perf_counter()
     for k in range(repeats):
