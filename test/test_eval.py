@@ -286,3 +286,80 @@ def test_eval_cli_is_wired(tmp_path):
     proc = subprocess.run([executable('blimp'), 'eval', '--help'],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and '--allow-truncated' in proc.stdout
+
+
+# --- a loop recorded in a namespace ----------------------------------------------------------
+
+NS = '/blimp2'
+
+
+def record_in_namespace(graph, bag_dir, duration=15.0):
+    """The demo's loop (lockstep sim time) in NS, recorded there; another blimp's learner status
+    (hardware_id blimp1, other rule and seed) on the global /diagnostics, last before the bag closes."""
+    import json
+    from dataclasses import asdict
+
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+
+    from blimp_learning.learner import LearnerConfig
+    from blimp_learning.nodes.controller import ControllerNode
+    from blimp_learning.nodes.learner import LearnerNode
+    from blimp_learning.nodes.recorder import RecorderNode
+    from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
+
+    def params(file, node, **extra):
+        return parameter_overrides_from_yaml(str(ROOT / 'config' / file), node) + [
+            Parameter(k, value=v) for k, v in extra.items()]
+
+    ctx, sim_time = graph.context, {'use_sim_time': True}
+    sim = graph.add(BlimpSimNode(context=ctx, namespace=NS, parameter_overrides=params(
+        'sim.yaml', 'blimp_sim_node', publish_clock=True, lockstep=True, lockstep_timeout=0.0,
+        real_time_factor=0.0, seed=3, wait_for_subscribers=2)))
+    graph.add(LearnerNode(context=ctx, namespace=NS, parameter_overrides=params(
+        'learner.yaml', 'blimp_learner_node', inline_cycle=True, seed=3, **sim_time)))
+    graph.add(ControllerNode(context=ctx, namespace=NS, parameter_overrides=params(
+        'controller.yaml', 'blimp_controller_node', state_timeout=1e9, **sim_time)))
+    recorder = graph.add(RecorderNode(context=ctx, namespace=NS, parameter_overrides=params(
+        'recorder.yaml', 'blimp_recorder_node', output_dir=str(bag_dir), **sim_time)))
+    other = graph.add(Node('blimp_learner_node', namespace='/blimp1', context=ctx))
+    pub = other.create_publisher(DiagnosticArray, '/diagnostics', 10)
+    config = json.dumps(asdict(LearnerConfig(rule='random', seed=99)))
+
+    def other_status():
+        pub.publish(DiagnosticArray(status=[DiagnosticStatus(
+            name=LEARNER_STATUS, hardware_id='blimp1',
+            values=[KeyValue(key='transitions', value='999'), KeyValue(key='config', value=config)])]))
+    other.create_timer(0.05, other_status)
+    assert graph.spin_until(lambda: sim.sim.t >= duration, timeout=240.0, step=0.0)
+    other_status()
+    graph.spin_until(lambda: False, timeout=0.5)
+    recorder.close_bag()
+
+
+def test_eval_reads_a_loop_recorded_in_a_namespace_with_its_own_diagnostics(graph, tmp_path):
+    bag = tmp_path / 'bag'
+    record_in_namespace(graph, bag)
+    targets, hardware, last_learner = 0, {}, None
+    with AnyReader([bag], default_typestore=TYPESTORE) as reader:
+        assert {f'{NS}/blimp/state', f'{NS}/blimp/motor_cmd', f'{NS}/blimp/learner/target',
+                '/diagnostics'} <= {c.topic for c in reader.connections}
+        for conn, _, raw in reader.messages():
+            if conn.topic == f'{NS}/blimp/learner/target':
+                targets += 1
+            elif conn.topic == '/diagnostics':
+                for st in reader.deserialize(raw, conn.msgtype).status:
+                    hardware[st.hardware_id] = hardware.get(st.hardware_id, 0) + 1
+                    last_learner = st.hardware_id if st.name == LEARNER_STATUS else last_learner
+    # The other blimp's learner status is in the bag and is the last one: unfiltered, eval would
+    # re-run with its settings.
+    assert targets >= 2 and set(hardware) == {'blimp1', 'blimp2'} and last_learner == 'blimp1'
+    code, out = eval_cli(bag, '--out', tmp_path, '--no-plot', '--check')
+    assert code == 0, out
+    assert f'{targets} of {targets} recorded targets reproduced' in out
+    assert f'recorded targets, loop in namespace {NS}' in out
+    assert 'learner settings: the learner settings recorded in the bag' in out
+    left_out = hardware['blimp1']
+    assert f'/diagnostics: the statuses of hardware_id blimp2 only; left out blimp1 {left_out}' in out
+    assert f'one publisher per loop topic ({NS}/blimp/state {NS}/blimp_sim_node' in out

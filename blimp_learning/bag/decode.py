@@ -11,7 +11,7 @@ the decoded arrays and the number of messages rejected.
 """
 import struct
 from collections import defaultdict
-from typing import Callable, Dict, List, Tuple
+from typing import Callable, Dict, List, Optional, Tuple
 
 import numpy as np
 
@@ -257,17 +257,25 @@ def decode_jacobians(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[Jacobians, int
 
 # --- /diagnostics and /clock (few messages: rosbags' deserializer) ----------------------------
 
-def decode_diagnostics(t_ns: np.ndarray, raw: List[bytes]) -> Diagnostics:
-    """/diagnostics, one row per DiagnosticStatus (undecodable messages skipped)."""
+def decode_diagnostics(t_ns: np.ndarray, raw: List[bytes], hardware_id: Optional[str] = None) -> Diagnostics:
+    """/diagnostics, one row per DiagnosticStatus (undecodable messages skipped).
+
+    ``hardware_id``: keep only the statuses of that blimp's nodes (``Diagnostics.left_out``
+    counts the others); None keeps all.
+    """
     t, names, levels, values = [], [], [], []
+    left_out: Dict[str, int] = defaultdict(int)
     for k, data in enumerate(raw):
         msg = deserialize(data, CONTRACT[DIAGNOSTICS].msgtype)
         for status in (msg.status if msg is not None else []):
+            if hardware_id is not None and status.hardware_id != hardware_id:
+                left_out[status.hardware_id] += 1
+                continue
             t.append(t_ns[k] * 1e-9)
             names.append(status.name)
             levels.append(int(status.level))
             values.append({kv.key: kv.value for kv in status.values})
-    return Diagnostics(np.asarray(t, float), names, np.asarray(levels, np.int8), values)
+    return Diagnostics(np.asarray(t, float), names, np.asarray(levels, np.int8), values, dict(left_out))
 
 
 def decode_clock(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[np.ndarray, int]:

@@ -5,7 +5,8 @@ the recorded targets, prints the learning curve (RMSE of the next state at each 
 size, on the run's held-out transitions and against the noise-free sim) and the controller's
 tracking, says whether a loop topic had more than one publisher (``provenance``), and writes
 ``<bag>_eval.csv`` and ``<bag>_eval.png`` beside the bag (or in ``--out``). Bad input: one
-line on stderr, exit 1.
+line on stderr, exit 1. A loop recorded in a namespace is read with the /diagnostics statuses
+of that namespace's nodes only (``reader.loop_view``; the report counts those left out).
 """
 import csv
 import logging
@@ -17,7 +18,7 @@ import numpy as np
 
 from blimp_learning.bag import inference, rerun, tracking
 from blimp_learning.bag.provenance import provenance
-from blimp_learning.bag.reader import BagError, open_bag, read_run
+from blimp_learning.bag.reader import BagError, hardware_id, loop_view, open_bag, read_run
 from blimp_learning.bag.settings import (
     EvalError,
     learner_counts,
@@ -74,7 +75,7 @@ def run(args) -> int:
     reader_log = logging.getLogger('blimp_learning.bag.scan')
     disabled, reader_log.disabled = reader_log.disabled, True   # the recovery note is ours to print
     try:
-        bag = open_bag(args.bag)
+        bag = loop_view(open_bag(args.bag))
         if bag.recovery and not args.allow_truncated:
             return _fail(f'{bag.recovery} (the bag is truncated; --allow-truncated evaluates that part)')
         run_ = read_run(bag, require=(STATE, COMMAND))
@@ -186,8 +187,13 @@ def print_report(r: dict, out) -> None:
     c = r['settings'].learner
     span = run_.states.stamp[-1] - run_.states.stamp[0] if len(run_.states.stamp) else 0.0
     w = out.write
+    ns = r['bag'].namespace
     w(f'bag {r["bag"].path}: {len(run_.states.t)} states over {span:.1f} s, '
-      f'{len(run_.targets.t)} recorded targets\n')
+      f'{len(run_.targets.t)} recorded targets' + (f', loop in namespace {ns}' if ns else '') + '\n')
+    others = run_.diagnostics.left_out
+    if others:
+        w(f'/diagnostics: the statuses of hardware_id {hardware_id(ns)} only; left out '
+          + ', '.join(f'{hw or "(none)"} {n}' for hw, n in sorted(others.items())) + '\n')
     rejected = ', '.join(f'{k} {v}' for k, v in sorted(tr.rejected.items())) or 'none'
     w(f'transitions: {len(tr)} accepted, rejected: {rejected}\n')
     w(f'sources: {r["sources"].describe()}\n')

@@ -9,12 +9,11 @@ from collections import Counter
 from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
+from blimp_learning.bag.reader import LOOP_TOPICS
 from blimp_learning.bag.run import Run
 from blimp_learning.bag.scan import Bag
-from blimp_learning.contract import COMMAND, JACOBIANS, STATE, TARGET
 from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
 
-LOOP_TOPICS = (STATE, COMMAND, TARGET, JACOBIANS)
 ERROR = 2   # diagnostic_msgs/DiagnosticStatus.ERROR
 
 
@@ -24,6 +23,7 @@ class Provenance:
 
     log: Optional[SourceLog]                  # the recorder's log, None if the bag has none
     note: str = ''                            # why there is no log
+    topics: tuple = LOOP_TOPICS               # the loop topics as recorded (in the run's namespace)
     crowded: List[str] = field(default_factory=list)   # loop topics with > 1 publisher at once
     guard_errors: Dict[str, int] = field(default_factory=dict)  # ERROR statuses per check name
 
@@ -47,12 +47,15 @@ class Provenance:
         if self.log is None:
             return f'publishers not recorded ({self.note}); no node reported more than one source'
         names = ', '.join(f'{t} {" ".join(self.log.nodes[t]) or "-"}'
-                          for t in LOOP_TOPICS if t in self.log.nodes)
+                          for t in self.topics if t in self.log.nodes)
         return f'one publisher per loop topic ({names})'
 
 
 def provenance(bag: Bag, run: Run) -> Provenance:
-    """What ``bag`` and its /diagnostics say about the sources of the loop topics."""
+    """What ``bag`` and its /diagnostics say about the sources of the loop topics.
+
+    The recorder logs the topics by their recorded names: in ``Bag.namespace``'s.
+    """
     custom = (bag.metadata or {}).get('custom_data') or {}
     log, note = None, 'no metadata.yaml' if bag.metadata is None else 'no publisher log in metadata.yaml'
     if CUSTOM_DATA_KEY in custom:
@@ -63,4 +66,5 @@ def provenance(bag: Bag, run: Run) -> Provenance:
     d = run.diagnostics
     errors = Counter(name for name, level in zip(d.name, d.level, strict=True)
                      if name.endswith('/sources') and level == ERROR)
-    return Provenance(log, '' if log else note, log.crowded(LOOP_TOPICS) if log else [], dict(errors))
+    topics = tuple(bag.namespace + t for t in LOOP_TOPICS)
+    return Provenance(log, '' if log else note, topics, log.crowded(topics) if log else [], dict(errors))

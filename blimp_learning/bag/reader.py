@@ -6,6 +6,8 @@ Two levels:
   recovering a file cut short; ``Bag.recovery`` says what was recovered.
 * ``read_run(path_or_bag) -> Run`` (``bag.run``): the contract topics decoded into arrays
   (``bag.decode``), for offline evaluation (transitions, learning curves) without a ROS graph.
+* ``loop_view(bag) -> Bag``: a bag recorded in a namespace (``/blimp2/blimp/state``, ...) seen
+  with its contract topics under their root names, so the readers above take it as it is.
 
 Every problem with the input is a ``BagError`` whose message is one line naming the path.
 """
@@ -17,7 +19,33 @@ from blimp_learning.bag.run import Run
 from blimp_learning.bag.scan import Bag, BagError, open_bag
 from blimp_learning.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
 
-__all__ = ['Bag', 'BagError', 'Run', 'check_types', 'open_bag', 'read_run']
+__all__ = ['Bag', 'BagError', 'Run', 'check_types', 'hardware_id', 'loop_view', 'open_bag', 'read_run']
+LOOP_TOPICS = (STATE, COMMAND, TARGET, JACOBIANS)   # the topics of one loop, named at the root
+
+
+def hardware_id(namespace: str) -> str:
+    """The hardware_id of the /diagnostics statuses of nodes in ``namespace`` (as the nodes set it).
+
+    The namespace without its slashes (``blimp2`` in /blimp2), ``blimp`` at the root.
+    """
+    return namespace.strip('/') or 'blimp'
+
+
+def loop_view(bag: Bag) -> Bag:
+    """``bag`` with the contract topics of the namespace they were recorded in under their root names.
+
+    ``Bag.namespace`` of the view says which ('' at the root: ``bag`` itself); ``read_run`` and
+    ``bag.rerun`` then keep the /diagnostics statuses of that namespace's nodes only (the topic
+    is global: other blimps' statuses are in it). BagError if contract topics of more than one
+    namespace are recorded.
+    """
+    spaces = sorted({name[:-len(root)] for name in bag.topics for root in LOOP_TOPICS if name.endswith(root)})
+    if len(spaces) > 1:
+        raise BagError(f'{bag.path}: loop topics of {len(spaces)} namespaces recorded '
+                       f'({", ".join(ns or "/" for ns in spaces)}); one loop per bag can be read')
+    if not spaces or not spaces[0]:
+        return bag
+    return bag.renamed({spaces[0] + name: name for name in LOOP_TOPICS}, spaces[0])
 
 
 def check_types(bag: Bag, require: Sequence[str] = ()) -> None:
@@ -48,7 +76,7 @@ def read_run(bag: Union[str, Path, Bag], require: Sequence[str] = (STATE, COMMAN
     commands, rejected[COMMAND] = decode.decode_commands(*bag.raw(COMMAND))
     targets, rejected[TARGET] = decode.decode_targets(*bag.raw(TARGET))
     jacobians, rejected[JACOBIANS] = decode.decode_jacobians(*bag.raw(JACOBIANS))
-    diagnostics = decode.decode_diagnostics(*bag.raw(DIAGNOSTICS))
+    diagnostics = decode.decode_diagnostics(*bag.raw(DIAGNOSTICS), hardware_id(bag.namespace))
     clock, rejected[CLOCK] = decode.decode_clock(*bag.raw(CLOCK))
     return Run(bag.path, states, commands, targets, jacobians, diagnostics, clock,
                {name: topic.count for name, topic in bag.topics.items()},

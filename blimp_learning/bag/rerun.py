@@ -22,6 +22,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from blimp_learning.bag import decode
+from blimp_learning.bag.reader import hardware_id
 from blimp_learning.bag.run import Run
 from blimp_learning.bag.scan import Bag
 from blimp_learning.bag.settings import LEARNER_STATUS, RunSettings, with_changes
@@ -94,12 +95,16 @@ class Cycle:
 
 
 def recorded_cycles(bag: Bag) -> List[Cycle]:
-    """The learner's cycles from its /diagnostics statuses (header stamp, ``transitions``)."""
+    """The learner's cycles from its /diagnostics statuses (header stamp, ``transitions``).
+
+    Only the statuses of the learner in the bag's namespace (``reader.loop_view``).
+    """
     cycles = []
+    ours = hardware_id(bag.namespace)
     for msg in bag.messages([DIAGNOSTICS]):
         m = bag.decode(msg)
         for st in m.status:
-            if st.name != LEARNER_STATUS:
+            if st.name != LEARNER_STATUS or st.hardware_id != ours:
                 continue
             values = {kv.key: kv.value for kv in st.values}
             # The node's clock time is now().nanoseconds * 1e-9: the same float from the same ns.

@@ -58,12 +58,17 @@ class Jacobians:
 
 @dataclass
 class Diagnostics:
-    """/diagnostics, one row per DiagnosticStatus: ``t``, ``level`` (N,); ``name``, ``values`` lists."""
+    """/diagnostics, one row per DiagnosticStatus: ``t``, ``level`` (N,); ``name``, ``values`` lists.
+
+    /diagnostics is global: ``left_out`` counts, per hardware_id, the statuses of other blimps'
+    nodes that were not kept.
+    """
 
     t: np.ndarray
     name: List[str]
     level: np.ndarray
     values: List[Dict[str, str]]
+    left_out: Dict[str, int] = field(default_factory=dict)
 
     def series(self, key: str, name: Optional[str] = None) -> Tuple[np.ndarray, np.ndarray]:
         """(t, value) of one key as floats, rows without a numeric value dropped."""

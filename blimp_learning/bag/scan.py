@@ -6,8 +6,9 @@ disk full) is read up to its last complete record, and ``Bag.recovery`` says wha
 recovered. Every problem with the input is a ``BagError`` whose message is one line naming the
 path.
 """
+import copy
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from io import BufferedReader
 from pathlib import Path
 from typing import Dict, Iterator, List, Optional, Sequence, Tuple, Union
@@ -73,12 +74,14 @@ class Bag:
 
     Messages are kept in recording order (the order the recorder received them), which is the
     order a replay must reproduce; timestamps are the recorder's clock (sim time in sim runs).
+    ``namespace``: the one a view of the bag (``renamed``) moved to the root ('' for none).
     """
 
     def __init__(self, path: Path, files: List[Path], metadata: Optional[dict]):
         self.path, self.files, self.metadata = path, files, metadata
         self.topics: Dict[str, Topic] = {}
         self.recovery: Optional[str] = None
+        self.namespace = ''
         self._names: List[str] = []          # connection index -> topic
         self._index = np.zeros(0, np.int32)  # per message: connection index
         self.timestamps = np.zeros(0, np.int64)
@@ -107,6 +110,19 @@ class Bag:
         ci = self._names.index(topic)
         sel = np.flatnonzero(self._index == ci)
         return self.timestamps[sel], [self._data[k] for k in sel]
+
+    def renamed(self, names: Dict[str, str], namespace: str = '') -> 'Bag':
+        """A view of the same messages with topics renamed (``names``: recorded name -> new name).
+
+        BagError if two topics would get one name.
+        """
+        new = [names.get(n, n) for n in self._names]
+        if len(set(new)) < len(new):
+            raise BagError(f'{self.path}: renaming {names} would merge two topics')
+        view = copy.copy(self)
+        view._names, view.namespace = new, namespace
+        view.topics = {names.get(n, n): replace(t, name=names.get(n, n)) for n, t in self.topics.items()}
+        return view
 
     def decode(self, msg: BagMessage):
         """The message as a rosbags dataclass (fields named as in the .msg)."""
