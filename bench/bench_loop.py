@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from blimp_learning.bag.settings import load_settings, with_changes
+from blimp_learning.bag.settings import load_settings, tracker_settings, with_changes
 from blimp_learning.learner import LearnerConfig
 from blimp_learning.loop import ClosedLoop, held_out_set, rmse
 from blimp_sim.heave import BlimpHeave
@@ -50,7 +50,8 @@ def closed_loop(seed: int = 0, **changes) -> ClosedLoop:
     """The numpy closed loop with config/learner.yaml, its learner's cycles timed in wall seconds."""
     model = BlimpHeave.realistic()
     loop = ClosedLoop(Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0)),
-                      learner_config(seed=seed, **changes), np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
+                      learner_config(seed=seed, **changes),
+                      *tracker_settings(ROOT / 'config/controller.yaml'))
     loop.cycle_wall = []
     core = loop.learner.cycle
 
@@ -91,12 +92,17 @@ def cycles_in_flight(hours: float, marks) -> tuple:
     return out, loop
 
 
+def transition_arrays(transitions) -> tuple:
+    """(S (N, n), A (N, m), S' (N, n)) of a non-empty sequence of transitions."""
+    return tuple(np.stack([getattr(tr, name) for tr in transitions]) for name in ('s', 'a', 's_next'))
+
+
 def sparse_vs_exact(loop: ClosedLoop) -> tuple:
     """RMSE of the learner's posterior and of exact conditioning on the same transitions and params."""
     learner = loop.learner
     X, S1 = held_out_set(loop.sim.model, 500, seed=77)
     ref = copy.deepcopy(learner.model)
-    rows = learner._rows(learner.posterior)
+    rows = transition_arrays(learner.posterior)
     t0 = time.perf_counter()
     ref.condition(*rows)
     t_exact = time.perf_counter() - t0
@@ -111,7 +117,7 @@ def update_costs(loop: ClosedLoop, repeats: int = 200) -> dict:
     """Seconds per transition added and forgotten, per inducing input moved, per rebuild."""
     gp = loop.learner.model.gp
     model = loop.learner.model
-    S, A, S1 = loop.learner._rows(loop.learner.posterior)
+    S, A, S1 = transition_arrays(loop.learner.posterior)
     out = {}
     t0 = time.perf_counter()
     for k in range(repeats):

@@ -36,9 +36,41 @@ from typing import Optional, Tuple
 import control
 import numpy as np
 
+# The run-up settings' parameter names before they moved under ``runup.``: old -> new. rclpy
+# ignores an undeclared parameter, so a params file with an old name would run on the default.
+RENAMED = {
+    'runup': 'runup.enabled',
+    'runup_min_speed': 'runup.min_speed',
+    'runup_scale': 'runup.scale',
+    'runup_margin': 'runup.margin',
+    'runup_tolerance': 'runup.tolerance',
+    'overshoot': 'runup.overshoot',
+    'recover_margin': 'runup.recover_margin',
+    'recover_inset': 'runup.recover_inset',
+    'hold_limit': 'runup.hold_limit',
+    'nominal_authority': 'runup.nominal_authority',
+}
+
+
+# The controller node's defaults for the parameters Q, R (diagonals) and tolerance.
+DEFAULT_Q, DEFAULT_R, DEFAULT_TOLERANCE = (10.0, 1.0), (1.0,), (0.05, 0.05)
+
 
 class ModelRejected(ValueError):
     """The linear model cannot be tracked (non-finite, wrong shape or uncontrollable)."""
+
+
+def weight_matrix(values, n: int, name: str) -> np.ndarray:
+    """The (n, n) weight matrix of a parameter: n values (its diagonal) or n*n (row-major).
+
+    ValueError naming ``name`` for any other number of values.
+    """
+    v = np.ravel(np.asarray(values, dtype=float))
+    if v.size == n:
+        return np.diag(v)
+    if v.size == n * n:
+        return v.reshape(n, n)
+    raise ValueError(f'parameter {name}: expected {n} (diagonal) or {n * n} values, got {v.size}')
 
 
 def validate_weights(Q, R, n_states: int, n_actions: int) -> Tuple[np.ndarray, np.ndarray]:
