@@ -3,7 +3,9 @@
 A transition is (t, s, a, s'): state s at time t, the command a held until the next state s'
 one period later. The pairer rejects and counts what cannot be a clean transition; a clock
 going backwards (a sim restart, a replayed bag) or a gap resets the pairing so that no
-transition spans it.
+transition spans it. A transition also carries ``a_prev``, the command held over the period
+that ended at s (it moves a lagging motor's thrust), when that period was a clean one and None
+otherwise: after a gap, a reset or a bad state no previous command is made up.
 
 The pairer also measures the stream's period (the median of the last PERIOD_WINDOW), and
 refuses every pair while it disagrees with ``dt`` by more than STREAM_TOLERANCE: a sim at
@@ -24,12 +26,13 @@ STREAM_TOLERANCE = 0.05  # relative: a driver's jitter moves the median far less
 
 @dataclass(frozen=True)
 class Transition:
-    """One observed step: x = [s, a] → s_next."""
+    """One observed step: x = [s, a] → s_next; a_prev the command of the period before (or None)."""
 
     t: float
     s: np.ndarray
     a: np.ndarray
     s_next: np.ndarray
+    a_prev: Optional[np.ndarray] = None
 
     @property
     def x(self) -> np.ndarray:
@@ -69,6 +72,7 @@ class TransitionPairer:
         self.accepted = 0
         self._last: Optional[tuple] = None   # (t, s) of the previous state
         self._a: Optional[np.ndarray] = None  # the command currently held
+        self._a_prev: Optional[np.ndarray] = None   # the command of the last clean period, if any
         self._periods: deque = deque(maxlen=PERIOD_WINDOW)   # recent positive periods [s]
 
     @property
@@ -90,6 +94,7 @@ class TransitionPairer:
     def reset(self) -> None:
         """Forget the previous state (the held command stays: the actuator still holds it)."""
         self._last = None
+        self._a_prev = None
 
     def on_command(self, a) -> bool:
         """Hold command a from now on; False (counted) if it has the wrong size or is non-finite."""
@@ -112,10 +117,14 @@ class TransitionPairer:
             return None
         t0, s0 = last
         period = t - t0
+        # The command of the period before this one, and of this one if it is a clean period.
+        a_prev, self._a_prev = self._a_prev, None
         if period <= 0:
             self.rejected['time_backwards'] += 1
             self._last = (float(t), s)
             return None
+        if abs(period - self.dt) <= self.dt_tolerance * self.dt and self._a is not None:
+            self._a_prev = self._a.copy()
         self._periods.append(period)
         if self.period_error:
             self.rejected['stream_period'] += 1
@@ -132,4 +141,4 @@ class TransitionPairer:
             self.rejected['outside_box'] += 1
             return None
         self.accepted += 1
-        return Transition(t=t0, s=s0, a=self._a.copy(), s_next=s)
+        return Transition(t=t0, s=s0, a=self._a.copy(), s_next=s, a_prev=a_prev)

@@ -76,3 +76,48 @@ def test_no_command_yet_is_counted():
 def test_bad_box_is_an_error():
     with pytest.raises(ValueError, match='box'):
         TransitionPairer(0.25, 0.2, [1.0, 0.0, 0.0], [0.0, 1.0, 1.0])
+
+
+def test_a_prev_is_the_command_of_the_clean_period_before():
+    p = make()
+    p.on_command([0.3])
+    p.on_state(0.0, [0.0, 0.0])
+    first = p.on_state(0.25, [0.0, 0.0])
+    assert first.a_prev is None                         # nothing before the first period
+    p.on_command([-0.2])
+    second = p.on_state(0.5, [0.0, 0.0])
+    assert second.a_prev[0] == 0.3 and second.a[0] == -0.2
+    p.on_command([0.5])
+    assert p.on_state(0.75, [2.0, 0.0]) is None         # outside the box: its command is still known
+    p.on_command([0.1])
+    assert p.on_state(1.0, [0.0, 0.0]) is None          # starts outside the box
+    p.on_command([0.7])
+    assert p.on_state(1.25, [0.0, 0.0]).a_prev[0] == 0.1
+
+
+@pytest.mark.parametrize('interrupt', ['gap', 'reset', 'non_finite', 'time_backwards'])
+def test_no_a_prev_is_made_up_across_an_interruption(interrupt):
+    p = make()
+    p.on_command([0.3])
+    p.on_state(0.0, [0.0, 0.0])
+    p.on_state(0.25, [0.0, 0.0])
+    t = 0.5
+    if interrupt == 'gap':
+        p.on_state(5.0, [0.0, 0.0])
+        t = 5.25
+    elif interrupt == 'reset':
+        p.reset()
+        p.on_state(0.5, [0.0, 0.0])
+        t = 0.75
+    elif interrupt == 'non_finite':
+        p.on_state(0.5, [np.nan, 0.0])
+        p.on_state(0.75, [0.0, 0.0])
+        t = 1.0
+    else:
+        p.on_state(0.1, [0.0, 0.0])
+        t = 0.35
+    p.on_command([-0.4])
+    tr = p.on_state(t, [0.0, 0.0])
+    assert tr is not None and tr.a[0] == -0.4 and tr.a_prev is None
+    p.on_command([0.2])
+    assert p.on_state(t + 0.25, [0.0, 0.0]).a_prev[0] == -0.4   # known again after one clean period
