@@ -46,6 +46,7 @@ import numpy as np
 from blimp_learning.active import select
 from blimp_learning.active.flight import flight_select
 from blimp_learning.gp import MOGP, DynamicsModel, LinearMean
+from blimp_learning.previous_action import PreviousActionModel, with_previous
 from blimp_learning.transitions import Transition
 
 FILE_FORMAT = 'blimp_learning.OnlineLearner/1'
@@ -121,6 +122,7 @@ class LearnerConfig:
     guard: bool = True           # per output, the nominal model until the GP predicts better
     guard_z: float = 1.0         # standard errors below the slope the guard's weight is taken at
     change_threshold: float = 0.0   # mean squared standardised error that means the dynamics changed (0: off)
+    previous_action: bool = False   # the previous period's command as a model input: x = [s, a_prev, a]
 
     def validate(self) -> 'LearnerConfig':
         """Raise ValueError naming the first bad setting; return self.
@@ -156,6 +158,8 @@ class LearnerConfig:
             ('coverage_per_cycle', lambda: self.coverage_per_cycle >= 0, 'must be non-negative'),
             ('change_threshold', lambda: 0 <= self.change_threshold < np.inf, 'must be finite, ≥ 0 (0: off)'),
             ('guard_z', lambda: 0 <= self.guard_z < np.inf, 'must be finite and non-negative'),
+            ('previous_action', lambda: isinstance(self.previous_action, (bool, np.bool_)),
+             'must be true or false'),
             ('buffer_size', lambda: self.buffer_size >= 1, 'must be at least 1'),
             ('model_output', lambda: self.model_output in MODEL_OUTPUTS,
              f'must be one of {", ".join(MODEL_OUTPUTS)}'),
@@ -328,7 +332,9 @@ class OnlineLearner:
         """Buffer a transition and track how close it came to the current target.
 
         A transition with a non-finite value, or one more than a box side outside the box (its x
-        or s'), is counted under ``rejected_transition`` and never enters the model.
+        or s'; with ``previous_action`` its a_prev too), is counted under ``rejected_transition``
+        and never enters the model. With ``previous_action`` one without a_prev (after a gap) is
+        counted under ``no_previous_action`` and ``transitions`` and not buffered.
         """
         x, n = tr.x, self.n_states
         span = self.hi - self.lo
@@ -337,6 +343,18 @@ class OnlineLearner:
                 and np.all((x >= lo) & (x <= hi)) and np.all((tr.s_next >= lo[:n]) & (tr.s_next <= hi[:n]))):
             self.counts['rejected_transition'] += 1
             return
+        if self.config.previous_action:
+            if tr.a_prev is None:
+                # The first transition after a gap: no previous command is made up. Counted as
+                # observed (a bag's re-run feeds as many as the recorded count), never in the model.
+                self.counts['transitions'] += 1
+                self.counts['no_previous_action'] += 1
+                return
+            a_prev = np.ravel(np.asarray(tr.a_prev, dtype=float))
+            if not (a_prev.size == self.config.n_actions and np.all(np.isfinite(a_prev))
+                    and np.all((a_prev >= lo[n:]) & (a_prev <= hi[n:]))):
+                self.counts['rejected_transition'] += 1
+                return
         self.buffer.append(tr)
         self._pending.append(tr)
         self._last_state = tr.s_next
@@ -432,11 +450,20 @@ class OnlineLearner:
         self._active_changed = True
 
     def _rows(self, rows):
-        """(S (N, n), A (N, m), S' (N, n)) of transitions."""
+        """(S (N, n), A (N, m), S' (N, n)) of transitions; A (N, 2m) = [a_prev, a] with previous_action."""
         n, m = self.n_states, self.config.n_actions
-        return (np.array([tr.s for tr in rows]).reshape(-1, n),
-                np.array([tr.a for tr in rows]).reshape(-1, m),
+        A = np.array([tr.a for tr in rows]).reshape(-1, m)
+        if self.config.previous_action:
+            A = np.hstack([np.array([tr.a_prev for tr in rows]).reshape(-1, m), A])
+        return (np.array([tr.s for tr in rows]).reshape(-1, n), A,
                 np.array([tr.s_next for tr in rows]).reshape(-1, n))
+
+    def _model_inputs(self, X: np.ndarray) -> np.ndarray:
+        """The model's inputs at state-actions X (N, n + m): [s, a_prev, a] with a_prev = a held."""
+        if not self.config.previous_action:
+            return X
+        n = self.n_states
+        return np.hstack([X[:, :n], with_previous(X[:, :n], X[:, n:], self.config.n_actions)])
 
     def exact_reference(self):
         """The model conditioned exactly on every buffered transition, hyperparameters and guard kept.
@@ -457,7 +484,7 @@ class OnlineLearner:
         self._surprise.extend(np.mean(z2, axis=1))
         report.surprise = float(np.mean(self._surprise))
         if self._guarded():
-            nominal = self.config.nominal(S, A)
+            nominal = self.model.mean(S, A)
             delta, r = self.model.gp_mean(S, A) - nominal, S1 - nominal
             for i, q in enumerate(self._guard):
                 q.extend(zip(delta[:, i], r[:, i], strict=True))
@@ -521,10 +548,12 @@ class OnlineLearner:
         Farthest-point order from the member nearest the box centre (box-scaled distances), so a
         member joining or leaving changes few of them: ``set_inducing`` then recomputes only those.
         """
-        X = np.unique(np.array([tr.x for tr in self.active]), axis=0)
+        S, A, _ = self._rows(self.active)
+        X = np.unique(np.hstack([S, A]), axis=0)
         if len(X) <= self.config.n_inducing:
             return X
-        C = (X - self.lo) / (self.hi - self.lo)
+        lo, hi = self._model_inputs(self.lo[None])[0], self._model_inputs(self.hi[None])[0]
+        C = (X - lo) / (hi - lo)
         picked = [int(np.argmin(np.sum((C - 0.5) ** 2, axis=1)))]
         d = np.sum((C - C[picked[0]]) ** 2, axis=1)
         while len(picked) < self.config.n_inducing:
@@ -584,13 +613,14 @@ class OnlineLearner:
 
     def _new_model(self):
         c = self.config
-        length_floor = c.length_floor * (self.hi - self.lo) if c.length_floor > 0 else None
+        side = self._model_inputs(self.hi[None])[0] - self._model_inputs(self.lo[None])[0]
+        length_floor = c.length_floor * side if c.length_floor > 0 else None
         gp_kwargs = dict(restarts=c.restarts, seed=c.seed, noise_floor=c.noise_floor,
                          length_floor=length_floor)
+        model = PreviousActionModel if c.previous_action else DynamicsModel
         if c.model_output == 'residual':
-            return DynamicsModel(self.n_states, c.n_actions, output='next', mean=LinearMean(*c.prior()),
-                                 **gp_kwargs)
-        return DynamicsModel(self.n_states, c.n_actions, output=c.model_output, **gp_kwargs)
+            return model(self.n_states, c.n_actions, output='next', mean=LinearMean(*c.prior()), **gp_kwargs)
+        return model(self.n_states, c.n_actions, output=c.model_output, **gp_kwargs)
 
     def _candidates(self) -> np.ndarray:
         u = self.rng.random((self.config.n_candidates, self.lo.size))
@@ -608,17 +638,18 @@ class OnlineLearner:
             u = self.rng.random(self.lo.size)
             return [self.lo + u * (self.hi - self.lo)]
         cand = self._candidates()
+        inputs = self._model_inputs(cand)   # a target holds its a*: a_prev = a*
         if self.config.rule == 'flight' and self.n_states == 2:
             A0, B0 = self.config.prior()
             acc = float(np.abs(B0[1]).max()) / self.config.dt   # nominal ḣ change per second at |a| = 1
-            q, report.best_gain = flight_select(self.model.gp, cand, self._last_state, acc,
+            q, report.best_gain = flight_select(self.model.gp, inputs, self._last_state, acc,
                                                 float(self.hi[1]), FLIGHT_T0)
             return [cand[q]]
         rule = None if self.config.rule in ('default', 'flight') else self.config.rule
         k = self.config.targets_per_cycle
         if rule == 'paper':   # the paper asks for the argmax of every output each round
             k *= self.n_states
-        idx, gains = select(self.model.gp, cand, k, rule=rule, rng=self.rng, return_gains=True)
+        idx, gains = select(self.model.gp, inputs, k, rule=rule, rng=self.rng, return_gains=True)
         report.best_gain = float(np.max(gains)) if np.size(gains) else float('nan')
         if self.config.gain_threshold > 0 and report.best_gain < self.config.gain_threshold:
             self.converged, report.reason = True, 'best information gain below threshold'
@@ -668,7 +699,8 @@ class OnlineLearner:
     def save(self, path) -> None:
         """Write the active set and the model's params to ``path`` (.npz, no pickle; atomic)."""
         arrays = {'format': np.array(FILE_FORMAT), 'model_seq': np.array(self.model_seq),
-                  'model_output': np.array(self.config.model_output)}
+                  'model_output': np.array(self.config.model_output),
+                  'previous_action': np.array(self.config.previous_action)}
         for prefix, rows in (('', self.active), ('post_', self.posterior)):
             S, A, S1 = self._rows(rows)
             t = np.array([tr.t for tr in rows], dtype=float).reshape(-1, 1)
@@ -688,6 +720,13 @@ class OnlineLearner:
             np.savez(f, **arrays)
         os.replace(tmp, path)
 
+    def _transitions(self, t, S, A, S1) -> List[Transition]:
+        """Transitions of saved rows (``_rows``' layout: A holds [a_prev, a] with previous_action)."""
+        m = self.config.n_actions
+        if self.config.previous_action:
+            return [Transition(float(t[i, 0]), S[i], A[i, m:], S1[i], a_prev=A[i, :m]) for i in range(len(S))]
+        return [Transition(float(t[i, 0]), S[i], A[i], S1[i]) for i in range(len(S))]
+
     def restore(self, path) -> None:
         """Resume from a file written by :meth:`save`; ValueError if it is corrupt or foreign."""
         try:
@@ -701,14 +740,16 @@ class OnlineLearner:
         if saved.get('model_output') != self.config.model_output:
             raise ValueError(f'{path}: saved with model_output {saved.get("model_output")}, '
                              f'configured {self.config.model_output}')
+        saved_prev = bool(data['previous_action']) if 'previous_action' in data else False
+        if saved_prev != self.config.previous_action:
+            raise ValueError(f'{path}: saved with previous_action {saved_prev}, '
+                             f'configured {self.config.previous_action}')
         S, A, S1, t = data['S'], data['A'], data['S1'], data['t']
         if S.shape[1:] != (self.n_states,) and len(S):
             raise ValueError(f'{path}: states have {S.shape[1]} entries, expected {self.n_states}')
-        self.active = [Transition(float(t[i, 0]), S[i], A[i], S1[i]) for i in range(len(S))]
+        self.active = self._transitions(t, S, A, S1)
         if 'post_S' in data:
-            P = [data['post_' + k] for k in ('t', 'S', 'A', 'S1')]
-            self.posterior = deque(Transition(float(P[0][i, 0]), P[1][i], P[2][i], P[3][i])
-                                   for i in range(len(P[1])))
+            self.posterior = deque(self._transitions(*[data['post_' + k] for k in ('t', 'S', 'A', 'S1')]))
         if 'guard' in data:
             for q, rows in zip(self._guard, data['guard'], strict=False):
                 q.extend(map(tuple, rows[np.all(np.isfinite(rows), axis=1)]))

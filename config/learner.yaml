@@ -28,6 +28,7 @@
     guard: true                  # per output, use the GP's residual only as far as new transitions bear it out
     guard_z: 1.0                 # ...its weight: the slope of observed on GP residual minus this many standard errors
     model_output: residual       # residual (s', the GP on the residual of the model below), delta (s' − s) or next (s')
+    previous_action: false       # true: the previous period's command is a model input too, x = [h, hdot, a_prev, a] (motor lag; fixed at start-up)
     prior_A: [1.0, 0.25, 0.0, 1.0]   # nominal discrete model s' = A0 s + B0 a (row-major)
     prior_B: [0.0049, 0.04]          # zero-order hold of k_T / m_eff = 0.3 / 1.9: [dt²/2, dt] times it
     noise_floor: 0.01            # lower bound of the fitted noise std: the sensor's noise
