@@ -9,7 +9,7 @@
     n_actions: 1
     retrain_period: 2.5          # s (node clock: sim time with use_sim_time)
     inline_cycle: false          # true: run the cycle in the timer callback (lockstep, tests)
-    rule: paper                  # best online (docs/results/online); also default (= mi), joint, alc, random, grid
+    rule: paper                  # best online (docs/results/online); also default (= alc, the offline default), mi, joint, random, grid, flight
     targets_per_cycle: 1         # targets asked per round (the paper rule asks one per output)
     n_candidates: 1000           # uniform candidates scored per selection (MI: ~100 ms at 100 points)
     n_initial: 4                 # points before the first GP fit (random targets, prior model)

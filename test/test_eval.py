@@ -333,6 +333,8 @@ def record_in_namespace(graph, bag_dir, duration=15.0):
             values=[KeyValue(key='transitions', value='999'), KeyValue(key='config', value=config)])]))
     other.create_timer(0.05, other_status)
     assert graph.spin_until(lambda: sim.sim.t >= duration, timeout=240.0, step=0.0)
+    # No more clock, so no more cycles of this blimp's learner: the other status stays the last.
+    graph.executor.remove_node(sim)
     other_status()
     graph.spin_until(lambda: False, timeout=0.5)
     recorder.close_bag()
