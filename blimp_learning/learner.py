@@ -45,6 +45,7 @@ import numpy as np
 
 from blimp_learning.active import select
 from blimp_learning.active.flight import flight_select
+from blimp_learning.change import ChangeDetector
 from blimp_learning.gp import MOGP, DynamicsModel, LinearMean
 from blimp_learning.previous_action import PreviousActionModel, with_previous
 from blimp_learning.transitions import Transition
@@ -62,9 +63,9 @@ DATA = ('all', 'active')
 # below GUARD_MIN of them.
 GUARD_WINDOW = 400
 GUARD_MIN = 30
-# The change detector: the mean squared standardised prediction error of the newest CHANGE_WINDOW
-# transitions (1 for a calibrated model) above change_threshold means the dynamics moved.
-CHANGE_WINDOW = 40
+# After a detected change the hyperparameters are refitted on at least CHANGE_KEEP transitions
+# flown since it began (the detector's onset, or the newest CHANGE_KEEP if it began later).
+CHANGE_KEEP = 40
 FLIGHT_T0 = 2.5   # s added to every flight time of the 'flight' rule: one retrain period
 
 
@@ -121,7 +122,7 @@ class LearnerConfig:
     coverage_per_cycle: int = 2  # new transitions admitted to the active set per cycle for coverage
     guard: bool = True           # per output, the nominal model until the GP predicts better
     guard_z: float = 1.0         # standard errors below the slope the guard's weight is taken at
-    change_threshold: float = 0.0   # mean squared standardised error that means the dynamics changed (0: off)
+    change_threshold: float = 0.0   # the change detector's CUSUM threshold, block std devs (0: off)
     previous_action: bool = False   # the previous period's command as a model input: x = [s, a_prev, a]
 
     def validate(self) -> 'LearnerConfig':
@@ -270,7 +271,7 @@ class CycleReport:
     n_posterior: int = 0        # transitions the posterior is conditioned on
     sparse: bool = False        # through the sparse posterior
     gp_weight: tuple = ()       # per output: the share of the GP's residual used (the guard)
-    surprise: float = float('nan')   # mean squared standardised error of the newest transitions
+    change_statistic: float = float('nan')   # the change detector's larger CUSUM sum (block std devs)
     counts: Counter = field(default_factory=Counter)
 
 
@@ -315,7 +316,7 @@ class OnlineLearner:
         self._sparse = False                    # the posterior is the sparse one
         self._active_changed = False            # inducing inputs to move at the next update
         self._guard = [deque(maxlen=GUARD_WINDOW) for _ in range(self.n_states)]
-        self._surprise = deque(maxlen=CHANGE_WINDOW)   # mean squared standardised errors, per transition
+        self._change = ChangeDetector(self.n_states, np.inf)   # its threshold: change_threshold, at each use
         self._since_refit = 0
         self._full_fit_size = 0   # active-set size at the last fit with restarts (0: none yet)
         self._hold_pub: Optional[Publication] = None
@@ -479,23 +480,27 @@ class OnlineLearner:
         if not rows:
             return
         S, A, S1 = self._rows(rows)
-        mean, var = self.model.predict(S, A)
-        z2 = (S1 - mean) ** 2 / (var + self.model.gp.noise_var)
-        self._surprise.extend(np.mean(z2, axis=1))
-        report.surprise = float(np.mean(self._surprise))
+        # The GP's own prediction: its variance describes its error, not that of the guard's
+        # shrunken mean nominal + w·δ, whose bias (1 − w)·δ varies over the box.
+        var = self.model.predict(S, A)[1]
+        z = (S1 - self.model.gp_mean(S, A)) / np.sqrt(var + self.model.gp.noise_var)
+        self._change.threshold = self.config.change_threshold or np.inf
+        changed = self._change.update(z)
+        report.change_statistic = self._change.statistic
         if self._guarded():
             nominal = self.model.mean(S, A)
             delta, r = self.model.gp_mean(S, A) - nominal, S1 - nominal
             for i, q in enumerate(self._guard):
                 q.extend(zip(delta[:, i], r[:, i], strict=True))
-        if 0 < self.config.change_threshold < report.surprise and len(self._surprise) == CHANGE_WINDOW:
+        if changed:
             self._forget_before_change(report)
 
     def _forget_before_change(self, report: CycleReport) -> None:
         """The blimp no longer behaves as the model says: keep only what was flown since."""
         self.counts['change_detected'] += 1
-        report.reason = f'change detected (mean squared standardised error {report.surprise:.1f})'
-        keep = CHANGE_WINDOW
+        keep = max(CHANGE_KEEP, self._change.seen - self._change.onset)
+        report.reason = (f'change detected (CUSUM over {self.config.change_threshold:g}); '
+                         f'keeping the newest {keep}')
         recent = (list(self.posterior) + list(self._pending))[-keep:]
         t_cut = recent[0].t
         self.posterior, self._pending = deque(), deque(recent, maxlen=self.config.window)
@@ -509,7 +514,6 @@ class OnlineLearner:
         self._active_changed = True
         for q in self._guard:
             q.clear()
-        self._surprise.clear()
         self.queue, self.target, self.best, self.best_dist, self.reached_best = [], None, None, np.inf, False
 
     def _guarded(self) -> bool:
@@ -563,7 +567,6 @@ class OnlineLearner:
         return X[np.sort(picked)]
 
     def _update_model(self, report: CycleReport) -> None:
-        S, A, S1 = self._rows(self.active)
         t0 = time.perf_counter()
         # A fit that raises half-way can leave the GP inconsistent (new params, old factor), and
         # one can "succeed" with non-finite numbers: restore this copy of the last good model.
@@ -572,6 +575,7 @@ class OnlineLearner:
         try:
             if self.fitted and self.config.data == 'all':
                 self._validate(self._pending, report)   # the model of the last cycle: not yet seen
+            S, A, S1 = self._rows(self.active)   # after _validate: a detected change prunes the set
             refit = not self.fitted or self._since_refit >= self.config.refit_every
             if refit:
                 if self.model is None:
@@ -707,6 +711,8 @@ class OnlineLearner:
             arrays.update({prefix + 't': t, prefix + 'S': S, prefix + 'A': A, prefix + 'S1': S1})
         pad = [(np.nan, np.nan)]
         arrays['guard'] = np.array([list(q) + pad * (GUARD_WINDOW - len(q)) for q in self._guard])
+        # The detector's scale took minutes of flight to learn: a restored learner keeps it.
+        arrays.update({'change_' + k: v for k, v in self._change.state().items()})
         if self._guarded():
             arrays['gp_weight'] = np.asarray(self.model.gp_weight)
         if self.fitted:   # the GP's own file, embedded: its exact posterior, not just its params
@@ -753,6 +759,9 @@ class OnlineLearner:
         if 'guard' in data:
             for q, rows in zip(self._guard, data['guard'], strict=False):
                 q.extend(map(tuple, rows[np.all(np.isfinite(rows), axis=1)]))
+        change = {k[len('change_'):]: v for k, v in data.items() if k.startswith('change_')}
+        if change:
+            self._change.load_state(change)
         self.model_seq = int(data['model_seq'])
         if 'gp' in data:
             self.model = self._new_model()

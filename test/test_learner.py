@@ -43,6 +43,8 @@ def test_save_and_restore_give_the_same_model(tmp_path):
     X, S1 = held_out_set(BlimpHeave.realistic(), 50, seed=3)
     np.testing.assert_allclose(rmse(b.model, X, S1), rmse(a.learner.model, X, S1), rtol=1e-9)
     np.testing.assert_array_equal(b.model.gp_weight, a.learner.model.gp_weight)
+    for key, value in a.learner._change.state().items():     # the change detector resumes as it was
+        np.testing.assert_array_equal(b._change.state()[key], value)
     # A file written before model_output was named target (value 'prior') restores the same.
     with np.load(path) as f:
         data = {k: f[k] for k in f.files}
@@ -250,22 +252,31 @@ def test_guard_weight_keeps_noise_out_and_lets_a_real_residual_in():
     assert guard_weight(list(zip(truth, r, strict=True))[:GUARD_MIN - 1]) == 0.0   # too little evidence
 
 
-def test_a_detected_change_keeps_only_what_was_flown_since_and_the_learner_goes_on():
-    # A threshold under a calibrated model's mean squared standardised error (about 1-2.5 here)
-    # makes the detector fire: this tests what the learner does then, not the detector's power.
-    from blimp_learning.learner import CHANGE_WINDOW
-    lp = loop(seed=1, rule='paper', change_threshold=0.5)
+def test_a_lift_step_is_detected_and_the_learner_starts_over_from_what_was_flown_since():
+    from blimp_learning.learner import CHANGE_KEEP
+    # config/learner.yaml's length floor: without it the GP absorbs the step where it flies
+    # within a cycle or two; a threshold below the default makes it fire in this short flight.
+    lp = loop(seed=1, rule='paper', length_floor=0.3, change_threshold=4.0)
     learner = lp.learner
-    while not learner.counts['change_detected'] and lp.sim.t < 120.0:
+    lp.run(150.0)
+    assert learner.counts['change_detected'] == 0       # steady flight: no alarm
+    lp.sim.replace_model(lp.sim.model.replaced(L0=-0.08), keep_lift=False)   # 0.02 N → −0.08 N
+    while not learner.counts['change_detected'] and lp.sim.t < 300.0:
         lp.run(2.5)
-    assert learner.counts['change_detected'] >= 1
+    assert learner.counts['change_detected'] == 1
     report = next(r for r in lp.record.reports if r.reason.startswith('change detected'))
-    assert report.surprise > 0.5
-    # the model holds the newest CHANGE_WINDOW transitions of that cycle, and those flown since
-    since = sum(tr.t + learner.config.dt > report.t + 1e-9 for tr in learner.buffer)
+    assert report.t > 150.0 and report.refit and report.model_ok
+    assert report.gp_weight == (0.0, 0.0)               # the guard's evidence was of the old blimp
+    # the posterior holds the newest transitions of that cycle (at least CHANGE_KEEP), none older
     held = list(learner.posterior) + list(learner._pending)
-    assert len(held) == CHANGE_WINDOW + since < len(learner.buffer)
     assert [tr.t for tr in held] == [tr.t for tr in list(learner.buffer)[-len(held):]]
-    assert len(learner.active) >= learner.config.n_initial and learner.fitted
+    since = sum(tr.t + learner.config.dt > report.t + 1e-9 for tr in learner.buffer)
+    assert CHANGE_KEEP <= len(held) - since < 1000 and len(held) < len(learner.buffer)
+    assert all(tr.t >= held[0].t for tr in learner.active) and len(learner.active) >= learner.config.n_initial
+    # a new target at once, and the loop goes on
+    assert report.reason.endswith(f'keeping the newest {len(held) - since}')
+    before = [p for t, p in lp.record.publications if t < report.t][-1]
+    after = next(p for t, p in lp.record.publications if t == report.t)
+    assert after.model_seq > before.model_seq and not np.array_equal(after.s_star, before.s_star)
     pub, report = learner.cycle(lp.sim.t + 2.5)
     assert report.model_ok and pub is not None and np.all(np.isfinite(pub.f)) and np.all(np.isfinite(pub.A))

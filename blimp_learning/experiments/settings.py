@@ -6,11 +6,17 @@ preset and on another blimp none of the defaults were chosen on (HELD_OUT: other
 drag, lift, asymmetry, motor lag and drift). At the flight-time checkpoints the learner's model is
 scored on 500 held-out state-actions against the noise-free blimp of that moment, as a ratio to
 the nominal model's error. Writes runs.csv and summary.md (mean and max over seeds).
+
+``--lift-step T:L0`` sets the blimp's net lift to L0 [N] at flight time T (a sudden change, e.g. a
+dropped ballast or a gust-loaded envelope) and scores the model also 10, 30, 60, 120 and 300 s
+after it; the summary then gives the change detector's alarms per hour of flight before the step
+and its delay after it.
 """
 import argparse
 import csv
 import sys
 from pathlib import Path
+from typing import Optional
 
 import numpy as np
 import yaml
@@ -27,6 +33,7 @@ from blimp_sim.simulation import CommandHold, Simulation
 HELD_OUT = {'m': 1.5, 'm_a': 0.9, 'k_T': 0.35, 'c1': 0.1, 'c2': 0.6, 'L0': 0.03, 'reverse_thrust_ratio': 0.7,
             'tau_m': 0.2, 'L0_rate': -1e-5, 'L0_walk': 5e-4}
 BLIMPS = {'realistic': {}, 'held-out': HELD_OUT}
+AFTER_STEP = (10.0, 30.0, 60.0, 120.0, 300.0)   # s after a lift step at which the model is scored also
 
 
 def learner_config() -> LearnerConfig:
@@ -34,20 +41,65 @@ def learner_config() -> LearnerConfig:
     return load_settings(config_dir() / 'learner.yaml').learner
 
 
-def fly(seed: int, blimp: dict, duration: float, changes: dict) -> list:
-    """One flight: (t, learned/nominal h, learned/nominal ḣ) at each checkpoint."""
+def fly(seed: int, blimp: dict, duration: float, changes: dict, lift_step: Optional[tuple] = None) -> list:
+    """One flight: (t, learned/nominal h, learned/nominal ḣ) per checkpoint, and the alarm times.
+
+    The alarm times are the flight times at which the learner detected a change. ``lift_step``
+    (T, L0): the net lift becomes L0 at flight time T.
+    """
     model = BlimpHeave.realistic(**blimp)
     config = with_changes(learner_config(), seed=seed, **changes).validate()
     loop = ClosedLoop(Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0)), config,
                       *tracker_settings(config_dir() / 'controller.yaml'))
+    times = set(flight_checkpoints(duration))
+    if lift_step is not None:
+        times |= {lift_step[0]} | {lift_step[0] + d for d in AFTER_STEP if lift_step[0] + d < duration}
     rows = []
-    for t in flight_checkpoints(duration):
+    for t in sorted(times):
         loop.run(t - loop.sim.t)
         test = held_out_set(loop.sim.model, 500, seed=10_000 + seed)
         nominal = nominal_rmse(config, *test)
         learned = rmse(loop.learner.model, *test) if loop.learner.fitted else nominal
         rows.append((t, *(learned / nominal)))
-    return rows
+        if lift_step is not None and abs(t - lift_step[0]) < 1e-9:
+            loop.sim.replace_model(loop.sim.model.replaced(L0=lift_step[1]), keep_lift=False)
+    detected = [r.t for r in loop.record.reports if r.reason.startswith('change detected')]
+    return rows, detected
+
+
+def detection_lines(detected: dict, duration: float, step_t: Optional[float]) -> list:
+    """Table lines per (blimp, variant): alarms per hour of flight before the step, and delays.
+
+    Before the step means in the whole flight without one; the delay is that of the first alarm
+    after the step, median and largest over the seeds that had one.
+    """
+    lines = ['| blimp | variant | alarms per hour before the step | detected after the step '
+             '| delay [s]: median, max |', '|---|---|---|---|---|']
+    for (blimp, name), per_seed in detected.items():
+        before = step_t if step_t is not None else duration
+        false = sum(sum(t < before for t in ts) for ts in per_seed)
+        cells = [f'{false / (len(per_seed) * before / 3600):.2f} ({false} in {len(per_seed)} flights)']
+        if step_t is None:
+            cells += ['-', '-']
+        else:
+            delays = [min(t for t in ts if t >= step_t) - step_t
+                      for ts in per_seed if any(t >= step_t for t in ts)]
+            cells.append(f'{len(delays)} of {len(per_seed)}')
+            cells.append(f'{np.median(delays):.1f}, {max(delays):.1f}' if delays else '-')
+        lines.append(f'| {blimp} | {name} | ' + ' | '.join(cells) + ' |')
+    return lines
+
+
+def parse_lift_step(text: str) -> tuple:
+    """'T:L0' → (T [s], L0 [N])."""
+    try:
+        t, lift = (float(v) for v in text.split(':'))
+    except ValueError:
+        raise SystemExit(f'blimp experiment settings: --lift-step {text!r}: '
+                         'expected T:L0, e.g. 300:-0.03') from None
+    if not 0 < t:
+        raise SystemExit(f'blimp experiment settings: --lift-step {text!r}: T must be positive')
+    return t, lift
 
 
 def parse_variant(text: str) -> tuple:
@@ -69,6 +121,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--blimps', nargs='+', default=list(BLIMPS), choices=list(BLIMPS))
     parser.add_argument('--variant', action='append', default=None,
                         help="name:key=value,... (repeat; default: config/learner.yaml as it is)")
+    parser.add_argument('--lift-step', type=parse_lift_step, default=None, metavar='T:L0',
+                        help='set the net lift to L0 [N] at flight time T [s]')
     parser.add_argument('--out', default='results/settings')
 
 
@@ -77,11 +131,13 @@ def run(args) -> int:
     variants = [parse_variant(v) for v in (args.variant or ['config:'])]
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
+    rows, detected = [], {}
     for blimp in args.blimps:
         for name, changes in variants:
             for seed in range(args.seeds):
-                rows += [(blimp, name, seed, *r) for r in fly(seed, BLIMPS[blimp], args.duration, changes)]
+                flown, alarms = fly(seed, BLIMPS[blimp], args.duration, changes, args.lift_step)
+                rows += [(blimp, name, seed, *r) for r in flown]
+                detected.setdefault((blimp, name), []).append(alarms)
             print(f'{blimp} {name}: done', file=sys.stderr)
     with open(out / 'runs.csv', 'w', newline='') as f:
         w = csv.writer(f)
@@ -99,6 +155,10 @@ def run(args) -> int:
                 cells.append(f'{mean[0]:.2f}, {mean[1]:.2f} ({top[0]:.2f}, {top[1]:.2f})')
             lines.append(f'| {blimp} | {name} | ' + ' | '.join(cells) + ' |')
     spec = '; '.join(f'{n}: {c or "config/learner.yaml"}' for n, c in variants)
+    if args.lift_step is not None:
+        spec += f'; the net lift set to {args.lift_step[1]:g} N at {args.lift_step[0]:g} s'
+    lines += ['', 'Change detector:', ''] + detection_lines(detected, args.duration,
+                                                         args.lift_step and args.lift_step[0])
     summary = '\n'.join(lines)
     (out / 'summary.md').write_text(
         f'# Learner settings in flight time (numpy closed loop)\n\n'
