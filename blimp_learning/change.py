@@ -67,6 +67,7 @@ class ChangeDetector:
         self.n_outputs, self.threshold, self.block, self.reference = n_outputs, threshold, block, reference
         self.scale_blocks, self.holdoff_blocks = scale_blocks, holdoff_blocks
         self.seen = 0                               # transitions fed
+        self.skipped = 0                            # rows with a non-finite value, not fed
         self.n_blocks = 0                           # blocks that entered the scale
         self.mean = np.zeros(n_outputs)             # m: running mean of block means
         self.variance = np.zeros(n_outputs)         # v: their running variance about m
@@ -87,13 +88,14 @@ class ChangeDetector:
     def update(self, Z) -> bool:
         """Feed z rows (N, n_outputs); True if a change was detected (the sums then restart).
 
-        A row with a non-finite value is skipped.
+        A row with a non-finite value is skipped and counted in ``skipped``.
         """
         alarm = False
         for z in np.atleast_2d(np.asarray(Z, dtype=float)):
             if z.shape != (self.n_outputs,):
                 raise ValueError(f'z rows must have {self.n_outputs} values, got {z.shape}')
             if not np.all(np.isfinite(z)):
+                self.skipped += 1
                 continue
             self.seen += 1
             self._sum += z
@@ -142,6 +144,9 @@ class ChangeDetector:
 
     def load_state(self, state: dict) -> None:
         """Resume from :meth:`state`'s arrays; ValueError if they are for other outputs."""
+        missing = set(self.state()) - set(state)
+        if missing:
+            raise ValueError(f'change detector state without {", ".join(sorted(missing))}')
         if np.shape(state['mean']) != (self.n_outputs,):
             raise ValueError(f'change detector state for {np.size(state["mean"])} outputs, '
                              f'expected {self.n_outputs}')

@@ -63,8 +63,8 @@ DATA = ('all', 'active')
 # below GUARD_MIN of them.
 GUARD_WINDOW = 400
 GUARD_MIN = 30
-# After a detected change the hyperparameters are refitted on at least CHANGE_KEEP transitions
-# flown since it began (the detector's onset, or the newest CHANGE_KEEP if it began later).
+# After a detected change the model keeps at least CHANGE_KEEP transitions: those flown since it
+# began (the detector's onset), or the newest CHANGE_KEEP if that is fewer.
 CHANGE_KEEP = 40
 FLIGHT_T0 = 2.5   # s added to every flight time of the 'flight' rule: one retrain period
 
@@ -122,7 +122,7 @@ class LearnerConfig:
     coverage_per_cycle: int = 2  # new transitions admitted to the active set per cycle for coverage
     guard: bool = True           # per output, the nominal model until the GP predicts better
     guard_z: float = 1.0         # standard errors below the slope the guard's weight is taken at
-    change_threshold: float = 0.0   # the change detector's CUSUM threshold, block std devs (0: off)
+    change_threshold: float = 6.0   # the change detector's CUSUM threshold, block std devs (0: off)
     previous_action: bool = False   # the previous period's command as a model input: x = [s, a_prev, a]
 
     def validate(self) -> 'LearnerConfig':
@@ -485,7 +485,10 @@ class OnlineLearner:
         var = self.model.predict(S, A)[1]
         z = (S1 - self.model.gp_mean(S, A)) / np.sqrt(var + self.model.gp.noise_var)
         self._change.threshold = self.config.change_threshold or np.inf
+        skipped = self._change.skipped
         changed = self._change.update(z)
+        if self._change.skipped > skipped:
+            self.counts['change_skipped'] += self._change.skipped - skipped   # a non-finite prediction
         report.change_statistic = self._change.statistic
         if self._guarded():
             nominal = self.model.mean(S, A)
@@ -496,7 +499,14 @@ class OnlineLearner:
             self._forget_before_change(report)
 
     def _forget_before_change(self, report: CycleReport) -> None:
-        """The blimp no longer behaves as the model says: keep only what was flown since."""
+        """The blimp no longer behaves as the model says: keep only what was flown since.
+
+        The posterior and the active set keep the transitions since the change, the guard starts
+        over, a new target is chosen. The hyperparameters stay and are refitted, warm, on the
+        usual schedule: a full refit on the ~20 points left found a ḣ model flat in a (length
+        scale 885 against 3.4 before) and left the ḣ error at 1.1x the nominal model's for five
+        minutes after a +0.08 N lift step; warm, it was at 0.2-0.4x within two.
+        """
         self.counts['change_detected'] += 1
         keep = max(CHANGE_KEEP, self._change.seen - self._change.onset)
         report.reason = (f'change detected (CUSUM over {self.config.change_threshold:g}); '
@@ -510,7 +520,6 @@ class OnlineLearner:
                 break
             if not any(tr is a for a in self.active):
                 self.active.append(tr)
-        self._since_refit, self._full_fit_size = self.config.refit_every, 0
         self._active_changed = True
         for q in self._guard:
             q.clear()

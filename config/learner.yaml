@@ -27,6 +27,7 @@
     coverage_per_cycle: 2        # new transitions admitted to the active set per cycle, farthest from it first
     guard: true                  # per output, use the GP's residual only as far as new transitions bear it out
     guard_z: 1.0                 # ...its weight: the slope of observed on GP residual minus this many standard errors
+    change_threshold: 6.0        # change detector: CUSUM threshold in block standard deviations (0: off; docs/results/settings/change_detector)
     model_output: residual       # residual (s', the GP on the residual of the model below), delta (s' − s) or next (s')
     previous_action: false       # true: the previous period's command is a model input too, x = [h, hdot, a_prev, a] (motor lag; fixed at start-up)
     prior_A: [1.0, 0.25, 0.0, 1.0]   # nominal discrete model s' = A0 s + B0 a (row-major)

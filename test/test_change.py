@@ -107,4 +107,8 @@ def test_bad_input_is_refused_or_skipped():
     with pytest.raises(ValueError, match='z rows must have 2 values'):
         d.update(np.zeros((1, 3)))
     d.update(np.array([[np.nan, 0.0], [np.inf, 1.0], [0.1, 0.2]]))
-    assert d.seen == 1
+    assert d.seen == 1 and d.skipped == 2
+    state = d.state()
+    del state['variance']
+    with pytest.raises(ValueError, match='change detector state without variance'):
+        ChangeDetector(2, threshold=5.0).load_state(state)

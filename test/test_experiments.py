@@ -163,3 +163,19 @@ def test_rules_needs_random_and_report_only_needs_its_files(tmp_path):
         main(['experiment', 'rules', '--quick', '--rules', 'mi', '--out', str(tmp_path)])
     with pytest.raises(SystemExit, match='--report-only needs'):
         main(['experiment', 'rules', '--report-only', '--out', str(tmp_path / 'empty')])
+
+
+def test_settings_lift_step_scores_after_the_step_and_reports_alarms_and_delays():
+    from blimp_learning.experiments.settings import detection_lines, fly, parse_lift_step
+    assert parse_lift_step('300:-0.03') == (300.0, -0.03)
+    for bad in ('300', 'x:1', '0:0.1'):
+        with pytest.raises(SystemExit, match='--lift-step'):
+            parse_lift_step(bad)
+    rows, alarms = fly(0, {}, 70.0, {'change_threshold': 0.0}, (40.0, -0.05))
+    assert [r[0] for r in rows] == [40.0, 50.0, 60.0, 70.0] and alarms == []
+    assert all(np.all(np.isfinite(r[1:])) for r in rows)
+    # one alarm before the step in 2 flights of 300 s before it: 6 per hour; delays 50 and 100 s
+    lines = detection_lines({('realistic', 'on'): [[10.0, 350.0], [400.0]]}, 600.0, 300.0)
+    assert lines[-1] == '| realistic | on | 6.00 (1 in 2 flights) | 2 of 2 | 75.0, 100.0 |'
+    lines = detection_lines({('held-out', 'on'): [[]]}, 3600.0, None)
+    assert lines[-1] == '| held-out | on | 0.00 (0 in 1 flights) | - | - |'

@@ -153,7 +153,7 @@ def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():
 
 
 def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
-    a = loop(seed=1)
+    a = loop(seed=1, change_threshold=0.0)   # a detected change would prune the active set
     calls = []
     make = a.learner._new_model
 
@@ -265,7 +265,7 @@ def test_a_lift_step_is_detected_and_the_learner_starts_over_from_what_was_flown
         lp.run(2.5)
     assert learner.counts['change_detected'] == 1
     report = next(r for r in lp.record.reports if r.reason.startswith('change detected'))
-    assert report.t > 150.0 and report.refit and report.model_ok
+    assert report.t > 150.0 and report.model_ok
     assert report.gp_weight == (0.0, 0.0)               # the guard's evidence was of the old blimp
     # the posterior holds the newest transitions of that cycle (at least CHANGE_KEEP), none older
     held = list(learner.posterior) + list(learner._pending)
