@@ -33,7 +33,11 @@ import numpy as np
 BLOCK = 20            # transitions per block mean (5 s at 4 Hz)
 REFERENCE = 0.5       # k: half the shift, in block standard deviations, the test is tuned for
 SCALE_BLOCKS = 30     # memory of the block means' mean and variance (600 transitions)
-WARMUP_BLOCKS = 10    # blocks before the first test: the scale from 200 transitions (~90 s of flight)
+# Blocks before the first test: the scale's full memory (600 transitions, ~4 min of flight). Armed
+# after 10 blocks, it raised 5 alarms in 20 steady 300 s flights, between 120 and 300 s, while the
+# model was still learning fast (blimp experiment settings, both blimps); after 30, none, and the
+# same lift steps at 300 s were detected as soon.
+WARMUP_BLOCKS = 30
 HOLDOFF_BLOCKS = 6    # blocks after an alarm before the next test (30 s at 4 Hz)
 
 

@@ -258,14 +258,14 @@ def test_a_lift_step_is_detected_and_the_learner_starts_over_from_what_was_flown
     # within a cycle or two; a threshold below the default makes it fire in this short flight.
     lp = loop(seed=1, rule='paper', length_floor=0.3, change_threshold=4.0)
     learner = lp.learner
-    lp.run(150.0)
+    lp.run(300.0)   # the detector is armed after change.WARMUP_BLOCKS blocks of transitions
     assert learner.counts['change_detected'] == 0       # steady flight: no alarm
     lp.sim.replace_model(lp.sim.model.replaced(L0=-0.08), keep_lift=False)   # 0.02 N → −0.08 N
-    while not learner.counts['change_detected'] and lp.sim.t < 300.0:
+    while not learner.counts['change_detected'] and lp.sim.t < 450.0:
         lp.run(2.5)
     assert learner.counts['change_detected'] == 1
     report = next(r for r in lp.record.reports if r.reason.startswith('change detected'))
-    assert report.t > 150.0 and report.model_ok
+    assert report.t > 300.0 and report.model_ok
     assert report.gp_weight == (0.0, 0.0)               # the guard's evidence was of the old blimp
     # the posterior holds the newest transitions of that cycle (at least CHANGE_KEEP), none older
     held = list(learner.posterior) + list(learner._pending)
