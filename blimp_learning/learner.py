@@ -97,7 +97,7 @@ class LearnerConfig:
     x_lo: tuple = (-1.0, -0.6, -1.0)
     x_hi: tuple = (1.0, 0.6, 1.0)
     n_actions: int = 1
-    rule: str = 'default'
+    rule: str = 'paper'          # measured best online (docs/results/online); 'default' is select's (ALC)
     targets_per_cycle: int = 1
     n_candidates: int = 1000
     n_initial: int = 4
