@@ -365,3 +365,24 @@ def test_eval_reads_a_loop_recorded_in_a_namespace_with_its_own_diagnostics(grap
     left_out = hardware['blimp1']
     assert f'/diagnostics: the statuses of hardware_id blimp2 only; left out blimp1 {left_out}' in out
     assert f'one publisher per loop topic ({NS}/blimp/state {NS}/blimp_sim_node' in out
+
+
+def test_eval_reproduces_a_flight_in_which_the_change_detector_fired(tmp_path):
+    """The re-run replays the detector's alarms too: every target of a flight with alarms is reproduced."""
+    import shutil
+    config = tmp_path / 'config'
+    shutil.copytree(ROOT / 'config', config)
+    # A fast leak and a low threshold: the detector fires within this short flight.
+    for name, changes in (('learner.yaml', {'change_threshold': 2.0}), ('sim.yaml', {'L0_rate': -3e-5})):
+        doc = yaml.safe_load((config / name).read_text())
+        next(iter(doc.values()))['ros__parameters'].update(changes)
+        (config / name).write_text(yaml.safe_dump(doc))
+    bag = tmp_path / 'bag'
+    assert blimp(['demo', '--config-dir', str(config), '--duration', '450', '--progress', '450',
+                  '--output', str(bag)]) == 0
+    rec = recorded(bag)
+    assert int(rec['status'].get('change_detected', 0)) >= 1, rec['status']
+    code, out = eval_cli(bag, '--out', tmp_path, '--no-plot', '--check')
+    assert code == 0, out
+    n = len(rec['targets'])
+    assert n > 0 and f'{n} of {n} recorded targets reproduced' in out, out
