@@ -482,8 +482,8 @@ class OnlineLearner:
         S, A, S1 = self._rows(rows)
         # The GP's own prediction: its variance describes its error, not that of the guard's
         # shrunken mean nominal + w·δ, whose bias (1 − w)·δ varies over the box.
-        var = self.model.predict(S, A)[1]
-        z = (S1 - self.model.gp_mean(S, A)) / np.sqrt(var + self.model.gp.noise_var)
+        gp_mean, var = self.model.gp_mean(S, A), self.model.predict(S, A)[1]
+        z = (S1 - gp_mean) / np.sqrt(var + self.model.gp.noise_var)
         self._change.threshold = self.config.change_threshold or np.inf
         skipped = self._change.skipped
         changed = self._change.update(z)
@@ -492,7 +492,7 @@ class OnlineLearner:
         report.change_statistic = self._change.statistic
         if self._guarded():
             nominal = self.model.mean(S, A)
-            delta, r = self.model.gp_mean(S, A) - nominal, S1 - nominal
+            delta, r = gp_mean - nominal, S1 - nominal
             for i, q in enumerate(self._guard):
                 q.extend(zip(delta[:, i], r[:, i], strict=True))
         if changed:
