@@ -28,12 +28,8 @@ from unittest import mock
 import numpy as np
 
 from blimp_learning import learner
-from blimp_learning.bag.settings import tracker_settings, with_changes
-from blimp_learning.experiments.settings import BLIMPS, learner_config
-from blimp_learning.loop import ClosedLoop, flight_checkpoints, held_out_set, nominal_rmse, rmse
-from blimp_learning.share import config_dir
-from blimp_sim.heave import BlimpHeave
-from blimp_sim.simulation import CommandHold, Simulation
+from blimp_learning.experiments.settings import BLIMPS, flight_loop
+from blimp_learning.loop import flight_checkpoints, held_out_set, nominal_rmse, rmse
 
 HALF_LIFE = 100.0   # pairs (25 s of flight at 4 Hz)
 
@@ -62,11 +58,9 @@ RULES = {'bound': learner.guard_weight,
 
 def fly(seed: int, blimp: dict, duration: float, rule: str) -> list:
     """(t, learned h, ḣ, reference h, ḣ) per checkpoint, as ratios to the nominal model's RMSE."""
-    config = with_changes(learner_config(), seed=seed).validate()
-    Q, R, tolerance = tracker_settings(config_dir() / 'controller.yaml')
     with mock.patch.object(learner, 'guard_weight', RULES[rule]):
-        sim = Simulation(BlimpHeave.realistic(**blimp), [0.0, 0.0], seed, CommandHold([0.0], 1.0))
-        loop = ClosedLoop(sim, config, Q, R, tolerance)
+        loop = flight_loop(seed, blimp)
+        config = loop.learner.config
         rows = []
         for t in flight_checkpoints(duration):
             loop.run(t - loop.sim.t)

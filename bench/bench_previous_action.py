@@ -34,13 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from blimp_learning.bag.settings import with_changes
-from blimp_learning.experiments.settings import BLIMPS, learner_config
+from blimp_learning.experiments.settings import BLIMPS, flight_loop
 from blimp_learning.gp import DynamicsModel, LinearMean
-from blimp_learning.loop import ClosedLoop, held_out_set
+from blimp_learning.loop import held_out_set
 from blimp_learning.metrics import rms_error
-from blimp_sim.heave import BlimpHeave
-from blimp_sim.simulation import CommandHold, Simulation
 
 CHECKPOINTS = (60.0, 120.0, 300.0)
 AHEAD = 60.0
@@ -49,9 +46,8 @@ SETS = ('held_out', 'a_prev_random', 'flight')
 
 def fly(seed: int, blimp: dict):
     """One flight to the last checkpoint + AHEAD: the loop, and per step (t, state, L0, a)."""
-    config = with_changes(learner_config(), seed=seed).validate()
-    loop = ClosedLoop(Simulation(BlimpHeave.realistic(**blimp), [0.0, 0.0], seed, CommandHold([0.0], 1.0)),
-                      config, np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
+    loop = flight_loop(seed, blimp)
+    config = loop.learner.config
     steps, snapshots = [], {}
     end = CHECKPOINTS[-1] + AHEAD
     while loop.sim.t < end - 1e-9:

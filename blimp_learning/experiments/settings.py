@@ -41,16 +41,25 @@ def learner_config() -> LearnerConfig:
     return load_settings(config_dir() / 'learner.yaml').learner
 
 
+def flight_loop(seed: int, blimp: dict, changes: Optional[dict] = None) -> ClosedLoop:
+    """The numpy closed loop of one flight, its learner's settings in ``loop.learner.config``.
+
+    The realistic preset changed by ``blimp``, config/learner.yaml changed by ``changes`` and
+    ``seed``, the tracker of config/controller.yaml.
+    """
+    config = with_changes(learner_config(), seed=seed, **(changes or {})).validate()
+    return ClosedLoop(Simulation(BlimpHeave.realistic(**blimp), [0.0, 0.0], seed, CommandHold([0.0], 1.0)),
+                      config, *tracker_settings(config_dir() / 'controller.yaml'))
+
+
 def fly(seed: int, blimp: dict, duration: float, changes: dict, lift_step: Optional[tuple] = None) -> list:
     """One flight: (t, learned/nominal h, learned/nominal ḣ) per checkpoint, and the alarm times.
 
     The alarm times are the flight times at which the learner detected a change. ``lift_step``
     (T, L0): the net lift becomes L0 at flight time T.
     """
-    model = BlimpHeave.realistic(**blimp)
-    config = with_changes(learner_config(), seed=seed, **changes).validate()
-    loop = ClosedLoop(Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0)), config,
-                      *tracker_settings(config_dir() / 'controller.yaml'))
+    loop = flight_loop(seed, blimp, changes)
+    config = loop.learner.config
     times = set(flight_checkpoints(duration))
     if lift_step is not None:
         times |= {lift_step[0]} | {lift_step[0] + d for d in AFTER_STEP if lift_step[0] + d < duration}
