@@ -22,6 +22,7 @@ from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from test_recorder import DT_NS, command_of, state_of
 from test_replay_learner import ROOT, sample, sample_runs
+from test_sim_effects import edited_config
 
 from blimp_learning import msgs
 from blimp_learning.bag.reader import open_bag
@@ -369,14 +370,9 @@ def test_eval_reads_a_loop_recorded_in_a_namespace_with_its_own_diagnostics(grap
 
 def test_eval_reproduces_a_flight_in_which_the_change_detector_fired(tmp_path):
     """The re-run replays the detector's alarms too: every target of a flight with alarms is reproduced."""
-    import shutil
-    config = tmp_path / 'config'
-    shutil.copytree(ROOT / 'config', config)
     # A fast leak and a low threshold: the detector fires within this short flight.
-    for name, changes in (('learner.yaml', {'change_threshold': 2.0}), ('sim.yaml', {'L0_rate': -3e-5})):
-        doc = yaml.safe_load((config / name).read_text())
-        next(iter(doc.values()))['ros__parameters'].update(changes)
-        (config / name).write_text(yaml.safe_dump(doc))
+    config = edited_config(tmp_path, {'learner.yaml': {'change_threshold': 2.0},
+                                      'sim.yaml': {'L0_rate': -3e-5}})
     bag = tmp_path / 'bag'
     assert blimp(['demo', '--config-dir', str(config), '--duration', '450', '--progress', '450',
                   '--output', str(bag)]) == 0

@@ -116,15 +116,21 @@ def test_sim_entry_point_with_the_config_file_refuses_a_bad_tau_m():
         "(raise substeps for a faster motor), got 0.001"]
 
 
-def _config_dir(tmp_path, **sim_changes):
+def edited_config(tmp_path, changes: dict):
+    """A copy of config/'s node YAML files under tmp_path with ``{file: {parameter: value}}`` set."""
     out = tmp_path / 'config'
     out.mkdir()
     for path in (ROOT / 'config').glob('*.yaml'):
         (out / path.name).write_text(path.read_text())
-    doc = yaml.safe_load((out / 'sim.yaml').read_text())
-    next(iter(doc.values()))['ros__parameters'].update(sim_changes)   # the key is /**/blimp_sim_node
-    (out / 'sim.yaml').write_text(yaml.safe_dump(doc))
+    for name, params in changes.items():
+        doc = yaml.safe_load((out / name).read_text())
+        next(iter(doc.values()))['ros__parameters'].update(params)   # the key is /**/<node name>
+        (out / name).write_text(yaml.safe_dump(doc))
     return out
+
+
+def _config_dir(tmp_path, **sim_changes):
+    return edited_config(tmp_path, {'sim.yaml': sim_changes})
 
 
 @pytest.mark.parametrize('name, value', BAD_VALUES)
