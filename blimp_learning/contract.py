@@ -29,6 +29,14 @@ CLOCK = '/clock'
 GLOBAL = (DIAGNOSTICS, CLOCK)
 
 
+def hardware_id(namespace: str) -> str:
+    """The hardware_id of the /diagnostics statuses of nodes in ``namespace``.
+
+    The namespace without its slashes (``blimp2`` in /blimp2), ``blimp`` at the root.
+    """
+    return namespace.strip('/') or 'blimp'
+
+
 def relative(name: str) -> str:
     """The name a node uses for contract topic ``name``: relative, except for the GLOBAL ones."""
     return name if name in GLOBAL else name.lstrip('/')

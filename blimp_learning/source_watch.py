@@ -14,6 +14,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
+from blimp_learning.contract import hardware_id
 from blimp_learning.sources import Publisher, SourceGuard, node_name
 
 LEVELS = {'OK': DiagnosticStatus.OK, 'ERROR': DiagnosticStatus.ERROR}
@@ -61,7 +62,7 @@ class SourceWatch:
             level, message, values = self.guard.report()
             msg = DiagnosticArray(status=[DiagnosticStatus(
                 level=LEVELS[level], name=self.status_name, message=message,
-                hardware_id=self.node.get_namespace().strip('/') or 'blimp',   # as nodes.common's
+                hardware_id=hardware_id(self.node.get_namespace()),
                 values=[KeyValue(key=k, value=v) for k, v in values.items()])])
             msg.header.stamp = self.node.get_clock().now().to_msg()
             self.diag_pub.publish(msg)

@@ -41,6 +41,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs, params_file
+from blimp_learning.contract import hardware_id
 from blimp_learning.node_main import run_node
 from blimp_learning.source_watch import SourceWatch
 from blimp_sim.heave import BlimpHeave
@@ -329,7 +330,7 @@ class BlimpSimNode(Node):
                   *(KeyValue(key=k, value=str(v)) for k, v in self.stats.items())]
         array = DiagnosticArray(status=[DiagnosticStatus(
             level=getattr(DiagnosticStatus, level), name=PHYSICS_STATUS, message=message,
-            hardware_id=self.get_namespace().strip('/') or 'blimp', values=values)])
+            hardware_id=hardware_id(self.get_namespace()), values=values)])
         array.header.stamp = Time(sec=self.sim.t_ns // 1_000_000_000, nanosec=self.sim.t_ns % 1_000_000_000)
         self.diag_pub.publish(array)
         self._physics_sent = True

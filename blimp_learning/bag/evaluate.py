@@ -18,7 +18,7 @@ import numpy as np
 
 from blimp_learning.bag import inference, rerun, tracking
 from blimp_learning.bag.provenance import provenance
-from blimp_learning.bag.reader import BagError, hardware_id, loop_view, open_bag, read_run
+from blimp_learning.bag.reader import BagError, loop_view, open_bag, read_run
 from blimp_learning.bag.settings import (
     EvalError,
     learner_counts,
@@ -27,7 +27,7 @@ from blimp_learning.bag.settings import (
     recorded_sim_model,
     sim_model_from_yaml,
 )
-from blimp_learning.contract import COMMAND, STATE
+from blimp_learning.contract import COMMAND, STATE, hardware_id
 from blimp_learning.learner import RULES
 from blimp_learning.plots import HEAVE_OUTPUTS, learning_curve
 from blimp_learning.share import config_dir, samples_dir

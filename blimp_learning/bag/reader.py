@@ -17,18 +17,19 @@ from typing import Dict, Sequence, Union
 from blimp_learning.bag import decode
 from blimp_learning.bag.run import Run
 from blimp_learning.bag.scan import Bag, BagError, open_bag
-from blimp_learning.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
+from blimp_learning.contract import (
+    CLOCK,
+    COMMAND,
+    CONTRACT,
+    DIAGNOSTICS,
+    JACOBIANS,
+    STATE,
+    TARGET,
+    hardware_id,
+)
 
 __all__ = ['Bag', 'BagError', 'Run', 'check_types', 'hardware_id', 'loop_view', 'open_bag', 'read_run']
 LOOP_TOPICS = (STATE, COMMAND, TARGET, JACOBIANS)   # the topics of one loop, named at the root
-
-
-def hardware_id(namespace: str) -> str:
-    """The hardware_id of the /diagnostics statuses of nodes in ``namespace`` (as the nodes set it).
-
-    The namespace without its slashes (``blimp2`` in /blimp2), ``blimp`` at the root.
-    """
-    return namespace.strip('/') or 'blimp'
 
 
 def loop_view(bag: Bag) -> Bag:

@@ -22,11 +22,10 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from blimp_learning.bag import decode
-from blimp_learning.bag.reader import hardware_id
 from blimp_learning.bag.run import Run
 from blimp_learning.bag.scan import Bag
 from blimp_learning.bag.settings import LEARNER_STATUS, RunSettings, with_changes
-from blimp_learning.contract import CLOCK, COMMAND, DIAGNOSTICS, STATE
+from blimp_learning.contract import CLOCK, COMMAND, DIAGNOSTICS, STATE, hardware_id
 from blimp_learning.learner import OnlineLearner, Publication
 from blimp_learning.loop import flight_checkpoints, held_out_set, rmse
 from blimp_learning.metrics import rms_error

@@ -17,7 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
 
-from blimp_learning.contract import CONTRACT, STATE, TARGET
+from blimp_learning.contract import CONTRACT, STATE, TARGET, hardware_id
 from blimp_learning.node_main import run_node
 
 
@@ -201,7 +201,7 @@ def diagnostic_array(node: Node, *statuses: DiagnosticStatus) -> DiagnosticArray
     node's namespace (``blimp2`` in /blimp2; ``blimp`` at the root).
     """
     for s in statuses:
-        s.hardware_id = node.get_namespace().strip('/') or 'blimp'
+        s.hardware_id = hardware_id(node.get_namespace())
     msg = DiagnosticArray(status=list(statuses))
     msg.header.stamp = node.get_clock().now().to_msg()
     return msg
