@@ -102,6 +102,10 @@ class PreviousActionModel:
         """``DynamicsModel.gp_mean`` at (s, a) held or (s, [a_prev, a])."""
         return self.inner.gp_mean(s, self._actions(s, a))
 
+    def held_out_gp_mean(self, S, A, S_next, folds) -> np.ndarray:
+        """``DynamicsModel.held_out_gp_mean`` of transitions with A held or [a_prev, a]."""
+        return self.inner.held_out_gp_mean(S, self._actions(S, A), S_next, folds)
+
     def linearize(self, s, a):
         """(A (n, n), B (n, m), f (n,)) at one point with the command a (m,) held.
 

@@ -126,3 +126,26 @@ def test_sparse_calls_on_an_exact_model_say_what_to_do():
     X, Y = data(20)
     with pytest.raises(ValueError, match='condition_sparse'):
         fixed(X, Y).forget(X[:2], Y[:2])
+
+
+@pytest.mark.parametrize('sparse', [False, True])
+@pytest.mark.parametrize('missing', [False, True])
+def test_held_out_mean_equals_conditioning_without_the_fold(sparse, missing):
+    X, Y = data(90, missing=missing)
+    Z = X[::3]
+    folds = np.array_split(np.arange(50), 4)   # folds of the newest 50 rows
+
+    def conditioned(keep):
+        model = fixed(X[keep], Y[keep])
+        return model.condition_sparse(Z, X[keep], Y[keep]) if sparse else model
+    held = conditioned(np.arange(90)).held_out_mean(X[40:], Y[40:], folds)
+    for f in folds:
+        without = conditioned(np.setdiff1d(np.arange(90), 40 + f))
+        expected = np.where(np.isfinite(Y[40 + f]), without.predict(X[40 + f])[0], np.nan)
+        np.testing.assert_allclose(held[f], expected, atol=1e-7 if sparse else 1e-10)
+
+
+def test_held_out_mean_of_the_exact_posterior_refuses_rows_it_does_not_hold():
+    X, Y = data(40)
+    with pytest.raises(ValueError, match='newest rows'):
+        fixed(X, Y).held_out_mean(X[:20], Y[:20], [np.arange(20)])

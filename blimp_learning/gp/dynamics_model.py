@@ -113,6 +113,14 @@ class DynamicsModel:
         """The model's mean with the GP's full residual on every output, whatever ``gp_weight``."""
         return self._predict(s, a, 1.0, False)[0]
 
+    def held_out_gp_mean(self, S, A, S_next, folds) -> np.ndarray:
+        """``gp_mean`` at each transition from the posterior without its fold (``MOGP.held_out_mean``).
+
+        S, A, S_next: transitions the posterior holds; ``folds``: index arrays into them.
+        """
+        X, Y = self._split(S, A, S_next)
+        return self.gp.held_out_mean(X, Y, folds) + self._offset(X)
+
     def linearize(self, s, a):
         """(A, B, f) of s' ≈ f + A (s − s*) + B (a − a*) at one point (s*, a*).
 

@@ -459,6 +459,32 @@ class MOGP:
         self.sparse_.set_inducing(self._standardise(Xu), Z, t, y)
         return self
 
+    def held_out_mean(self, X, Y, folds) -> np.ndarray:
+        """Mean (N, m) at each row of X from the posterior without that row's fold, data units.
+
+        Cross-validation with the hyperparameters kept. X (N, D), Y (N, m): rows the posterior
+        holds (for the exact posterior, the newest N it was conditioned on, in order); ``folds``:
+        index arrays into them. A row in no fold, or an unobserved output, is NaN.
+        """
+        self._require_fitted()
+        X = check_inputs(X, self.n_inputs)
+        Y = check_outputs(Y, X.shape[0], self.n_outputs)
+        if self.sparse_ is not None:
+            Z, t, y = self._pairs(X, Y)
+            row = np.nonzero(np.isfinite(Y).T)[1]   # the row of each pair (output-major)
+            blocks = [np.flatnonzero(np.isin(row, f)) for f in folds]
+            mean = self.sparse_.held_out_mean(Z, t, y, blocks)
+        else:
+            first = self.X_.shape[0] - X.shape[0]
+            if first < 0 or not np.array_equal(X, self.X_[first:]):
+                raise ValueError('X must be the newest rows the exact posterior was conditioned on')
+            t, row = self.t_, np.nonzero(np.isfinite(self.Y_).T)[1] - first
+            mean = self._exact.held_out_mean([np.flatnonzero(np.isin(row, f)) for f in folds])
+        out = np.full(Y.shape, np.nan)
+        mine = row >= 0
+        out[row[mine], t[mine]] = mean[mine]
+        return out * self.y_scale_ + self.y_mean_
+
     @property
     def inducing_inputs(self) -> np.ndarray:
         """Inducing inputs (M, D) in data units of the sparse posterior."""

@@ -8,7 +8,7 @@ cov_ij(x, x') = C_ij(x − x') − (L⁻¹ k_i(x))ᵀ (L⁻¹ k_j(x')). Same int
 All arrays are in the MOGP's standardised units.
 """
 import numpy as np
-from scipy.linalg import LinAlgError, cho_solve, lapack
+from scipy.linalg import LinAlgError, cho_solve, lapack, solve
 from scipy.linalg.blas import dtrmm
 
 from .kernel import TrainCovariance, cross_cov, mean_gradient, prior_cov
@@ -113,6 +113,20 @@ class ExactPosterior:
         ta, tb = np.repeat(np.arange(m), Za.shape[0]), np.repeat(np.arange(m), Zb.shape[0])
         prior = cross_cov(self.params, np.tile(Za, (m, 1)), ta, np.tile(Zb, (m, 1)), tb)
         return prior - Va @ Vb.T
+
+    def held_out_mean(self, blocks) -> np.ndarray:
+        """The mean (P,) at each pair of ``blocks`` (index arrays into the pairs) given the others.
+
+        Leaving a block b out in closed form: y_b − [(K + Λ)⁻¹]_bb⁻¹ α_b is the mean at b of the
+        posterior conditioned on every other pair (the block form of leave-one-out, Rasmussen &
+        Williams 2006 §5.4.2), with (K + Λ)⁻¹ = Wᵀ W for W = L⁻¹. Pairs in no block are NaN.
+        """
+        W = self._predictor()[1]
+        mean = np.full(self.y.shape, np.nan)
+        for b in blocks:
+            Wb = W[:, b]
+            mean[b] = self.y[b] - solve(Wb.T @ Wb, self.alpha[b], assume_a='pos', check_finite=False)
+        return mean
 
     def mean_gradient(self, i: int, Z: np.ndarray) -> np.ndarray:
         """The gradient d mean_i / dz at each row of Z (n, D): ∂k_i(z, ·)/∂z · α."""

@@ -17,7 +17,7 @@ inputs recomputes only their rows, O(P·Q) for P observations; new hyperparamete
 posterior built from the observations, O(P·Q²). All arrays are in the MOGP's standardised units.
 """
 import numpy as np
-from scipy.linalg import LinAlgError, solve_triangular
+from scipy.linalg import LinAlgError, solve, solve_triangular
 
 from .kernel import TrainCovariance, cross_cov, mean_gradient, prior_cov
 from .linalg import cholesky
@@ -134,6 +134,14 @@ class SparsePosterior:
         self._factor = None
 
     # ------------------------------------------------------------------ prediction
+    def _whitened_B(self) -> np.ndarray:
+        """B = I + L⁻¹ S L⁻ᵀ (Q, Q), L = chol K_uu."""
+        W = solve_triangular(self.Luu, self.S, lower=True, check_finite=False)
+        B = solve_triangular(self.Luu, W.T, lower=True, check_finite=False)
+        B = 0.5 * (B + B.T)
+        B[np.diag_indices_from(B)] += 1.0
+        return B
+
     def _factors(self):
         """(L_B, c, β) in the whitened form, built when first asked.
 
@@ -142,11 +150,7 @@ class SparsePosterior:
         """
         if self._factor is None:
             Luu = self.Luu
-            W = solve_triangular(Luu, self.S, lower=True, check_finite=False)
-            B = solve_triangular(Luu, W.T, lower=True, check_finite=False)
-            B = 0.5 * (B + B.T)
-            B[np.diag_indices_from(B)] += 1.0
-            cB, _ = cholesky(B)
+            cB, _ = cholesky(self._whitened_B())
             LB = np.tril(cB)
             if not np.all(np.isfinite(LB)):
                 raise LinAlgError('sparse posterior: B = I + L⁻¹ S L⁻ᵀ is not positive definite')
@@ -192,6 +196,22 @@ class SparsePosterior:
         ta, tb = np.repeat(np.arange(m), Za.shape[0]), np.repeat(np.arange(m), Zb.shape[0])
         prior = cross_cov(self.params, np.tile(Za, (m, 1)), ta, np.tile(Zb, (m, 1)), tb)
         return prior - flat(Vua).T @ flat(Vub) + flat(VAa).T @ flat(VAb)
+
+    def held_out_mean(self, X: np.ndarray, t: np.ndarray, y: np.ndarray, blocks) -> np.ndarray:
+        """The mean (P,) at each pair of ``blocks`` from the statistics without that block.
+
+        ``blocks``: index arrays into pairs X, t, y the statistics hold; each block's mean is the
+        one ``remove`` of it would leave. Without block b, B_b = B − V Λ_b⁻¹ Vᵀ and
+        L⁻¹ r_b = L⁻¹ r − V Λ_b⁻¹ y_b for V = L⁻¹ K_ub: O(Q³) per block. Pairs in no block are NaN.
+        """
+        B = self._whitened_B()
+        Lr = solve_triangular(self.Luu, self.r, lower=True, check_finite=False)
+        mean = np.full(y.shape, np.nan)
+        for b in blocks:
+            V = solve_triangular(self.Luu, self._kfu(X[b], t[b]).T, lower=True, check_finite=False)
+            Vn = V / self.noise_var[t[b]]
+            mean[b] = V.T @ solve(B - Vn @ V.T, Lr - Vn @ y[b], assume_a='pos', check_finite=False)
+        return mean
 
     def mean_gradient(self, i: int, Z: np.ndarray) -> np.ndarray:
         """D mean_i / dz at each row of Z (n, D): ∂K_xu/∂x · β."""
