@@ -1,27 +1,28 @@
-"""What the guard costs, and two alternatives to its weight, in flight time.
+"""What the guard costs in flight time, and what each of its parts buys.
 
 Flies the numpy closed loop as `blimp experiment settings` does (config/learner.yaml, the two
-blimps of experiments.settings, 300 s) with the learner's guard weight replaced by each rule:
+blimps of experiments.settings, 300 s) with the learner's guard (``OnlineLearner._apply_guard``)
+and with parts of it removed:
 
-* bound (the learner's ``guard_weight``): w = clip(β̂ − z·se, 0, 1) over the newest 400 pairs;
-* recency: the same with the pairs weighted by 0.5^(age / 100 pairs), so the evidence of models
-  long replaced counts less (weighted least squares; se from the effective sample size);
-* double: min(β̂, 2(β̂ − z·se)) with the recency weights. The squared error of w·δ against the
-  nominal model changes by w(w − 2β)·Σδ², so any w ≤ 2β improves on it: the same confidence of
-  never being worse than nominal, a weight closer to the optimum β.
+* learner: the blocked cross-validation of the posterior (GUARD_FOLDS folds of the newest
+  GUARD_WINDOW transitions), per output its own or the matched residual, whichever removes more
+  squared error at its weight clip(β̂ − z·se, 0, 1);
+* own: the same with every output's own residual (no matched residual);
+* folds10: own, with 10 folds of 40 transitions instead of GUARD_FOLDS.
 
 At 60, 120 and 300 s the published model and the exact all-data reference without the guard
-(``OnlineLearner.exact_reference`` with every weight 1: the same hyperparameters conditioned
-exactly on every transition flown so far) are scored against the noise-free blimp of that moment
-on 500 held-out state-actions, as ratios to the nominal model's RMSE. The reference belongs to the
-same flight, so learned/reference is what the guard costs on that flight; the reference differs
-between rules because the published model steers the flight.
+(``OnlineLearner.exact_reference`` made ``unguarded``: the same hyperparameters conditioned exactly
+on every transition flown so far, each output's own full residual) are scored against the
+noise-free blimp of that moment on 500 held-out state-actions, as ratios to the nominal model's
+RMSE. The reference belongs to the same flight, so learned/reference is what the guard costs on
+that flight; the reference differs between rules because the published model steers the flight.
 
-Run: .venv/bin/python bench/bench_guard.py [--seeds 8] [--out docs/results/settings/guard]
+Run: .venv/bin/python bench/bench_guard.py [--seeds 20] [--out docs/results/settings/guard]
 """
 import argparse
 import csv
 import sys
+from contextlib import ExitStack
 from pathlib import Path
 from unittest import mock
 
@@ -31,34 +32,22 @@ from blimp_learning import learner
 from blimp_learning.experiments.settings import BLIMPS, flight_loop
 from blimp_learning.loop import flight_checkpoints, held_out_set, nominal_rmse, rmse
 
-HALF_LIFE = 100.0   # pairs (25 s of flight at 4 Hz)
+
+def own_only(B0):
+    """No matched residual: the identity in its place (the own residual wins every tie)."""
+    return np.eye(B0.shape[0])
 
 
-def recency_weight(pairs, z: float = 1.0, double: bool = False) -> float:
-    """The guard's weight from (δ, r) pairs, newest last, weighted by 0.5^(age / HALF_LIFE)."""
-    if len(pairs) < learner.GUARD_MIN:
-        return 0.0
-    d, r = np.array(pairs, dtype=float).T
-    lam = 0.5 ** (np.arange(d.size)[::-1] / HALF_LIFE)
-    dd = float(np.sum(lam * d * d))
-    if not dd > 0:
-        return 0.0
-    beta = float(np.sum(lam * d * r)) / dd
-    n_eff = lam.sum() ** 2 / np.sum(lam ** 2)
-    s2 = np.sum(lam * (r - beta * d) ** 2) / lam.sum() * n_eff / (n_eff - 1)
-    se = float(np.sqrt(s2 * np.sum(lam ** 2 * d * d))) / dd
-    w = min(beta, 2 * (beta - z * se)) if double else beta - z * se
-    return float(np.clip(w, 0.0, 1.0))
-
-
-RULES = {'bound': learner.guard_weight,
-         'recency': recency_weight,
-         'double': lambda pairs, z=1.0: recency_weight(pairs, z, double=True)}
+RULES = {'learner': {},
+         'own': {'matched_residual': own_only},
+         'folds10': {'matched_residual': own_only, 'GUARD_FOLDS': 10}}
 
 
 def fly(seed: int, blimp: dict, duration: float, rule: str) -> list:
     """(t, learned h, ḣ, reference h, ḣ) per checkpoint, as ratios to the nominal model's RMSE."""
-    with mock.patch.object(learner, 'guard_weight', RULES[rule]):
+    with ExitStack() as stack:
+        for name, value in RULES[rule].items():
+            stack.enter_context(mock.patch.object(learner, name, value))
         loop = flight_loop(seed, blimp)
         config = loop.learner.config
         rows = []
@@ -69,15 +58,14 @@ def fly(seed: int, blimp: dict, duration: float, rule: str) -> list:
             if not loop.learner.fitted:
                 rows.append((t, 1.0, 1.0, 1.0, 1.0))
                 continue
-            ref = loop.learner.exact_reference()
-            ref.gp_weight = np.ones_like(ref.gp_weight)
+            ref = learner.unguarded(loop.learner.exact_reference())
             rows.append((t, *(rmse(loop.learner.model, X, S1) / nominal), *(rmse(ref, X, S1) / nominal)))
     return rows
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--seeds', type=int, default=8)
+    parser.add_argument('--seeds', type=int, default=20)
     parser.add_argument('--duration', type=float, default=300.0)
     parser.add_argument('--rules', nargs='+', default=list(RULES), choices=list(RULES))
     parser.add_argument('--out', default='docs/results/settings/guard')
@@ -96,7 +84,7 @@ def main(argv=None) -> int:
         w.writerows(rows)
     data = np.array([r[3:] for r in rows], dtype=float)
     keys = [(r[0], r[1]) for r in rows]
-    title = f'# The guard\'s price and two alternatives ({args.seeds} seeds, {args.duration:.0f} s)'
+    title = f'# The guard\'s price and its parts ({args.seeds} seeds, {args.duration:.0f} s)'
     lines = [title, '',
              'Mean over seeds of learned / nominal RMSE and of the exact all-data reference without the '
              'guard / nominal (same flight); "ḣ cost" is learned ḣ / reference ḣ (ratio of means). '

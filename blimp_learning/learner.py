@@ -17,13 +17,17 @@ retrain period the node calls ``cycle(t)``, which
 4. scores a candidate set over the box and picks the next target(s) by the configured rule;
 5. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there.
 
-The guard (``guard``, model_output 'residual'): before new transitions enter the posterior, the GP's
-residual δ = g(x) and the observed residual r = s' − (A0 s + B0 a) are recorded per output. Over
-the last GUARD_WINDOW transitions the least-squares weight β̂ = Σδr / Σδ² says how much of δ the
-data bear out; the model uses the residual scaled by w = clip(β̂ − guard_z·se(β̂), 0, 1). A
-weight w ≤ β̂ lowers the expected squared error below the nominal model's whenever β̂ > 0
-(the error is quadratic in w with its minimum at β̂), so an output the GP does not improve
-stays nominal, and one it improves moves to the GP as the evidence grows.
+The guard (``guard``, model_output 'residual'): after each conditioning, the newest GUARD_WINDOW
+transitions of the posterior are cross-validated in GUARD_FOLDS blocks of consecutive ones: the
+GP's residual δ = g(x) at each from the posterior without its block (``held_out_gp_mean``,
+closed form), against the observed residual r = s' − (A0 s + B0 a), per output. The
+least-squares weight β̂ = Σδr / Σδ² says how much of δ the data bear out; the model uses the
+residual scaled by w = clip(β̂ − guard_z·se(β̂), 0, 1). A weight w ≤ β̂ lowers the expected
+squared error below the nominal model's whenever β̂ > 0 (the error is quadratic in w with its
+minimum at β̂), so an output the GP does not improve stays nominal, and one it improves moves to
+the GP as the evidence grows. Cross-validating the current posterior rather than scoring each
+transition by the model of its time: the old models' errors had held ḣ's weight down, at 1.2-1.3x
+the error of the unguarded model at 60 and 120 s (docs/results/settings/guard).
 
 Until ``n_initial`` points are in the active set there is no GP: targets are drawn at random
 from the box (seeded, so every method starts from the same points) and the Jacobians come from
@@ -59,9 +63,12 @@ RENAMED = {'target': ('model_output', {'prior': 'residual'})}
 RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid', 'flight', 'default')
 DATA = ('all', 'active')
 # The guard's evidence: (GP residual, observed residual) of the newest GUARD_WINDOW transitions
-# per output; the weight is the lower guard_z-standard-error bound of their regression slope, 0
-# below GUARD_MIN of them.
+# of the posterior per output, each GP residual predicted without its fold of GUARD_FOLDS
+# consecutive ones; the weight is the lower guard_z-standard-error bound of their regression
+# slope, 0 below GUARD_MIN of them. Folds of 100 transitions (25 s of flight) rather than 40
+# (10 folds): with 10 one held-out seed's h went to 1.19x nominal at 120 s (8 seeds, bench_guard).
 GUARD_WINDOW = 400
+GUARD_FOLDS = 4
 GUARD_MIN = 30
 # After a detected change the model keeps at least CHANGE_KEEP transitions: those flown since it
 # began (the detector's onset), or the newest CHANGE_KEEP if that is fewer.
@@ -243,6 +250,30 @@ def guard_weight(pairs, z: float = 1.0) -> float:
     return float(np.clip(beta - z * se, 0.0, 1.0))
 
 
+def unguarded(model):
+    """``model`` with each output's own full GP residual (weight 1, no mix), changed in place."""
+    model.gp_weight, model.gp_mix = np.ones(model.n_state), np.eye(model.n_state)
+    return model
+
+
+def error_removed(pairs, w: float) -> float:
+    """Squared error of the observed residuals r the weighted GP residual w·δ removes: w(2Σδr − wΣδ²)."""
+    d, r = np.asarray(pairs, dtype=float).T
+    return float(w * (2 * d @ r - w * d @ d))
+
+
+def matched_residual(B0: np.ndarray) -> np.ndarray:
+    """The projection B0 B0⁺ (n, n) of the GP's residuals onto the nominal actuator directions.
+
+    A force the nominal model misses (drag, lift, asymmetric thrust) acts like a command error:
+    it changes s' by B0 times an unknown input, so h's residual is (dt/2)·ḣ's. ḣ's residual is
+    learned ~10x above its noise, h's is a tenth of it: through this row h learns from ḣ
+    (measured, 20 seeds x 2 blimps: h 0.61-0.65x nominal at 120 s against 0.77-0.79x with its
+    own residual alone, docs/results/settings/guard).
+    """
+    return B0 @ np.linalg.pinv(B0)
+
+
 @dataclass
 class Publication:
     """What one cycle publishes: the target and the model's linearisation at it."""
@@ -271,6 +302,7 @@ class CycleReport:
     n_posterior: int = 0        # transitions the posterior is conditioned on
     sparse: bool = False        # through the sparse posterior
     gp_weight: tuple = ()       # per output: the share of the GP's residual used (the guard)
+    gp_matched: tuple = ()      # per output: True when that residual is the matched one
     change_statistic: float = float('nan')   # the change detector's larger CUSUM sum (block std devs)
     counts: Counter = field(default_factory=Counter)
 
@@ -315,7 +347,6 @@ class OnlineLearner:
         self._pending: deque = deque(maxlen=config.window)   # observed, not yet in the posterior
         self._sparse = False                    # the posterior is the sparse one
         self._active_changed = False            # inducing inputs to move at the next update
-        self._guard = [deque(maxlen=GUARD_WINDOW) for _ in range(self.n_states)]
         self._change = ChangeDetector(self.n_states, np.inf)   # its threshold: change_threshold, at each use
         self._since_refit = 0
         self._full_fit_size = 0   # active-set size at the last fit with restarts (0: none yet)
@@ -387,7 +418,10 @@ class OnlineLearner:
         report.active_set_size = len(self.active)
         report.n_posterior = len(self.posterior) if self.config.data == 'all' else len(self.active)
         report.sparse = self._sparse
-        report.gp_weight = tuple(float(w) for w in self.model.gp_weight) if self._guarded() else ()
+        if self._guarded():
+            report.gp_weight = tuple(float(w) for w in self.model.gp_weight)
+            report.gp_matched = tuple(bool(not np.array_equal(row, e)) for row, e in
+                                      zip(self.model.gp_mix, np.eye(self.n_states), strict=True))
         if self.target is None and not self.converged:
             try:
                 self._next_target(t, report)
@@ -476,7 +510,7 @@ class OnlineLearner:
         return ref
 
     def _validate(self, rows, report: CycleReport) -> None:
-        """Score transitions not yet in the model: the guard's evidence, the change detector's."""
+        """Score transitions not yet in the model: the change detector's evidence."""
         if not rows:
             return
         S, A, S1 = self._rows(rows)
@@ -490,22 +524,17 @@ class OnlineLearner:
         if self._change.skipped > skipped:
             self.counts['change_skipped'] += self._change.skipped - skipped   # a non-finite prediction
         report.change_statistic = self._change.statistic
-        if self._guarded():
-            nominal = self.model.mean(S, A)
-            delta, r = gp_mean - nominal, S1 - nominal
-            for i, q in enumerate(self._guard):
-                q.extend(zip(delta[:, i], r[:, i], strict=True))
         if changed:
             self._forget_before_change(report)
 
     def _forget_before_change(self, report: CycleReport) -> None:
         """The blimp no longer behaves as the model says: keep only what was flown since.
 
-        The posterior and the active set keep the transitions since the change, the guard starts
-        over, a new target is chosen. The hyperparameters stay and are refitted, warm, on the
-        usual schedule: a full refit on the ~20 points left found a ḣ model flat in a (length
-        scale 885 against 3.4 before) and left the ḣ error at 1.1x the nominal model's for five
-        minutes after a +0.08 N lift step; warm, it was at 0.2-0.4x within two.
+        The posterior and the active set keep the transitions since the change (the guard's
+        evidence is the posterior's), a new target is chosen. The hyperparameters stay and are
+        refitted, warm, on the usual schedule: a full refit on the ~20 points left found a ḣ model
+        flat in a (length scale 885 against 3.4 before) and left the ḣ error at 1.1x the nominal
+        model's for five minutes after a +0.08 N lift step; warm, it was at 0.2-0.4x within two.
         """
         self.counts['change_detected'] += 1
         keep = max(CHANGE_KEEP, self._change.seen - self._change.onset)
@@ -521,8 +550,6 @@ class OnlineLearner:
             if not any(tr is a for a in self.active):
                 self.active.append(tr)
         self._active_changed = True
-        for q in self._guard:
-            q.clear()
         self.queue, self.target, self.best, self.best_dist, self.reached_best = [], None, None, np.inf, False
 
     def _guarded(self) -> bool:
@@ -530,9 +557,30 @@ class OnlineLearner:
         return getattr(self.model, 'mean', None) is not None
 
     def _apply_guard(self) -> None:
+        """The guard's residuals and weights from the blocked cross-validation of the posterior.
+
+        Per output, of its own GP residual and the matched one (``matched_residual``), the one
+        whose guard weight removes more of the squared error on the held-out transitions.
+        """
         if not (self.config.guard and self._guarded()):
             return
-        self.model.gp_weight = np.array([guard_weight(q, self.config.guard_z) for q in self._guard])
+        n = self.n_states
+        rows = list(self.posterior)[-GUARD_WINDOW:]
+        weight, mix = np.zeros(n), np.eye(n)
+        if len(rows) >= GUARD_MIN:
+            S, A, S1 = self._rows(rows)
+            folds = np.array_split(np.arange(len(rows)), GUARD_FOLDS)
+            nominal = self.model.mean(S, A)
+            delta, r = self.model.held_out_gp_mean(S, A, S1, folds) - nominal, S1 - nominal
+            own, matched = np.eye(n), matched_residual(self.config.prior()[1])
+            for i in range(n):
+                removed = -np.inf
+                for row in (own[i], matched[i]):   # own first: it wins a tie
+                    pairs = np.column_stack([delta @ row, r[:, i]])
+                    w = guard_weight(pairs, self.config.guard_z)
+                    if error_removed(pairs, w) > removed:
+                        removed, weight[i], mix[i] = error_removed(pairs, w), w, row
+        self.model.gp_weight, self.model.gp_mix = weight, mix
 
     def _sync_posterior(self, rebuild: bool) -> None:
         """Condition on the new transitions, forget those past the window, move inducing inputs."""
@@ -603,8 +651,8 @@ class OnlineLearner:
                     report.model_ok = False
                     report.reason = f'optimiser failed ({self.model.gp.fit_message_}); kept the last params'
             if self.config.data == 'all':
-                self._apply_guard()
                 self._sync_posterior(rebuild=refit)
+                self._apply_guard()
             elif not refit:
                 self.model.condition(S, A, S1)
             nll = -float(self.model.gp.log_marginal_likelihood())
@@ -718,12 +766,11 @@ class OnlineLearner:
             S, A, S1 = self._rows(rows)
             t = np.array([tr.t for tr in rows], dtype=float).reshape(-1, 1)
             arrays.update({prefix + 't': t, prefix + 'S': S, prefix + 'A': A, prefix + 'S1': S1})
-        pad = [(np.nan, np.nan)]
-        arrays['guard'] = np.array([list(q) + pad * (GUARD_WINDOW - len(q)) for q in self._guard])
         # The detector's scale took minutes of flight to learn: a restored learner keeps it.
         arrays.update({'change_' + k: v for k, v in self._change.state().items()})
         if self._guarded():
             arrays['gp_weight'] = np.asarray(self.model.gp_weight)
+            arrays['gp_mix'] = np.asarray(self.model.gp_mix)
         if self.fitted:   # the GP's own file, embedded: its exact posterior, not just its params
             gp_tmp = f'{path}.gp.tmp'
             self.model.gp.save(gp_tmp)
@@ -765,9 +812,6 @@ class OnlineLearner:
         self.active = self._transitions(t, S, A, S1)
         if 'post_S' in data:
             self.posterior = deque(self._transitions(*[data['post_' + k] for k in ('t', 'S', 'A', 'S1')]))
-        if 'guard' in data:
-            for q, rows in zip(self._guard, data['guard'], strict=False):
-                q.extend(map(tuple, rows[np.all(np.isfinite(rows), axis=1)]))
         change = {k[len('change_'):]: v for k, v in data.items() if k.startswith('change_')}
         if change:
             self._change.load_state(change)
@@ -778,6 +822,8 @@ class OnlineLearner:
             self.model.gp = gp
             if 'gp_weight' in data:
                 self.model.gp_weight = data['gp_weight'].astype(float)
+            if 'gp_mix' in data:
+                self.model.gp_mix = data['gp_mix'].astype(float)
             self._sparse = gp.is_sparse
             self.fitted = True
         self.target, self.queue = None, []

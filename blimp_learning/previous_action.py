@@ -62,6 +62,15 @@ class PreviousActionModel:
         self.inner.gp_weight = w
 
     @property
+    def gp_mix(self) -> np.ndarray:
+        """Which GP residual each output uses (``DynamicsModel.gp_mix``)."""
+        return self.inner.gp_mix
+
+    @gp_mix.setter
+    def gp_mix(self, mix) -> None:
+        self.inner.gp_mix = mix
+
+    @property
     def mean(self) -> Optional[LinearMean]:
         """The mean function over [s, a_prev, a] (a zero block for a_prev), or None."""
         return self.inner.mean

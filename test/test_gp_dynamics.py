@@ -120,6 +120,21 @@ def test_linear_mean_is_added_to_the_residual_and_its_jacobian_to_linearize():
     assert f[0] == pytest.approx(nominal[0])
     np.testing.assert_allclose(model.predict(s, a)[1], residual.predict(s, a)[1], atol=1e-10)
     np.testing.assert_allclose(model.gp_mean(s, a), residual.predict(s, a)[0] + nominal, atol=1e-10)
+    # gp_mix: output 0 takes half of each residual; the mean, f and derivatives follow it
+    model.gp_weight, model.gp_mix = np.array([0.8, 1.0]), np.array([[0.5, 0.5], [0.0, 1.0]])
+    g = residual.predict(s, a)[0]
+    expected = nominal + np.array([0.8 * 0.5 * (g[0] + g[1]), g[1]])
+    np.testing.assert_allclose(model.predict(s, a)[0], expected, atol=1e-10)
+    Jac_A, Jac_B, f = model.linearize(s, a)
+    np.testing.assert_allclose(f, expected, atol=1e-10)
+    eps = 1e-6
+    for j in range(2):
+        ds = np.eye(2)[j] * eps
+        fd = (model.predict(s + ds, a)[0] - model.predict(s - ds, a)[0]) / (2 * eps)
+        np.testing.assert_allclose(Jac_A[:, j], fd, atol=1e-6)
+    fd = (model.predict(s, a + eps)[0] - model.predict(s, a - eps)[0]) / (2 * eps)
+    np.testing.assert_allclose(Jac_B[:, 0], fd, atol=1e-6)
+    np.testing.assert_allclose(model.gp_mean(s, a), g + nominal, atol=1e-10)   # its own, whatever the mix
     with pytest.raises(ValueError, match='mean maps 2 states and 1 actions'):
         DynamicsModel(n_state=3, mean=LinearMean(A0, B0))
 

@@ -252,6 +252,67 @@ def test_guard_weight_keeps_noise_out_and_lets_a_real_residual_in():
     assert guard_weight(list(zip(truth, r, strict=True))[:GUARD_MIN - 1]) == 0.0   # too little evidence
 
 
+def cross_validated_guard(learner):
+    """The guard's weights and residual mix recomputed by brute force: each fold's GP residual
+    from a copy of the model conditioned (exact) or downdated (sparse) without that fold, then
+    per output the candidate residual (own, matched) whose weight removes more squared error."""
+    import copy
+
+    from blimp_learning.learner import GUARD_FOLDS, GUARD_WINDOW, guard_weight, matched_residual
+    everything = learner._rows(learner.posterior)
+    rows = list(learner.posterior)[-GUARD_WINDOW:]
+    S, A, S1 = learner._rows(rows)
+    first = len(learner.posterior) - len(rows)
+    delta = np.empty_like(S1)
+    for fold in np.array_split(np.arange(len(rows)), GUARD_FOLDS):
+        model = copy.deepcopy(learner.model)
+        if learner._sparse:
+            model.forget(S[fold], A[fold], S1[fold])
+        else:
+            keep = np.setdiff1d(np.arange(len(learner.posterior)), first + fold)
+            model.condition(*(a[keep] for a in everything))
+        delta[fold] = model.gp_mean(S[fold], A[fold])
+    nominal = learner.model.mean(S, A)
+    delta, r = delta - nominal, S1 - nominal
+    weights, mix = [], []
+    for i in range(2):
+        best = []
+        for row in (np.eye(2)[i], matched_residual(learner.config.prior()[1])[i]):
+            d = delta @ row
+            w = guard_weight(list(zip(d, r[:, i], strict=True)), learner.config.guard_z)
+            best.append((np.sum(r[:, i] ** 2) - np.sum((r[:, i] - w * d) ** 2), w, row))
+        pick = best[1] if best[1][0] > best[0][0] else best[0]
+        weights.append(pick[1])
+        mix.append(pick[2])
+    return np.array(weights), np.array(mix)
+
+
+@pytest.mark.parametrize('exact_max', [300, 60])
+def test_the_guard_weighs_each_output_by_the_posteriors_cross_validation(exact_max):
+    lp = loop(seed=3, rule='paper', length_floor=0.3, exact_max=exact_max, n_inducing=32)
+    lp.run(60.0)
+    learner = lp.learner
+    assert learner._sparse == (len(learner.posterior) > exact_max)
+    weights, mix = cross_validated_guard(learner)
+    np.testing.assert_allclose(learner.model.gp_weight, weights, atol=1e-6)
+    np.testing.assert_allclose(learner.model.gp_mix, mix, atol=1e-12)
+    assert learner.model.gp_weight[1] > 0.3    # ḣ's residual is borne out within a minute
+
+
+def test_h_learns_from_the_matched_residual():
+    from blimp_learning.learner import matched_residual
+    B0 = np.array([[0.0049], [0.04]])
+    P = matched_residual(B0)
+    np.testing.assert_allclose(P @ B0, B0)                   # a command error is all matched
+    np.testing.assert_allclose(P @ np.array([0.04, -0.0049]), 0.0, atol=1e-15)   # the orthogonal part is not
+    # in flight: h's own residual is mostly noise, its matched one (dt/2 x ḣ's) is borne out
+    lp = loop(seed=1, rule='paper', length_floor=0.3)
+    lp.run(120.0)
+    report = lp.record.reports[-1]
+    assert report.gp_matched[0] and report.gp_weight[0] > 0.3
+    np.testing.assert_allclose(lp.learner.model.gp_mix[0], P[0])
+
+
 def test_a_lift_step_is_detected_and_the_learner_starts_over_from_what_was_flown_since():
     from blimp_learning.learner import CHANGE_KEEP
     # config/learner.yaml's length floor: without it the GP absorbs the step where it flies
@@ -266,7 +327,8 @@ def test_a_lift_step_is_detected_and_the_learner_starts_over_from_what_was_flown
     assert learner.counts['change_detected'] == 1
     report = next(r for r in lp.record.reports if r.reason.startswith('change detected'))
     assert report.t > 300.0 and report.model_ok
-    assert report.gp_weight == (0.0, 0.0)               # the guard's evidence was of the old blimp
+    # the guard's evidence is the posterior's: only transitions flown since the change
+    np.testing.assert_allclose(report.gp_weight, cross_validated_guard(learner)[0], atol=1e-6)
     # the posterior holds the newest transitions of that cycle (at least CHANGE_KEEP), none older
     held = list(learner.posterior) + list(learner._pending)
     assert [tr.t for tr in held] == [tr.t for tr in list(learner.buffer)[-len(held):]]

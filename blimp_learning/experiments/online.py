@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from blimp_learning.demo import CONFIG, build_graph
+from blimp_learning.learner import unguarded
 from blimp_learning.loop import held_out_set, nominal_rmse, rmse
 from blimp_learning.plots import learning_curve
 
@@ -42,8 +43,7 @@ def score(learner, test) -> tuple:
     learned = rmse(learner.model, *test)
     ref = learner.exact_reference()
     exact = rmse(ref, *test)
-    ref.gp_weight = np.ones_like(ref.gp_weight)
-    return learned, exact, rmse(ref, *test)
+    return learned, exact, rmse(unguarded(ref), *test)
 
 
 def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: int = 500) -> list:

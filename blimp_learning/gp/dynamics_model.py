@@ -8,8 +8,10 @@ model's mean is m + gp_weight · residual. The variance is the residual GP's, so
 gain is unchanged.
 
 ``gp_weight`` (n,) in [0, 1] scales each output's GP residual, mean and derivatives: 0 makes the
-output the mean function's, 1 the full GP's (the learner's guard sets it from how well the
-residual predicts new transitions). The variance stays the GP's.
+output the mean function's, 1 the full GP's. ``gp_mix`` (n, n) says which residual each output
+uses: row i combines the GP's residuals (the identity: its own; the learner's guard may give an
+output the residual that enters through the actuators instead). The learner's guard sets both
+from how well the residuals predict transitions. The variance stays the GP's.
 """
 from typing import Optional
 
@@ -39,6 +41,7 @@ class DynamicsModel:
         self.n_state, self.n_action, self.output, self.mean = int(n_state), int(n_action), output, mean
         self.gp = MOGP(n_outputs=self.n_state, **gp_kwargs)
         self.gp_weight = np.ones(self.n_state)
+        self.gp_mix = np.eye(self.n_state)
 
     def _split(self, S, A, S_next=None):
         """Inputs X (N, n+m) and GP targets (N, n): the output minus the mean, validated."""
@@ -94,24 +97,25 @@ class DynamicsModel:
         self.gp.set_inducing(inducing, *self._split(S, A, S_next))
         return self
 
-    def _predict(self, s, a, weight, full_cov: bool):
+    def _predict(self, s, a, weight, mix, full_cov: bool):
         single = np.ndim(s) == 1
         X, _ = self._split(s, a)
         mean, var = self.gp.predict(X, full_cov=full_cov)
-        mean = mean * weight + self._offset(X)
+        mean = (mean @ mix.T) * weight + self._offset(X)
         return (mean[0], var[0]) if single else (mean, var)
 
     def predict(self, s, a, full_cov: bool = False):
         """Mean and variance of s' at (s, a): (n, n_state) each, or (n_state,) for one point.
 
-        The GP's residual is scaled by ``gp_weight``. full_cov=True gives the (n, n_state,
-        n_state) cross-covariance (s is known, so the variance of s' equals that of s' − s).
+        The GP's residuals are mixed by ``gp_mix`` and scaled by ``gp_weight``. full_cov=True
+        gives the (n, n_state, n_state) cross-covariance (s is known, so the variance of s'
+        equals that of s' − s).
         """
-        return self._predict(s, a, self.gp_weight, full_cov)
+        return self._predict(s, a, self.gp_weight, self.gp_mix, full_cov)
 
     def gp_mean(self, s, a) -> np.ndarray:
-        """The model's mean with the GP's full residual on every output, whatever ``gp_weight``."""
-        return self._predict(s, a, 1.0, False)[0]
+        """The model's mean with each output's own full GP residual, whatever the guard set."""
+        return self._predict(s, a, 1.0, np.eye(self.n_state), False)[0]
 
     def held_out_gp_mean(self, S, A, S_next, folds) -> np.ndarray:
         """``gp_mean`` at each transition from the posterior without its fold (``MOGP.held_out_mean``).
@@ -124,15 +128,16 @@ class DynamicsModel:
     def linearize(self, s, a):
         """(A, B, f) of s' ≈ f + A (s − s*) + B (a − a*) at one point (s*, a*).
 
-        A = ∂s'/∂s (n, n), B = ∂s'/∂a (n, m), f = predicted s' (n,): the GP's derivatives scaled
-        by ``gp_weight``, plus I in A for delta outputs, plus the mean function's Jacobian.
+        A = ∂s'/∂s (n, n), B = ∂s'/∂a (n, m), f = predicted s' (n,): the GP's derivatives mixed
+        by ``gp_mix`` and scaled by ``gp_weight``, plus I in A for delta outputs, plus the mean
+        function's Jacobian.
         """
         X, _ = self._split(np.asarray(s, dtype=float).reshape(1, -1),
                            np.asarray(a, dtype=float).reshape(1, -1))
         w = self.gp_weight[:, None]
-        J = self.gp.jacobian(X[0])
+        J = self.gp_mix @ self.gp.jacobian(X[0])
         A, B = J[:, :self.n_state] * w, J[:, self.n_state:] * w
-        f = self.gp.predict(X)[0][0] * self.gp_weight + self._offset(X)[0]
+        f = (self.gp_mix @ self.gp.predict(X)[0][0]) * self.gp_weight + self._offset(X)[0]
         if self.output == 'delta':
             A = A + np.eye(self.n_state)
         if self.mean is not None:

@@ -261,6 +261,7 @@ class LearnerNode(Node):
             'transitions_accepted': self.pairer.accepted, 'buffer_size': len(self.learner.buffer),
             'posterior_size': report.n_posterior, 'sparse': report.sparse,
             'gp_weight': ' '.join(f'{w:.3f}' for w in report.gp_weight),
+            'gp_residual': ' '.join('matched' if m else 'own' for m in report.gp_matched),
             'change_statistic': report.change_statistic,
             'state_period': self.pairer.measured_period,
             **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},
