@@ -25,9 +25,11 @@ least-squares weight β̂ = Σδr / Σδ² says how much of δ the data bear out
 residual scaled by w = clip(β̂ − guard_z·se(β̂), 0, 1). A weight w ≤ β̂ lowers the expected
 squared error below the nominal model's whenever β̂ > 0 (the error is quadratic in w with its
 minimum at β̂), so an output the GP does not improve stays nominal, and one it improves moves to
-the GP as the evidence grows. Cross-validating the current posterior rather than scoring each
-transition by the model of its time: the old models' errors had held ḣ's weight down, at 1.2-1.3x
-the error of the unguarded model at 60 and 120 s (docs/results/settings/guard).
+the GP as the evidence grows. Each output may use instead the residual that enters through the
+actuators (``matched_residual``), whichever removes more held-out squared error. Cross-validating
+the current posterior rather than scoring each transition by the model of its time: the old
+models' errors had held ḣ's weight down, at 1.2-1.3x the error of the unguarded model at 60 and
+120 s (docs/results/settings/guard).
 
 Until ``n_initial`` points are in the active set there is no GP: targets are drawn at random
 from the box (seeded, so every method starts from the same points) and the Jacobians come from
@@ -65,8 +67,8 @@ DATA = ('all', 'active')
 # The guard's evidence: (GP residual, observed residual) of the newest GUARD_WINDOW transitions
 # of the posterior per output, each GP residual predicted without its fold of GUARD_FOLDS
 # consecutive ones; the weight is the lower guard_z-standard-error bound of their regression
-# slope, 0 below GUARD_MIN of them. Folds of 100 transitions (25 s of flight) rather than 40
-# (10 folds): with 10 one held-out seed's h went to 1.19x nominal at 120 s (8 seeds, bench_guard).
+# slope, 0 below GUARD_MIN of them. Folds of 100 transitions (25 s of flight) rather than 40:
+# with 10 folds h reached 1.19x nominal in one of 20 realistic flights (bench_guard).
 GUARD_WINDOW = 400
 GUARD_FOLDS = 4
 GUARD_MIN = 30

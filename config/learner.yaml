@@ -25,8 +25,8 @@
     exact_max: 300               # exact conditioning up to this many transitions, the sparse posterior beyond
     n_inducing: 64               # its inducing inputs, spread over the active set (64: within 0.01 % of exact, bench_loop)
     coverage_per_cycle: 2        # new transitions admitted to the active set per cycle, farthest from it first
-    guard: true                  # per output, use the GP's residual only as far as new transitions bear it out
-    guard_z: 1.0                 # ...its weight: the slope of observed on GP residual minus this many standard errors
+    guard: true                  # per output, use the GP's residual (its own or the actuator-matched one) only as far as cross-validation bears it out
+    guard_z: 1.0                 # ...its weight: the slope of observed on held-out GP residual minus this many standard errors
     change_threshold: 6.0        # change detector: CUSUM threshold in block standard deviations (0: off; docs/results/settings/change_detector)
     model_output: residual       # residual (s', the GP on the residual of the model below), delta (s' − s) or next (s')
     previous_action: false       # true: the previous period's command is a model input too, x = [h, hdot, a_prev, a] (motor lag; fixed at start-up)
