@@ -580,8 +580,9 @@ class OnlineLearner:
                 for row in (own[i], matched[i]):   # own first: it wins a tie
                     pairs = np.column_stack([delta @ row, r[:, i]])
                     w = guard_weight(pairs, self.config.guard_z)
-                    if error_removed(pairs, w) > removed:
-                        removed, weight[i], mix[i] = error_removed(pairs, w), w, row
+                    gain = error_removed(pairs, w)
+                    if gain > removed:
+                        removed, weight[i], mix[i] = gain, w, row
         self.model.gp_weight, self.model.gp_mix = weight, mix
 
     def _sync_posterior(self, rebuild: bool) -> None:

@@ -43,6 +43,7 @@ def test_save_and_restore_give_the_same_model(tmp_path):
     X, S1 = held_out_set(BlimpHeave.realistic(), 50, seed=3)
     np.testing.assert_allclose(rmse(b.model, X, S1), rmse(a.learner.model, X, S1), rtol=1e-9)
     np.testing.assert_array_equal(b.model.gp_weight, a.learner.model.gp_weight)
+    np.testing.assert_array_equal(b.model.gp_mix, a.learner.model.gp_mix)
     for key, value in a.learner._change.state().items():     # the change detector resumes as it was
         np.testing.assert_array_equal(b._change.state()[key], value)
     # A file written before model_output was named target (value 'prior') restores the same.
