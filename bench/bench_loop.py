@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from blimp_learning.bag.settings import load_settings, tracker_settings, with_changes
+from blimp_learning.bag.settings import controller_settings, load_settings, with_changes
 from blimp_learning.learner import LearnerConfig
 from blimp_learning.loop import ClosedLoop, held_out_set, rmse
 from blimp_sim.heave import BlimpHeave
@@ -51,7 +51,7 @@ def closed_loop(seed: int = 0, **changes) -> ClosedLoop:
     model = BlimpHeave.realistic()
     loop = ClosedLoop(Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0)),
                       learner_config(seed=seed, **changes),
-                      *tracker_settings(ROOT / 'config/controller.yaml'))
+                      controller_settings(ROOT / 'config/controller.yaml'))
     loop.cycle_wall = []
     core = loop.learner.cycle
 

@@ -10,6 +10,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
+from blimp_learning.control.config import DT_MATCH, ControllerConfig
 from blimp_learning.control.lqr import LQRTracker
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner, Publication
@@ -77,18 +78,23 @@ class ClosedLoop:
 
     The learner's publications go through the controller's ``Supervisor`` stamped with the
     cycle's time, as the nodes' messages are: with no new publication the last law stays in use
-    until it is ``model_timeout`` old. ``dt_tolerance`` and the supervisor's settings default to
-    the learner and controller nodes' defaults.
+    until it is ``model_timeout`` old. ``controller``: the controller node's settings (tracker,
+    run-up, box, safe command, model timeout; ``bag.settings.controller_settings`` reads them
+    from a params file), the node's defaults if None; its ``dt`` must be the learner's, as the
+    node refuses Jacobians of another period. ``dt_tolerance`` defaults to the learner node's.
     """
 
-    def __init__(self, simulation, config: LearnerConfig, Q, R, tolerance, retrain_period: float = 2.5,
-                 safe_command: float = 0.0, test=None, dt_tolerance: float = 0.2,
-                 model_timeout: float = 10.0):
+    def __init__(self, simulation, config: LearnerConfig, controller: Optional[ControllerConfig] = None,
+                 retrain_period: float = 2.5, test=None, dt_tolerance: float = 0.2):
+        controller = (ControllerConfig() if controller is None else controller).validate()
+        if abs(controller.dt - config.dt) > DT_MATCH * controller.dt:
+            raise ValueError(f'parameter dt: the controller\'s {controller.dt:g} s is not the learner\'s '
+                             f'{config.dt:g} s (the controller would refuse every model)')
         self.sim = simulation
+        self.controller = controller
         self.learner = OnlineLearner(config)
         self.pairer = TransitionPairer(config.dt, dt_tolerance, config.x_lo, config.x_hi, config.n_actions)
-        self.supervisor = Supervisor(LQRTracker(Q, R, tolerance), config.x_lo, config.x_hi,
-                                     safe_command, model_timeout)
+        self.supervisor = Supervisor(*controller.supervisor_settings())
         self.retrain_period = retrain_period
         self.test = test
         self.next_cycle = retrain_period

@@ -1,16 +1,19 @@
 """The controller node over real DDS: tracking, model_seq pairing and every fallback."""
+import re
 from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+from config_copy import edited_config
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
-from blimp_learning.bag.settings import EvalError, tracker_settings
+from blimp_learning.bag.settings import EvalError, controller_settings
+from blimp_learning.control.config import ControllerConfig
+from blimp_learning.control.lqr import RunupParams
 from blimp_learning.learner import LearnerConfig
 from blimp_learning.loop import ClosedLoop
 from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS, ConfigError
@@ -199,29 +202,69 @@ def test_a_params_file_with_a_run_up_setting_under_its_old_name_is_refused(graph
     assert not result.successful and ctrl.config.runup.scale == 1.5
 
 
-@pytest.mark.parametrize('edit', [{}, {'Q': [4.0, 1.0, 1.0, 2.0], 'R': [0.5], 'tolerance': [0.1, 0.2]}])
+EDITS = {'Q': [4.0, 1.0, 1.0, 2.0], 'R': [0.5], 'tolerance': [0.1, 0.2], 'x_lo': [-0.8, -0.5, -1.0],
+         'safe_command': 0.1, 'model_timeout': 4.0, 'runup.scale': 2.0, 'runup.min_speed': 0.2,
+         'runup.margin': 0.1, 'runup.tolerance': [0.2, 0.15], 'runup.recover_inset': 0.3,
+         'runup.hold_limit': 0.5, 'runup.nominal_authority': 0.05}
+
+
+def numpy_loop(controller=None, **learner):
+    return ClosedLoop(Simulation(BlimpHeave.realistic(), [0.0, 0.0], 0, CommandHold([0.0], 1.0)),
+                      LearnerConfig(**learner), controller)
+
+
+@pytest.mark.parametrize('edit', [{}, EDITS])
 def test_the_numpy_loop_reads_the_controller_yaml_as_the_node_does(graph, tmp_path, edit):
-    doc = yaml.safe_load((CONFIG / 'controller.yaml').read_text())
-    doc['/**/blimp_controller_node']['ros__parameters'].update(edit)
-    path = tmp_path / 'controller.yaml'
-    path.write_text(yaml.safe_dump(doc))
+    path = edited_config(tmp_path, {'controller.yaml': edit}) / 'controller.yaml'
     ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=parameter_overrides_from_yaml(
         str(path), 'blimp_controller_node')))
-    loop = ClosedLoop(Simulation(BlimpHeave.realistic(), [0.0, 0.0], 0, CommandHold([0.0], 1.0)),
-                      LearnerConfig(), *tracker_settings(path))
-    for name in ('Q', 'R', 'tolerance'):
-        np.testing.assert_array_equal(getattr(loop.tracker, name), getattr(ctrl.tracker, name), err_msg=name)
+    loop = numpy_loop(controller_settings(path))
+    assert loop.controller == ctrl.config
+    for name in ('Q', 'R', 'tolerance', 'params', 'dt', 'box_lo', 'box_hi', 'K_hold'):
+        np.testing.assert_equal(getattr(loop.tracker, name), getattr(ctrl.tracker, name), err_msg=name)
+    for name in ('lo', 'hi', 'safe_command', 'model_timeout'):
+        np.testing.assert_equal(getattr(loop.supervisor, name), getattr(ctrl.supervisor, name), err_msg=name)
     if edit:
         np.testing.assert_array_equal(loop.tracker.Q, [[4.0, 1.0], [1.0, 2.0]])
-        np.testing.assert_array_equal(loop.tracker.tolerance, [0.1, 0.2])
+        assert loop.tracker.params.scale == 2.0 and loop.supervisor.model_timeout == 4.0
 
 
-def test_the_numpy_loop_reader_names_a_bad_weight_and_defaults_a_missing_one(tmp_path):
+def test_a_run_up_setting_in_the_controller_yaml_changes_the_numpy_loops_tracker(tmp_path):
+    path = edited_config(tmp_path, {'controller.yaml': {'runup.scale': 3.0}}) / 'controller.yaml'
+    edited, default = numpy_loop(controller_settings(path)).tracker, numpy_loop().tracker
+    assert edited.params.scale == 3.0 and default.params.scale == 1.5
+    # The same model of a target at speed: the run-up distance grows with the scale.
+    model = (np.array([[1.0, 0.25], [0.0, 0.99]]), np.array([0.0, 0.04]), np.array([0.1, 0.4]),
+             np.array([0.0, 0.4]), np.array([0.3]))
+    h_default, h_edited = (t.compute_law(*model).s_runup[0] for t in (default, edited))
+    assert h_edited < h_default < 0.0
+
+
+@pytest.mark.parametrize('edit, message', [
+    ({'R': [1.0, 2.0]}, 'parameter R: expected 1'),
+    ({'runup.scale': -1.0}, 'parameter runup.scale: must be'),
+    ({'runup.recover_margin': [0.2, 0.4]}, 'parameter runup.recover_margin: its h entry must exceed'),
+    ({'runup.enabled': 'yes'}, 'parameter runup.enabled: expected bool'),
+    ({'x_hi': [1.0, 0.6]}, 'parameter x_lo: must have 3 values|parameter x_hi: must have 3 values'),
+    ({'safe_command': 2.0}, 'parameter safe_command: must be in'),
+    ({'model_timeout': 0}, 'parameter model_timeout: must be positive'),
+    ({'dt': 'fast'}, 'parameter dt: expected float'),
+    ({'runup_scale': 2.0}, 'parameter runup_scale: renamed runup.scale'),
+])
+def test_the_numpy_loop_reader_refuses_what_the_node_refuses_naming_the_parameter(tmp_path, edit, message):
+    path = edited_config(tmp_path, {'controller.yaml': edit}) / 'controller.yaml'
+    with pytest.raises(EvalError, match=f'^{re.escape(str(path))}: ({message})'):
+        controller_settings(path)
+
+
+def test_the_numpy_loop_reader_defaults_a_missing_parameter(tmp_path):
     path = tmp_path / 'controller.yaml'
-    path.write_text(OLD_RUNUP.format(line='R: [1.0, 2.0]'))
-    with pytest.raises(EvalError, match='controller.yaml: parameter R: expected 1'):
-        tracker_settings(path)
     path.write_text(OLD_RUNUP.format(line='tolerance: [0.1, 0.1]'))
-    settings = tracker_settings(path)   # R left out: the node's default
-    np.testing.assert_array_equal(settings.R, [[1.0]])
-    np.testing.assert_array_equal(settings.tolerance, [0.1, 0.1])
+    settings = controller_settings(path)   # R and the run-up left out: the node's defaults
+    assert settings.R == (1.0,) and settings.runup == RunupParams() and settings.tolerance == (0.1, 0.1)
+
+
+def test_the_numpy_loop_refuses_a_controller_dt_other_than_the_learners():
+    with pytest.raises(ValueError, match='^parameter dt: '):
+        numpy_loop(ControllerConfig(dt=0.2))
+    assert numpy_loop(ControllerConfig(dt=0.2), dt=0.2).tracker.dt == 0.2

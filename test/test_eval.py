@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from config_copy import edited_config
 from entry_points import executable
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from test_recorder import DT_NS, command_of, state_of
 from test_replay_learner import ROOT, sample, sample_runs
-from test_sim_effects import edited_config
 
 from blimp_learning import msgs
 from blimp_learning.bag.reader import open_bag

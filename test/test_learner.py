@@ -8,14 +8,12 @@ from blimp_learning.transitions import Transition
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 
-Q, R, TOL = np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05]
-
 
 def loop(seed=0, **cfg):
     model = BlimpHeave.realistic()
     sim = Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0))
     config = LearnerConfig(seed=seed, noise_floor=0.01, n_candidates=500, **cfg)
-    return ClosedLoop(sim, config, Q, R, TOL, test=held_out_set(model, 200, seed=5))
+    return ClosedLoop(sim, config, test=held_out_set(model, 200, seed=5))
 
 
 def test_closed_loop_grows_the_active_set_and_is_reproducible():

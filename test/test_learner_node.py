@@ -70,8 +70,7 @@ def test_pairs_transitions_and_counts_rejections(graph):
 def saved_state(tmp_path):
     model = BlimpHeave.realistic()
     loop = ClosedLoop(Simulation(model, [0.0, 0.0], 0, CommandHold([0.0], 1.0)),
-                      LearnerConfig(noise_floor=0.01, n_candidates=300), np.diag([10.0, 1.0]), np.eye(1),
-                      [0.05, 0.05])
+                      LearnerConfig(noise_floor=0.01, n_candidates=300))
     loop.run(60.0)
     path = tmp_path / 'learner.npz'
     loop.learner.save(path)

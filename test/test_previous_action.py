@@ -93,7 +93,7 @@ def loop(seed, **cfg):
     model = BlimpHeave.realistic()
     sim = Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0))
     config = LearnerConfig(seed=seed, noise_floor=0.01, n_candidates=200, previous_action=True, **cfg)
-    return ClosedLoop(sim, config, np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
+    return ClosedLoop(sim, config)
 
 
 def test_the_learner_flies_with_it_publishes_the_contract_and_restores_it(tmp_path):

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
+from config_copy import edited_config
 from rclpy.parameter import Parameter
 
 from blimp_learning.cli import main as blimp
@@ -37,7 +37,7 @@ DURATION = 60.0
 def closed_loop(model, seed=1):
     sim = Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0))
     config = LearnerConfig(seed=seed, noise_floor=0.01, n_candidates=300)
-    return ClosedLoop(sim, config, np.diag([10.0, 1.0]), np.eye(1), [0.05, 0.05])
+    return ClosedLoop(sim, config)
 
 
 @pytest.mark.parametrize('effect', EFFECTS)
@@ -114,19 +114,6 @@ def test_sim_entry_point_with_the_config_file_refuses_a_bad_tau_m():
     assert [line for line in proc.stderr.splitlines() if 'tau_m' in line] == [
         "blimp_sim_node: parameter 'tau_m': must be 0 (no lag) or >= dt/substeps/2 = 0.0125 s "
         "(raise substeps for a faster motor), got 0.001"]
-
-
-def edited_config(tmp_path, changes: dict):
-    """A copy of config/'s node YAML files under tmp_path with ``{file: {parameter: value}}`` set."""
-    out = tmp_path / 'config'
-    out.mkdir()
-    for path in (ROOT / 'config').glob('*.yaml'):
-        (out / path.name).write_text(path.read_text())
-    for name, params in changes.items():
-        doc = yaml.safe_load((out / name).read_text())
-        next(iter(doc.values()))['ros__parameters'].update(params)   # the key is /**/<node name>
-        (out / name).write_text(yaml.safe_dump(doc))
-    return out
 
 
 def _config_dir(tmp_path, **sim_changes):

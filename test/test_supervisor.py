@@ -7,6 +7,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
+from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import LQRTracker
 from blimp_learning.control.supervisor import STORE_SIZE, Supervisor
 from blimp_learning.learner import LearnerConfig
@@ -88,7 +89,7 @@ def test_rejections_are_counted_and_fall_back_with_their_reason():
 
 def test_the_loop_pairs_states_with_the_learner_nodes_dt_tolerance():
     loop = ClosedLoop(Simulation(BlimpHeave.realistic(), [0.0, 0.0], 0, CommandHold([0.0], 1.0)),
-                      LearnerConfig(), Q, R, TOL)
+                      LearnerConfig())
     assert loop.pairer.dt_tolerance == LearnerNodeConfig().dt_tolerance
 
 
@@ -128,8 +129,8 @@ def test_the_controller_node_and_the_numpy_loop_give_the_same_commands(graph):
     # its learner's publications and states, replayed into the node, must give its commands.
     timeout, duration = 1.9, 40.0
     loop = ClosedLoop(Simulation(BlimpHeave.realistic(), [0.0, 0.0], 2, CommandHold([0.0], 1.0)),
-                      LearnerConfig(seed=2, noise_floor=0.01, n_candidates=300), Q, R, TOL,
-                      model_timeout=timeout)
+                      LearnerConfig(seed=2, noise_floor=0.01, n_candidates=300),
+                      ControllerConfig(model_timeout=timeout))
     states = []
     while loop.sim.t < duration:
         states.append((loop.sim.t, loop.sim.observed[:2].copy()))

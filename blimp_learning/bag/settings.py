@@ -7,20 +7,16 @@ the robot ran (docs/architecture.md §8). No rclpy.
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, NamedTuple, Optional, Union
+from typing import Dict, Optional, Union
 
 import numpy as np
 
 from blimp_learning import params_file
 from blimp_learning.bag.run import Run
-from blimp_learning.control.lqr import (
-    DEFAULT_Q,
-    DEFAULT_R,
-    DEFAULT_TOLERANCE,
-    validate_weights,
-    weight_matrix,
-)
+from blimp_learning.control.config import ControllerConfig
+from blimp_learning.control.lqr import DEFAULT_TOLERANCE, RENAMED
 from blimp_learning.learner import LearnerConfig, renamed_settings
+from blimp_learning.parameters import ConfigError, build_config, refuse_renamed
 from blimp_learning.params_file import ParamsFileError
 
 LEARNER_STATUS = 'blimp_learning/learner'
@@ -39,14 +35,6 @@ class RunSettings:
     retrain_period: float = 2.5
     dt_tolerance: float = 0.2
     tolerance: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_TOLERANCE))
-
-
-class TrackerSettings(NamedTuple):
-    """The controller's LQR weights and tolerance, in the order ``loop.ClosedLoop`` takes them."""
-
-    Q: np.ndarray          # (n, n)
-    R: np.ndarray          # (m, m)
-    tolerance: np.ndarray  # (n,)
 
 
 def _ros_parameters(path: Union[str, Path], node: str) -> dict:
@@ -86,28 +74,23 @@ def load_settings(learner_yaml, controller_yaml=None, rule: Optional[str] = None
     settings = RunSettings(config, float(values.get('retrain_period', 2.5)),
                            float(values.get('dt_tolerance', 0.2)))
     if controller_yaml is not None:
-        settings.tolerance = tracker_settings(controller_yaml).tolerance
+        settings.tolerance = np.asarray(controller_settings(controller_yaml).tolerance, dtype=float)
     return settings
 
 
-def tracker_settings(controller_yaml, n_states: int = 2, n_actions: int = 1) -> TrackerSettings:
-    """Q, R and tolerance of a controller params file, as the controller node reads them.
+def controller_settings(controller_yaml) -> ControllerConfig:
+    """The controller node's settings in a params file, converted and validated as the node does.
 
-    A parameter the file leaves out has the node's default; EvalError naming the file and the
-    parameter for a wrong size or a weight that is not positive (semi-)definite.
+    A parameter the file leaves out has the node's default; a value the node would refuse at
+    start-up (a wrong type, size or range, a run-up setting under its old name) is an EvalError
+    naming the file and the parameter.
     """
     values = _ros_parameters(controller_yaml, 'blimp_controller_node')
     try:
-        Q = weight_matrix(values.get('Q', DEFAULT_Q), n_states, 'Q')
-        R = weight_matrix(values.get('R', DEFAULT_R), n_actions, 'R')
-        validate_weights(Q, R, n_states, n_actions)
-        tolerance = np.asarray(values.get('tolerance', DEFAULT_TOLERANCE), dtype=float)
-        if tolerance.shape != (n_states,) or not np.all(tolerance > 0):
-            raise ValueError(f'parameter tolerance: must be {n_states} positive values')
-    except (TypeError, ValueError) as exc:
+        refuse_renamed(values, RENAMED)
+        return build_config(ControllerConfig, values)
+    except ConfigError as exc:
         raise EvalError(f'{controller_yaml}: {exc}') from None
-    return TrackerSettings(Q, R, tolerance)
-
 
 
 def with_changes(config: LearnerConfig, **changes) -> LearnerConfig:

@@ -21,7 +21,7 @@ from typing import Optional
 import numpy as np
 import yaml
 
-from blimp_learning.bag.settings import load_settings, tracker_settings, with_changes
+from blimp_learning.bag.settings import controller_settings, load_settings, with_changes
 from blimp_learning.learner import LearnerConfig
 from blimp_learning.loop import ClosedLoop, flight_checkpoints, held_out_set, nominal_rmse, rmse
 from blimp_learning.share import config_dir
@@ -45,11 +45,11 @@ def flight_loop(seed: int, blimp: dict, changes: Optional[dict] = None) -> Close
     """The numpy closed loop of one flight, its learner's settings in ``loop.learner.config``.
 
     The realistic preset changed by ``blimp``, config/learner.yaml changed by ``changes`` and
-    ``seed``, the tracker of config/controller.yaml.
+    ``seed``, the controller of config/controller.yaml (tracker, run-up, box, safe command, timeout).
     """
     config = with_changes(learner_config(), seed=seed, **(changes or {})).validate()
     return ClosedLoop(Simulation(BlimpHeave.realistic(**blimp), [0.0, 0.0], seed, CommandHold([0.0], 1.0)),
-                      config, *tracker_settings(config_dir() / 'controller.yaml'))
+                      config, controller_settings(config_dir() / 'controller.yaml'))
 
 
 def fly(seed: int, blimp: dict, duration: float, changes: dict, lift_step: Optional[tuple] = None) -> list:

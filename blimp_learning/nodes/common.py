@@ -8,7 +8,6 @@ value kept (as ros2/demos' nodes do).
 import dataclasses
 import time
 from collections import Counter
-from collections.abc import Sequence
 from typing import Callable, Dict, Iterable, Type
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -19,6 +18,7 @@ from rosbags.interfaces import QosDurability, QosReliability
 
 from blimp_learning.contract import CONTRACT, STATE, TARGET, hardware_id
 from blimp_learning.node_main import run_node
+from blimp_learning.parameters import ConfigError, build_config, parameter_defaults, refuse_renamed
 
 
 def rclpy_qos(qos, depth_min: int = 1) -> QoSProfile:
@@ -36,54 +36,6 @@ STATE_QOS = rclpy_qos(CONTRACT[STATE].qos)      # state and motor command
 LATCHED_QOS = rclpy_qos(CONTRACT[TARGET].qos)   # target and Jacobians
 LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
           'ERROR': DiagnosticStatus.ERROR, 'STALE': DiagnosticStatus.STALE}
-
-
-class ConfigError(ValueError):
-    """A parameter value the node cannot run with; the message names the parameter."""
-
-
-def _coerce(name: str, value, default):
-    """Value converted to the type of the field's default; ConfigError naming ``name`` if it cannot be.
-
-    An int is fine for a float and a list mixing ints and floats for a float list (what YAML
-    gives for ``1`` and ``[-1, -0.6, -1]``); a float with an integral value is fine for an int.
-    Text, booleans and lists never stand for numbers.
-    """
-    def number(v):
-        if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
-            raise TypeError
-        return float(v)
-
-    try:
-        if isinstance(default, bool):
-            if not isinstance(value, bool):
-                raise TypeError
-            return value
-        if isinstance(default, int):
-            v = number(value)
-            if v != int(v):
-                raise TypeError
-            return int(v)
-        if isinstance(default, float):
-            return number(value)
-        if isinstance(default, str):
-            if not isinstance(value, str):
-                raise TypeError
-            return value
-        if isinstance(default, (list, tuple)):
-            if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
-                raise TypeError
-            if default and isinstance(default[0], str):
-                if not all(isinstance(v, str) for v in value):
-                    raise TypeError
-                return list(value)
-            return [number(v) for v in value]
-    except (TypeError, ValueError, OverflowError):
-        pass
-    is_list = isinstance(default, (list, tuple))
-    expected = ('list of text' if is_list and default and isinstance(default[0], str)
-                else 'list of numbers' if is_list else type(default).__name__)
-    raise ConfigError(f'parameter {name}: expected {expected}, got {value!r}')
 
 
 def _param_value(value):
@@ -108,11 +60,12 @@ def declare_config(node: Node, config_cls: Type, on_change: Callable = None, rea
     ``renamed`` (old name -> new name): a value under an old name is refused at start-up naming
     the new one (rclpy would ignore it silently); the old names are read-only placeholders.
     """
-    for old, new in (renamed or {}).items():
+    renamed = renamed or {}
+    for old, new in renamed.items():
         node.declare_parameter(old, '', ParameterDescriptor(
             dynamic_typing=True, read_only=True, description=f'renamed {new}'))
-        if node.get_parameter(old).value != '':
-            raise ConfigError(f'parameter {old}: renamed {new}')
+    refuse_renamed({old: node.get_parameter(old).value for old in renamed
+                    if node.get_parameter(old).value != ''}, renamed)
     defaults = parameter_defaults(config_cls)
     names = list(defaults)
     fixed = set(names) if read_only is True else set(read_only or ())
@@ -141,51 +94,10 @@ def declare_config(node: Node, config_cls: Type, on_change: Callable = None, rea
     return config
 
 
-def parameter_defaults(config_cls: Type) -> Dict:
-    """Parameter name -> default, one per field; a field holding a dataclass gives ``field.sub`` ones."""
-    out = {}
-    defaults = config_cls()
-    for f in dataclasses.fields(config_cls):
-        value = getattr(defaults, f.name)
-        if dataclasses.is_dataclass(value):
-            out.update({f'{f.name}.{sub.name}': getattr(value, sub.name)
-                        for sub in dataclasses.fields(value)})
-        else:
-            out[f.name] = value
-    return out
-
-
 def read_only_fields(config_cls: Type, read_only=()) -> tuple:
     """The names ``declare_config`` makes read-only for these arguments."""
     return tuple(f.name for f in dataclasses.fields(config_cls)
                  if f.name in set(read_only) or f.metadata.get('read_only'))
-
-
-def build_config(config_cls: Type, values: Dict):
-    """The dataclass built from parameter values, validated; ConfigError on a bad value.
-
-    A field holding a dataclass is built from the ``field.sub`` values.
-    """
-    def build(cls, prefix: str):
-        defaults = cls()
-        kwargs = {}
-        for f in dataclasses.fields(cls):
-            default = getattr(defaults, f.name)
-            if dataclasses.is_dataclass(default):
-                kwargs[f.name] = build(type(default), f'{prefix}{f.name}.')
-                continue
-            name = prefix + f.name
-            kwargs[f.name] = _coerce(name, values.get(name, default), default)
-            if isinstance(default, tuple):
-                kwargs[f.name] = tuple(kwargs[f.name])
-        return cls(**kwargs)
-
-    try:
-        return build(config_cls, '').validate()
-    except ConfigError:
-        raise
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from exc
 
 
 def status(name: str, level: str, message: str, values: Dict) -> DiagnosticStatus:

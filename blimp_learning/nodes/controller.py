@@ -12,7 +12,6 @@ the learner's topics (``source_watch``, every ``source_check_period``) it publis
 command until one remains.
 """
 from collections import Counter
-from dataclasses import dataclass, field, replace
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -22,16 +21,8 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
-from blimp_learning.control.lqr import (
-    DEFAULT_Q,
-    DEFAULT_R,
-    DEFAULT_TOLERANCE,
-    RENAMED,
-    LQRTracker,
-    RunupParams,
-    validate_weights,
-    weight_matrix,
-)
+from blimp_learning.control.config import DT_MATCH, N_ACTIONS, N_STATES, ControllerConfig
+from blimp_learning.control.lqr import RENAMED
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.nodes.common import (
     LATCHED_QOS,
@@ -44,73 +35,6 @@ from blimp_learning.nodes.common import (
 )
 from blimp_learning.source_watch import SourceWatch
 
-N_STATES, N_ACTIONS = 2, 1
-DT_MATCH = 1e-6   # relative: the Jacobians carry the learner's configured dt, a number like ours
-
-
-@dataclass
-class ControllerConfig:
-    """Parameters of the controller node (SI units)."""
-
-    Q: tuple = DEFAULT_Q
-    R: tuple = DEFAULT_R
-    tolerance: tuple = DEFAULT_TOLERANCE
-    x_lo: tuple = (-1.0, -0.6, -1.0)
-    x_hi: tuple = (1.0, 0.6, 1.0)
-    safe_command: float = 0.0
-    model_timeout: float = 10.0
-    state_timeout: float = 1.0
-    diagnostics_period: float = 1.0
-    warn_period: float = 5.0
-    # Targets at speed and recovery: parameters runup.<field> (control.lqr.RunupParams); the box
-    # is x_lo/x_hi's state part, dt the state period of the design acceleration.
-    dt: float = 0.25
-    runup: RunupParams = field(default_factory=RunupParams)
-    # Wall s between looks at the publishers of the state and the learner's topics; 0: off.
-    source_check_period: float = 1.0
-
-    def weights(self) -> tuple:
-        """The matrices (Q, R) of parameters Q and R; ValueError naming a wrong size."""
-        return weight_matrix(self.Q, N_STATES, 'Q'), weight_matrix(self.R, N_ACTIONS, 'R')
-
-    def tracker(self) -> LQRTracker:
-        """The LQRTracker of these settings; ValueError naming a bad one."""
-        return LQRTracker(*self.weights(), self.tolerance, runup=self.runup, dt=self.dt,
-                          box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES])
-
-    def validate(self) -> 'ControllerConfig':
-        """Raise ValueError naming the first bad parameter; return self."""
-        Qm, Rm = self.weights()
-        try:
-            validate_weights(Qm, Rm, N_STATES, N_ACTIONS)
-        except ValueError as exc:
-            raise ValueError(f'parameter {exc}') from exc
-        lo, hi = np.asarray(self.x_lo), np.asarray(self.x_hi)
-        checks = [   # in order, each only once the ones before it hold
-            ('tolerance', lambda: len(self.tolerance) == N_STATES and min(self.tolerance) > 0,
-             f'must be {N_STATES} positive values'),
-            ('x_lo', lambda: lo.size == N_STATES + N_ACTIONS, f'must have {N_STATES + N_ACTIONS} values'),
-            ('x_hi', lambda: hi.size == lo.size, f'must have {N_STATES + N_ACTIONS} values'),
-            ('x_lo', lambda: bool(np.all(np.isfinite(lo))), 'must be finite'),
-            ('x_hi', lambda: bool(np.all(np.isfinite(hi))), 'must be finite'),
-            ('x_hi', lambda: bool(np.all(hi > lo)), 'must exceed x_lo in every entry'),
-            ('safe_command', lambda: -1.0 <= self.safe_command <= 1.0, 'must be in [-1, 1]'),
-            ('model_timeout', lambda: self.model_timeout > 0, 'must be positive'),
-            ('state_timeout', lambda: self.state_timeout > 0, 'must be positive'),
-            ('diagnostics_period', lambda: self.diagnostics_period > 0, 'must be positive'),
-            ('warn_period', lambda: self.warn_period >= 0, 'must be non-negative'),
-            ('source_check_period', lambda: 0 <= self.source_check_period < np.inf,
-             'must be finite and non-negative (0 = off)'),
-        ]
-        for name, ok, why in checks:
-            if not ok():
-                raise ValueError(f'parameter {name}: {why}')
-        try:   # the tracking settings (all of them, run-up on or off): the core names the one at fault
-            replace(self, runup=replace(self.runup, enabled=True)).tracker()
-        except ValueError as exc:
-            raise ValueError(f'parameter {exc}') from exc
-        return self
-
 
 class ControllerNode(Node):
     """Tracks the learner's target with LQR; falls back to the safe command."""
@@ -121,7 +45,7 @@ class ControllerNode(Node):
                                      read_only=('diagnostics_period', 'source_check_period'),
                                      renamed=RENAMED)
         self.log = RateLimitedLog(self.get_logger(), self.config.warn_period)
-        self.supervisor = Supervisor(*self._supervisor_settings(self.config), warn=self.log.warn)
+        self.supervisor = Supervisor(*self.config.supervisor_settings(), warn=self.log.warn)
         self.counts: Counter = self.supervisor.counts
         self._last_state_wall = None
         self._stalled = False
@@ -141,14 +65,10 @@ class ControllerNode(Node):
         self.create_timer(0.1, self.watch_state, clock=steady)
         self.create_timer(self.config.diagnostics_period, self.publish_diagnostics, clock=steady)
 
-    @staticmethod
-    def _supervisor_settings(config: ControllerConfig) -> tuple:
-        return config.tracker(), config.x_lo, config.x_hi, config.safe_command, config.model_timeout
-
     def _apply(self, config: ControllerConfig) -> None:
         self.config = config
         self.log.period = config.warn_period
-        self.supervisor.configure(*self._supervisor_settings(config))
+        self.supervisor.configure(*config.supervisor_settings())
 
     # The supervisor's state, read by tests and diagnostics.
     tracker = property(lambda self: self.supervisor.tracker)

@@ -1,0 +1,91 @@
+"""The controller's settings, without rclpy: the controller node's parameters and their validation.
+
+One field is one parameter of blimp_controller_node (``runup.<field>``: ``control.lqr.RunupParams``).
+The node declares them (``nodes.common.declare_config``); the numpy closed loop reads the same
+params file into the same dataclass (``bag.settings.controller_settings``), so both run the
+tracker and supervisor of the same settings.
+"""
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from blimp_learning.control.lqr import (
+    DEFAULT_Q,
+    DEFAULT_R,
+    DEFAULT_TOLERANCE,
+    LQRTracker,
+    RunupParams,
+    validate_weights,
+    weight_matrix,
+)
+
+N_STATES, N_ACTIONS = 2, 1
+DT_MATCH = 1e-6   # relative: the Jacobians carry the learner's configured dt, a number like ours
+
+
+@dataclass
+class ControllerConfig:
+    """Parameters of the controller node (SI units)."""
+
+    Q: tuple = DEFAULT_Q
+    R: tuple = DEFAULT_R
+    tolerance: tuple = DEFAULT_TOLERANCE
+    x_lo: tuple = (-1.0, -0.6, -1.0)
+    x_hi: tuple = (1.0, 0.6, 1.0)
+    safe_command: float = 0.0
+    model_timeout: float = 10.0
+    state_timeout: float = 1.0
+    diagnostics_period: float = 1.0
+    warn_period: float = 5.0
+    # Targets at speed and recovery: parameters runup.<field> (control.lqr.RunupParams); the box
+    # is x_lo/x_hi's state part, dt the state period of the design acceleration.
+    dt: float = 0.25
+    runup: RunupParams = field(default_factory=RunupParams)
+    # Wall s between looks at the publishers of the state and the learner's topics; 0: off.
+    source_check_period: float = 1.0
+
+    def weights(self) -> tuple:
+        """The matrices (Q, R) of parameters Q and R; ValueError naming a wrong size."""
+        return weight_matrix(self.Q, N_STATES, 'Q'), weight_matrix(self.R, N_ACTIONS, 'R')
+
+    def tracker(self) -> LQRTracker:
+        """The LQRTracker of these settings; ValueError naming a bad one."""
+        return LQRTracker(*self.weights(), self.tolerance, runup=self.runup, dt=self.dt,
+                          box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES])
+
+    def supervisor_settings(self) -> tuple:
+        """``control.supervisor.Supervisor``'s arguments: the tracker, box, safe command, model timeout."""
+        return self.tracker(), self.x_lo, self.x_hi, self.safe_command, self.model_timeout
+
+    def validate(self) -> 'ControllerConfig':
+        """Raise ValueError naming the first bad parameter; return self."""
+        Qm, Rm = self.weights()
+        try:
+            validate_weights(Qm, Rm, N_STATES, N_ACTIONS)
+        except ValueError as exc:
+            raise ValueError(f'parameter {exc}') from exc
+        lo, hi = np.asarray(self.x_lo), np.asarray(self.x_hi)
+        checks = [   # in order, each only once the ones before it hold
+            ('tolerance', lambda: len(self.tolerance) == N_STATES and min(self.tolerance) > 0,
+             f'must be {N_STATES} positive values'),
+            ('x_lo', lambda: lo.size == N_STATES + N_ACTIONS, f'must have {N_STATES + N_ACTIONS} values'),
+            ('x_hi', lambda: hi.size == lo.size, f'must have {N_STATES + N_ACTIONS} values'),
+            ('x_lo', lambda: bool(np.all(np.isfinite(lo))), 'must be finite'),
+            ('x_hi', lambda: bool(np.all(np.isfinite(hi))), 'must be finite'),
+            ('x_hi', lambda: bool(np.all(hi > lo)), 'must exceed x_lo in every entry'),
+            ('safe_command', lambda: -1.0 <= self.safe_command <= 1.0, 'must be in [-1, 1]'),
+            ('model_timeout', lambda: self.model_timeout > 0, 'must be positive'),
+            ('state_timeout', lambda: self.state_timeout > 0, 'must be positive'),
+            ('diagnostics_period', lambda: self.diagnostics_period > 0, 'must be positive'),
+            ('warn_period', lambda: self.warn_period >= 0, 'must be non-negative'),
+            ('source_check_period', lambda: 0 <= self.source_check_period < np.inf,
+             'must be finite and non-negative (0 = off)'),
+        ]
+        for name, ok, why in checks:
+            if not ok():
+                raise ValueError(f'parameter {name}: {why}')
+        try:   # the tracking settings (all of them, run-up on or off): the core names the one at fault
+            replace(self, runup=replace(self.runup, enabled=True)).tracker()
+        except ValueError as exc:
+            raise ValueError(f'parameter {exc}') from exc
+        return self
