@@ -365,11 +365,15 @@ class OnlineLearner:
     def observe(self, tr: Transition) -> None:
         """Buffer a transition and track how close it came to the current target.
 
-        A transition with a non-finite value, or one more than a box side outside the box (its x
-        or s'; with ``previous_action`` its a_prev too), is counted under ``rejected_transition``
-        and never enters the model. With ``previous_action`` one without a_prev (after a gap) is
-        counted under ``no_previous_action`` and ``transitions`` and not buffered.
+        ``transitions`` counts every transition handed here, accepted or not: a bag's re-run
+        (``bag.rerun``) feeds, per cycle, as many of the run's transitions as that count, so a
+        transition the learner refused must be counted too or the re-run falls one behind.
+        Those that do not enter the buffer are also counted by reason: one with a non-finite
+        value, or one more than a box side outside the box (its x or s'; with
+        ``previous_action`` its a_prev too), under ``rejected_transition``; with
+        ``previous_action`` one without a_prev (after a gap) under ``no_previous_action``.
         """
+        self.counts['transitions'] += 1
         x, n = tr.x, self.n_states
         span = self.hi - self.lo
         lo, hi = self.lo - span, self.hi + span
@@ -378,10 +382,7 @@ class OnlineLearner:
             self.counts['rejected_transition'] += 1
             return
         if self.config.previous_action:
-            if tr.a_prev is None:
-                # The first transition after a gap: no previous command is made up. Counted as
-                # observed (a bag's re-run feeds as many as the recorded count), never in the model.
-                self.counts['transitions'] += 1
+            if tr.a_prev is None:   # the first transition after a gap: no previous command is made up
                 self.counts['no_previous_action'] += 1
                 return
             a_prev = np.ravel(np.asarray(tr.a_prev, dtype=float))
@@ -392,7 +393,6 @@ class OnlineLearner:
         self.buffer.append(tr)
         self._pending.append(tr)
         self._last_state = tr.s_next
-        self.counts['transitions'] += 1
         if self.target is None:
             return
         d = self._distance(x)

@@ -121,3 +121,47 @@ def test_the_learner_flies_with_it_publishes_the_contract_and_restores_it(tmp_pa
     with pytest.raises(ValueError, match='fixed at start-up'):
         learner.reconfigure(LearnerConfig(seed=2, noise_floor=0.01, n_candidates=200, exact_max=40,
                                           n_inducing=16, previous_action=False))
+
+
+def test_a_rerun_feeds_the_flights_transitions_when_the_learner_rejected_some():
+    # A finite foreign command of 5 on the command topic (the pairer holds it; its own transition
+    # leaves the box) makes the next transition's a_prev out of range: the learner rejects that
+    # one. A bag's re-run feeds, per cycle, as many transitions as the recorded `transitions`
+    # count: it must feed the ones the learner saw and reproduce every target.
+    from types import SimpleNamespace
+
+    from blimp_learning.bag.rerun import Cycle, Transitions, rerun
+    from blimp_learning.bag.run import Targets
+    from blimp_learning.bag.settings import RunSettings
+    lp = loop(seed=3)
+    fed, cycles, steps, counts = [], [], [0], []
+    observe, cycle, command = lp.learner.observe, lp.learner.cycle, lp.supervisor.command
+
+    def observe_and_keep(tr):
+        fed.append(tr)
+        observe(tr)
+
+    def cycle_and_count(t):   # the learner node's /diagnostics after the cycle carries the count
+        out = cycle(t)
+        cycles.append(Cycle(t, lp.learner.counts['transitions']))
+        counts.append((lp.learner.counts.copy(), [tr.t for tr in lp.learner.buffer]))
+        return out
+
+    def sometimes_foreign(t, s):
+        steps[0] += 1
+        return np.array([5.0]) if steps[0] % 17 == 0 else command(t, s)
+
+    lp.learner.observe, lp.learner.cycle = observe_and_keep, cycle_and_count
+    lp.supervisor.command = sometimes_foreign
+    lp.run(40.0)
+    assert lp.learner.counts['rejected_transition'] >= 3
+    pubs = lp.record.publications
+    assert len(pubs) >= 8
+    targets = Targets(*(np.array(v) for v in ([t for t, _ in pubs], [t for t, _ in pubs],
+                                               [p.model_seq for _, p in pubs], [p.s_star for _, p in pubs],
+                                               [p.a_star for _, p in pubs])))
+    tr = Transitions(fed, np.array([t.t + lp.learner.config.dt for t in fed]), {})
+    rep = rerun(tr, cycles, RunSettings(lp.learner.config), SimpleNamespace(targets=targets), curve=False)
+    assert rep.complete and rep.compared == len(pubs)
+    assert rep.learner.counts == counts[-1][0]   # at the last cycle
+    assert [tr.t for tr in rep.learner.buffer] == counts[-1][1]
