@@ -9,12 +9,15 @@ stream would also break the pairing. A recorder in /blimp2 with its default topi
 """
 from pathlib import Path
 
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
+from rclpy.qos import QoSProfile
 
 from blimp_learning import msgs
 from blimp_learning.bag.reader import open_bag
+from blimp_learning.contract import hardware_id
 from blimp_learning.nodes.common import STATE_QOS
 from blimp_learning.nodes.controller import ControllerNode
 from blimp_learning.nodes.learner import LearnerNode
@@ -24,6 +27,11 @@ from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 PHYSICS = {'/blimp1': {'k_T': 0.3, 'L0': 0.02, 'seed': 1}, '/blimp2': {'k_T': 0.6, 'L0': -0.03, 'seed': 2}}
 CONTRACT_TOPICS = ('blimp/state', 'blimp/motor_cmd', 'blimp/learner/target', 'blimp/learner/jacobians')
+#: The state's QoS with a history no backlog of a loaded machine fills: the probe must hear every state.
+PROBE_QOS = QoSProfile(history=STATE_QOS.history, depth=1000, reliability=STATE_QOS.reliability,
+                       durability=STATE_QOS.durability)
+#: Wall seconds a wait may take (each returns as soon as its condition holds); the test's own timeout.
+DEADLINE, TIMEOUT = 240.0, 600
 
 
 def params(file, node, **extra):
@@ -45,6 +53,7 @@ def loop(graph, ns):
     return sim, learner, controller
 
 
+@pytest.mark.timeout(TIMEOUT)
 def test_two_namespaces_run_two_loops_without_cross_talk(graph, tmp_path):
     loops = {ns: loop(graph, ns) for ns in PHYSICS}
     recorder = graph.add(RecorderNode(context=graph.context, namespace='/blimp2', parameter_overrides=params(
@@ -57,14 +66,26 @@ def test_two_namespaces_run_two_loops_without_cross_talk(graph, tmp_path):
     for ns in PHYSICS:
         probe.create_subscription(Odometry, f'{ns}/blimp/state',
                                   lambda m, ns=ns: states[ns].add(tuple(msgs.state_from_msg(m)[1])),
-                                  STATE_QOS)
+                                  PROBE_QOS)
 
     def learned_enough():
         return all(len(lrn.learner.buffer) >= 40 and lrn.last_publication is not None
                    for _, lrn, _ in loops.values())
 
-    assert graph.spin_until(learned_enough, timeout=120.0), {
+    assert graph.spin_until(learned_enough, timeout=DEADLINE), {
         ns: (len(lrn.learner.buffer), dict(lrn.pairer.rejected)) for ns, (_, lrn, _) in loops.items()}
+    # Stop both sims, then wait until the probe has heard the last state each published: the
+    # learner, controller and recorder hear a state in the same executor and may handle the
+    # newest ones before the probe does (on a loaded machine, a cycle's worth of them).
+    for sim, _, _ in loops.values():
+        graph.executor.remove_node(sim)
+
+    def all_heard():
+        return all(tuple(sim.sim.observed) in states[ns] and ctrl.counts['received_target'] >= 1
+                   and ('blimp_learning/learner', hardware_id(ns)) in statuses
+                   for ns, (sim, _, ctrl) in loops.items())
+
+    assert graph.spin_until(all_heard, timeout=DEADLINE)
     recorder.close_bag()
 
     for ns, (sim, learner, controller) in loops.items():
