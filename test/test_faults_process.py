@@ -14,6 +14,7 @@ import subprocess
 from pathlib import Path
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from entry_points import executable
 from rclpy.node import Node
@@ -28,6 +29,10 @@ ROOT = Path(__file__).resolve().parents[1]
 LEARNER = executable('blimp_learner_node')
 SAFE = 0.07
 MODEL_TIMEOUT = 4.0     # sim seconds
+#: Wall seconds any one awaited condition may take: generous, since on a loaded machine a
+#: learner process takes many times its usual 2-5 s to start and fit (each wait returns as soon
+#: as its condition holds). The whole test: under pytest's timeout for it, TIMEOUT.
+DEADLINE, TIMEOUT = 120.0, 900
 
 
 def start_learner(domain, log_path, model_path, *extra):
@@ -71,6 +76,7 @@ class Monitor:
                 self.controller.append((st.level, st.message, values))
 
 
+@pytest.mark.timeout(TIMEOUT)
 def test_learner_killed_and_restarted_from_its_saved_model(localhost_graph, ros_domain, tmp_path):
     graph = localhost_graph
     sim_params = parameter_overrides_from_yaml(ROOT / 'config' / 'sim.yaml')
@@ -87,43 +93,48 @@ def test_learner_killed_and_restarted_from_its_saved_model(localhost_graph, ros_
         first, log1 = start_learner(ros_domain, tmp_path / 'learner1.log', model_path)
         procs.append(first)
         # Run until the learner has saved a fitted model, with the controller tracking it.
-        assert graph.spin_until(lambda: saved_rows(model_path)[1] and ctrl.fallback == '', 90), \
+        assert graph.spin_until(lambda: saved_rows(model_path)[1] and ctrl.fallback == '', DEADLINE), \
             (tmp_path / 'learner1.log').read_text()[-2000:]
         n_saved, _ = saved_rows(model_path)
         assert n_saved >= 4
         first.send_signal(signal.SIGKILL)
-        first.wait(10)
+        first.wait(DEADLINE)
         steps_at_kill = sim.sim.k
-        last_model_stamp = ctrl.model_stamp
         seq_before = ctrl.model_seq
-        # The controller notices within model_timeout (sim time) and falls back.
-        assert graph.spin_until(lambda: ctrl.fallback == 'stale_model', 30)
+        # The controller notices within model_timeout (sim time) of its last model's stamp and
+        # falls back. That model may be one the learner sent just before it died, still queued
+        # while nothing spun: the stamp is read at the detection, not at the kill.
+        assert graph.spin_until(lambda: ctrl.fallback == 'stale_model', DEADLINE)
         detected_at = sim.sim.t
-        assert detected_at - last_model_stamp <= MODEL_TIMEOUT + 2 * sim.sim.model.dt
-        n_cmd = len(mon.commands)
+        assert detected_at - ctrl.model_stamp <= MODEL_TIMEOUT + 2 * sim.sim.model.dt
         assert graph.spin_until(lambda: any(lvl == DiagnosticStatus.WARN and m == 'stale_model'
-                                            for lvl, m, _ in mon.controller[-3:]), 5)
-        graph.spin_until(lambda: False, 0.5)
-        assert len(mon.commands) > n_cmd and set(mon.commands[n_cmd:]) == {SAFE}
+                                            for lvl, m, _ in mon.controller[-3:]), DEADLINE)
+        # From the first safe command the monitor hears on (commands arrive in order: any sent
+        # before the fallback come before it), only the safe command, for 20 commands.
+        n_cmd = len(mon.commands)
+        assert graph.spin_until(lambda: SAFE in mon.commands[n_cmd:], DEADLINE)
+        n_cmd += mon.commands[n_cmd:].index(SAFE)
+        assert graph.spin_until(lambda: len(mon.commands) >= n_cmd + 20, DEADLINE)
+        assert set(mon.commands[n_cmd:]) == {SAFE}
         # Restart the learner alone, from what it saved.
         second, log2 = start_learner(ros_domain, tmp_path / 'learner2.log', model_path,
                                      f'load_path:={model_path}')
         procs.append(second)
         assert graph.spin_until(lambda: ctrl.fallback == '' and ctrl.model_seq is not None
-                                and ctrl.model_stamp > detected_at, 60), \
+                                and ctrl.model_stamp > detected_at, DEADLINE), \
             (tmp_path / 'learner2.log').read_text()[-2000:]
         assert graph.spin_until(lambda: mon.learner
-                                and int(mon.learner[-1]['active_set_size']) >= n_saved, 20)
+                                and int(mon.learner[-1]['active_set_size']) >= n_saved, DEADLINE)
         n_cmd = len(mon.commands)
-        graph.spin_until(lambda: False, 0.5)
-        assert any(a != SAFE for a in mon.commands[n_cmd:])           # LQR again, not the safe command
+        # LQR again, not the safe command.
+        assert graph.spin_until(lambda: any(a != SAFE for a in mon.commands[n_cmd:]), DEADLINE)
         assert ctrl.model_seq != seq_before or ctrl.model_stamp > detected_at
         assert sim.sim.k > steps_at_kill                              # the sim never stopped
         # SIGTERM, not SIGINT: Python raises KeyboardInterrupt wherever SIGINT lands, and landing
         # inside rclpy's Future.__init__ prints an "Exception ignored in Future.__del__" traceback
         # (seen here once; the exit is still clean). That noise is rclpy's, not this test's subject.
         second.send_signal(signal.SIGTERM)
-        assert second.wait(30) == 0
+        assert second.wait(DEADLINE) == 0
     finally:
         for p in procs:
             if p.poll() is None:
