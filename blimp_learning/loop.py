@@ -10,7 +10,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from blimp_learning.control.config import DT_MATCH, ControllerConfig
+from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import LQRTracker
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner, Publication
@@ -87,7 +87,7 @@ class ClosedLoop:
     def __init__(self, simulation, config: LearnerConfig, controller: Optional[ControllerConfig] = None,
                  retrain_period: float = 2.5, test=None, dt_tolerance: float = 0.2):
         controller = (ControllerConfig() if controller is None else controller).validate()
-        if abs(controller.dt - config.dt) > DT_MATCH * controller.dt:
+        if not controller.matches_dt(config.dt):
             raise ValueError(f'parameter dt: the controller\'s {controller.dt:g} s is not the learner\'s '
                              f'{config.dt:g} s (the controller would refuse every model)')
         self.sim = simulation

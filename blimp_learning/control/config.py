@@ -53,6 +53,10 @@ class ControllerConfig:
         return LQRTracker(*self.weights(), self.tolerance, runup=self.runup, dt=self.dt,
                           box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES])
 
+    def matches_dt(self, dt: float) -> bool:
+        """Whether a model of state period ``dt`` [s] is one of this controller's ``dt``."""
+        return abs(dt - self.dt) <= DT_MATCH * self.dt
+
     def supervisor_settings(self) -> tuple:
         """``control.supervisor.Supervisor``'s arguments: the tracker, box, safe command, model timeout."""
         return self.tracker(), self.x_lo, self.x_hi, self.safe_command, self.model_timeout

@@ -21,7 +21,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning import msgs
-from blimp_learning.control.config import DT_MATCH, N_ACTIONS, N_STATES, ControllerConfig
+from blimp_learning.control.config import N_ACTIONS, N_STATES, ControllerConfig
 from blimp_learning.control.lqr import RENAMED
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.nodes.common import (
@@ -118,7 +118,7 @@ class ControllerNode(Node):
         if self._learner_intruded():
             self.counts['ignored_jacobians'] += 1
             return
-        if abs(dt - self.config.dt) > DT_MATCH * self.config.dt:
+        if not self.config.matches_dt(dt):
             # A model of another period steers wrongly (B and the run-up scale with dt): refuse it.
             self.counts['rejected_jacobians_dt'] += 1
             if self.fallback != 'dt_mismatch':
