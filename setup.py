@@ -37,10 +37,10 @@ setup(
                 'sim, learner, LQR controller, recorder.',
     license='Apache-2.0',
     entry_points={'console_scripts': [
-        'blimp_sim_node = blimp_sim.sim_node:main',
-        'blimp_learner_node = blimp_learning.nodes.learner:main',
-        'blimp_controller_node = blimp_learning.nodes.controller:main',
-        'blimp_recorder_node = blimp_learning.nodes.recorder:main',
-        'blimp = blimp_learning.cli:main',
+        'blimp_sim_node = blimp_learning.ros.sim_node:main',
+        'blimp_learner_node = blimp_learning.ros.learner_node:main',
+        'blimp_controller_node = blimp_learning.ros.controller_node:main',
+        'blimp_recorder_node = blimp_learning.ros.recorder_node:main',
+        'blimp = blimp_learning.apps.cli:main',
     ]},
 )

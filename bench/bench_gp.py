@@ -19,9 +19,9 @@ from sklearn.gaussian_process.kernels import RBF, WhiteKernel
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 from threadpoolctl import threadpool_info, threadpool_limits
 
+from blimp_learning.evaluation.metrics import rms_error
 from blimp_learning.gp import MOGP, DynamicsModel
 from blimp_learning.gp.likelihood import MarginalLikelihood
-from blimp_learning.metrics import rms_error
 
 warnings.simplefilter('ignore', ConvergenceWarning)
 RESTARTS = 2

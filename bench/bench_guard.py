@@ -28,9 +28,9 @@ from unittest import mock
 
 import numpy as np
 
-from blimp_learning import learner
-from blimp_learning.experiments.settings import BLIMPS, flight_loop
-from blimp_learning.loop import flight_checkpoints, held_out_set, nominal_rmse, rmse
+from blimp_learning.apps.experiments.settings import BLIMPS, flight_loop
+from blimp_learning.evaluation.loop import flight_checkpoints, held_out_set, nominal_rmse, rmse
+from blimp_learning.online import guard
 
 
 def own_only(B0):
@@ -47,7 +47,7 @@ def fly(seed: int, blimp: dict, duration: float, rule: str) -> list:
     """(t, learned h, ḣ, reference h, ḣ) per checkpoint, as ratios to the nominal model's RMSE."""
     with ExitStack() as stack:
         for name, value in RULES[rule].items():
-            stack.enter_context(mock.patch.object(learner, name, value))
+            stack.enter_context(mock.patch.object(guard, name, value))
         loop = flight_loop(seed, blimp)
         config = loop.learner.config
         rows = []
@@ -58,7 +58,7 @@ def fly(seed: int, blimp: dict, duration: float, rule: str) -> list:
             if not loop.learner.fitted:
                 rows.append((t, 1.0, 1.0, 1.0, 1.0))
                 continue
-            ref = learner.unguarded(loop.learner.exact_reference())
+            ref = guard.unguarded(loop.learner.exact_reference())
             rows.append((t, *(rmse(loop.learner.model, X, S1) / nominal), *(rmse(ref, X, S1) / nominal)))
     return rows
 

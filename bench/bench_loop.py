@@ -19,8 +19,8 @@ import numpy as np
 from threadpoolctl import threadpool_limits
 
 from blimp_learning.bag.settings import controller_settings, load_settings, with_changes
-from blimp_learning.learner import LearnerConfig
-from blimp_learning.loop import ClosedLoop, held_out_set, rmse
+from blimp_learning.evaluation.loop import ClosedLoop, held_out_set, rmse
+from blimp_learning.online.config import LearnerConfig
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 
@@ -35,7 +35,7 @@ def learner_config(**changes) -> LearnerConfig:
 
 def demo_speed(duration: float, record: bool) -> float:
     """Simulated s per wall s of the real `blimp demo` (as printed in its summary)."""
-    cmd = [sys.executable, '-m', 'blimp_learning.cli', 'demo', '--duration', str(duration),
+    cmd = [sys.executable, '-m', 'blimp_learning.apps.cli', 'demo', '--duration', str(duration),
            '--progress', '1e9']
     out_dir = Path('/tmp') / f'bench_loop_demo_{time.monotonic_ns()}'
     cmd += ['--output', str(out_dir)] if record else ['--no-record']

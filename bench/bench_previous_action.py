@@ -34,10 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
-from blimp_learning.experiments.settings import BLIMPS, flight_loop
+from blimp_learning.apps.experiments.settings import BLIMPS, flight_loop
+from blimp_learning.evaluation.loop import held_out_set
+from blimp_learning.evaluation.metrics import rms_error
 from blimp_learning.gp import DynamicsModel, LinearMean
-from blimp_learning.loop import held_out_set
-from blimp_learning.metrics import rms_error
 
 CHECKPOINTS = (60.0, 120.0, 300.0)
 AHEAD = 60.0
@@ -133,7 +133,7 @@ def score(seed: int, blimp_name: str) -> list:
 
 def paired_table(runs_csv: Path, base: str = 'config', variant: str = 'prev') -> str:
     """The paired comparison of two variants of a settings runs.csv, as a markdown table."""
-    from blimp_learning.experiments.report import paired
+    from blimp_learning.apps.experiments.report import paired
     with open(runs_csv) as f:
         runs = list(csv.DictReader(f))
     lines = [f'| blimp | t [s] | output | {base} | {variant} | median {variant}/{base} | {variant} lower in '

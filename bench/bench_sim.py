@@ -35,7 +35,7 @@ def bench_node(sim_seconds, **params):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from blimp_sim.sim_node import BlimpSimNode
+    from blimp_learning.ros.sim_node import BlimpSimNode
     ctx = Context()
     rclpy.init(context=ctx, domain_id=101)
     ex = SingleThreadedExecutor(context=ctx)

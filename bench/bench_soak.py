@@ -49,8 +49,8 @@ def soak(cfg: Path, hours: float, record, seed: int) -> dict:
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64MultiArray
 
-    from blimp_learning.demo import build_graph
-    from blimp_learning.loop import held_out_set, nominal_rmse, rmse
+    from blimp_learning.evaluation.loop import held_out_set, nominal_rmse, rmse
+    from blimp_learning.ros.graph import build_graph
 
     context = Context()
     rclpy.init(context=context)
@@ -167,7 +167,8 @@ def main() -> int:
     parser.add_argument('--seed', type=int, default=0)
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
-    from blimp_learning.demo import CONFIG
+    from blimp_learning.share import config_dir as _config_dir
+    CONFIG = _config_dir()
     sim = {} if args.leak is None else {'L0_rate': args.leak}
     bad = []
     with tempfile.TemporaryDirectory() as tmp:

@@ -7,11 +7,11 @@ import pytest
 from rclpy.serialization import serialize_message
 from test_recorder import DT_NS, JACOBIAN_MSG, TARGET_MSG, command_of, state_of
 
-from blimp_learning import msgs
+from blimp_learning.apps.cli import main as blimp
 from blimp_learning.bag.reader import BagError, open_bag, read_run
 from blimp_learning.bag.writer import BagWriter
-from blimp_learning.cli import main as blimp
 from blimp_learning.contract import CONTRACT, STATE, TARGET, TopicSpec, make_qos
+from blimp_learning.ros import msgs
 
 
 def write_bag(path, n=40, chunk_size=2000, topics=None, extra=()):
@@ -143,7 +143,7 @@ def test_cli_replay_bad_input_is_one_line(tmp_path, capsys):
 
 
 def test_cli_replay_bad_input_in_a_process_has_no_traceback(tmp_path):
-    proc = subprocess.run([sys.executable, '-m', 'blimp_learning.cli', 'replay', str(tmp_path)],
+    proc = subprocess.run([sys.executable, '-m', 'blimp_learning.apps.cli', 'replay', str(tmp_path)],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert 'Traceback' not in proc.stderr

@@ -1,8 +1,8 @@
-"""The change detector (blimp_learning.change) on synthetic standardised errors; no ROS."""
+"""The change detector (blimp_learning.online.change) on synthetic standardised errors; no ROS."""
 import numpy as np
 import pytest
 
-from blimp_learning.change import BLOCK, WARMUP_BLOCKS, ChangeDetector, cusum_arl
+from blimp_learning.online.change import BLOCK, WARMUP_BLOCKS, ChangeDetector, cusum_arl
 
 
 def alarms(detector: ChangeDetector, Z) -> list:

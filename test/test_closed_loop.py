@@ -6,9 +6,9 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning.bag.provenance import LOOP_TOPICS
-from blimp_learning.demo import build_graph
-from blimp_learning.loop import held_out_set, rmse
-from blimp_learning.nodes.common import STATE_QOS
+from blimp_learning.evaluation.loop import held_out_set, rmse
+from blimp_learning.ros.graph import build_graph
+from blimp_learning.ros.parameters import STATE_QOS
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 DURATION = 90.0

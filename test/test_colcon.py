@@ -14,7 +14,7 @@ import pytest
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
-from blimp_learning.nodes.common import STATE_QOS
+from blimp_learning.ros.parameters import STATE_QOS
 
 ROOT = Path(__file__).resolve().parents[1]
 COLCON = shutil.which('colcon') or str(Path(sys.executable).parent / 'colcon')

@@ -14,11 +14,12 @@ import yaml
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
-from blimp_learning import cli, params_file
+from blimp_learning.apps import cli
 from blimp_learning.bag.reader import open_bag, read_run
 from blimp_learning.bag.settings import recorded_sim_model
-from blimp_learning.demo import build_graph
-from blimp_learning.loop import held_out_set, rmse
+from blimp_learning.evaluation.loop import held_out_set, rmse
+from blimp_learning.params import params_file
+from blimp_learning.ros.graph import build_graph
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 NODE = {'sim.yaml': 'blimp_sim_node', 'learner.yaml': 'blimp_learner_node',

@@ -18,14 +18,15 @@ from pathlib import Path
 import pytest
 import yaml
 
-from blimp_learning import cli, params_file
+from blimp_learning.apps import cli
 from blimp_learning.bag.writer import BagWriteError
-from blimp_learning.nodes.common import ConfigError
-from blimp_learning.nodes.controller import ControllerNode
-from blimp_learning.nodes.learner import LearnerNode
-from blimp_learning.nodes.recorder import RecorderNode
-from blimp_learning.params_file import ParamsFileError
-from blimp_sim.sim_node import BlimpSimNode, SimConfigError, parameter_overrides_from_yaml
+from blimp_learning.params import params_file
+from blimp_learning.params.params_file import ParamsFileError
+from blimp_learning.ros.controller_node import ControllerNode
+from blimp_learning.ros.learner_node import LearnerNode
+from blimp_learning.ros.parameters import ConfigError
+from blimp_learning.ros.recorder_node import RecorderNode
+from blimp_learning.ros.sim_node import BlimpSimNode, SimConfigError, parameter_overrides_from_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 BIN = Path(sys.executable).parent

@@ -10,16 +10,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning import msgs
 from blimp_learning.bag.settings import EvalError, controller_settings
 from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import RunupParams
-from blimp_learning.learner import LearnerConfig
-from blimp_learning.loop import ClosedLoop
-from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS, ConfigError
-from blimp_learning.nodes.controller import ControllerNode
+from blimp_learning.evaluation.loop import ClosedLoop
+from blimp_learning.online.config import LearnerConfig
+from blimp_learning.ros import msgs
+from blimp_learning.ros.controller_node import ControllerNode
+from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS, ConfigError
+from blimp_learning.ros.sim_node import parameter_overrides_from_yaml
 from blimp_sim.heave import BlimpHeave
-from blimp_sim.sim_node import parameter_overrides_from_yaml
 from blimp_sim.simulation import CommandHold, Simulation
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'

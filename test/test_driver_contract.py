@@ -58,7 +58,7 @@ class Probe:
         self.node.create_subscription(Odometry, STATE_TOPIC, self._on_state, qos)
 
     def _on_state(self, msg):
-        from blimp_learning import msgs
+        from blimp_learning.ros import msgs
         self.received.append((msg, time.monotonic()))
         if self.command is not None:
             if self.send_bad:   # the driver must drop these and keep the last good command
@@ -86,7 +86,7 @@ class Probe:
 def _sim_node(context, **params):
     from rclpy.parameter import Parameter
 
-    from blimp_sim.sim_node import BlimpSimNode
+    from blimp_learning.ros.sim_node import BlimpSimNode
     params = {'real_time_factor': SIM_RTF, **params}
     overrides = [Parameter(k, value=v) for k, v in params.items()]
     return BlimpSimNode(context=context, parameter_overrides=overrides)
@@ -207,7 +207,7 @@ def test_contract_holds_for_the_sim_as_a_separate_process(ros_domain, monkeypatc
     import rclpy
     from rclpy.context import Context
     env = {**os.environ, 'ROS_DOMAIN_ID': str(ros_domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
-    proc = subprocess.Popen([sys.executable, '-m', 'blimp_sim.sim_node', '--ros-args',
+    proc = subprocess.Popen([sys.executable, '-m', 'blimp_learning.ros.sim_node', '--ros-args',
                              '-p', f'real_time_factor:={SIM_RTF}'],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')   # read by rclpy.init below

@@ -24,11 +24,11 @@ from rosbags.highlevel import AnyReader
 from test_recorder import DT_NS, command_of, state_of
 from test_replay_learner import ROOT, sample, sample_runs
 
-from blimp_learning import msgs
+from blimp_learning.apps.cli import main as blimp
 from blimp_learning.bag.reader import open_bag
 from blimp_learning.bag.writer import TYPESTORE, BagWriter
-from blimp_learning.cli import main as blimp
 from blimp_learning.contract import CONTRACT, STATE, TopicSpec, make_qos
+from blimp_learning.ros import msgs
 
 LEARNER_STATUS = 'blimp_learning/learner'
 RUNS = sample_runs()
@@ -250,7 +250,7 @@ def test_bad_input_is_one_line_and_exit_1(tmp_path, capsys):
 def test_bad_input_in_a_process_has_no_traceback(tmp_path):
     cases = bad_inputs(tmp_path)
     for case in ('truncated mcap', 'wrong type'):
-        proc = subprocess.run([sys.executable, '-m', 'blimp_learning.cli', 'eval', str(cases[case][0])],
+        proc = subprocess.run([sys.executable, '-m', 'blimp_learning.apps.cli', 'eval', str(cases[case][0])],
                               capture_output=True, text=True, timeout=60)
         assert proc.returncode == 1, (case, proc.stderr)
         assert 'Traceback' not in proc.stderr and proc.stderr.count('\n') == 1, (case, proc.stderr)
@@ -304,11 +304,11 @@ def record_in_namespace(graph, bag_dir, duration=15.0):
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
-    from blimp_learning.learner import LearnerConfig
-    from blimp_learning.nodes.controller import ControllerNode
-    from blimp_learning.nodes.learner import LearnerNode
-    from blimp_learning.nodes.recorder import RecorderNode
-    from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
+    from blimp_learning.online.config import LearnerConfig
+    from blimp_learning.ros.controller_node import ControllerNode
+    from blimp_learning.ros.learner_node import LearnerNode
+    from blimp_learning.ros.recorder_node import RecorderNode
+    from blimp_learning.ros.sim_node import BlimpSimNode, parameter_overrides_from_yaml
 
     def params(file, node, **extra):
         return parameter_overrides_from_yaml(str(ROOT / 'config' / file), node) + [

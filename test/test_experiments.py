@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from blimp_learning.cli import main
-from blimp_learning.experiments.report import paired, points_to_reach, verdict
+from blimp_learning.apps.cli import main
+from blimp_learning.apps.experiments.report import paired, points_to_reach, verdict
 
 PNG = b'\x89PNG\r\n\x1a\n'
 
@@ -85,10 +85,10 @@ def test_bad_method_and_experiment_names_are_clear_errors(tmp_path, capsys):
 
 
 def test_online_is_dispatched_lazily(capsys):
-    sys.modules.pop('blimp_learning.experiments.online', None)
+    sys.modules.pop('blimp_learning.apps.experiments.online', None)
     with pytest.raises(SystemExit) as exc:
         main(['experiment', 'blimp', '--help'])
-    assert exc.value.code == 0 and 'blimp_learning.experiments.online' not in sys.modules
+    assert exc.value.code == 0 and 'blimp_learning.apps.experiments.online' not in sys.modules
     capsys.readouterr()
     with pytest.raises(SystemExit) as exc:
         main(['experiment', 'online', '--help'])
@@ -138,7 +138,7 @@ def test_rules_smoke_run_writes_runs_summary_and_plot(tmp_path):
 
 
 def test_rules_choice_never_loses_significantly_and_is_best_on_average():
-    from blimp_learning.experiments.rules import choose, compare, score
+    from blimp_learning.apps.experiments.rules import choose, compare, score
     rows = []
     for seed in range(10):
         for system in ('a', 'b'):
@@ -166,7 +166,7 @@ def test_rules_needs_random_and_report_only_needs_its_files(tmp_path):
 
 
 def test_settings_lift_step_scores_after_the_step_and_reports_alarms_and_delays():
-    from blimp_learning.experiments.settings import detection_lines, fly, parse_lift_step
+    from blimp_learning.apps.experiments.settings import detection_lines, fly, parse_lift_step
     assert parse_lift_step('300:-0.03') == (300.0, -0.03)
     for bad in ('300', 'x:1', '0:0.1'):
         with pytest.raises(SystemExit, match='--lift-step'):

@@ -10,10 +10,12 @@ import numpy as np
 import pytest
 from scipy.linalg import LinAlgError
 
+import blimp_learning.gp.fit as gp_fit
 import blimp_learning.gp.mogp as mogp
 import blimp_learning.gp.posterior as posterior
-from blimp_learning.learner import LearnerConfig, OnlineLearner
-from blimp_learning.transitions import Transition
+from blimp_learning.online.config import LearnerConfig
+from blimp_learning.online.learner import OnlineLearner
+from blimp_learning.online.transitions import Transition
 from blimp_sim.heave import BlimpHeave
 
 PLANT = BlimpHeave.realistic()
@@ -63,7 +65,7 @@ def fitted_learner(base, refit_every=1):
     """A copy of the fitted learner whose next point brings a full fit (refit_every=1)."""
     learner, t = copy.deepcopy(base[0]), base[1]
     learner.config.refit_every = refit_every
-    learner._since_refit = 0
+    learner.since_refit = 0
     return learner, t
 
 
@@ -158,11 +160,11 @@ def test_optimiser_fault_keeps_the_last_good_model(base, monkeypatch, fault):
     if fault == 'raises':
         def minimize(*args, **kwargs):
             raise RuntimeError('ABNORMAL_TERMINATION_IN_LNSRCH')
-        monkeypatch.setattr(mogp, 'minimize', minimize)
+        monkeypatch.setattr(gp_fit, 'minimize', minimize)
     elif fault == 'non_finite_params':
         def optimise(self, *args, **kwargs):
             return {k: np.full_like(v, np.nan) for k, v in self.params_.items()}, True, 'converged'
-        monkeypatch.setattr(mogp.MOGP, '_optimise', optimise)
+        monkeypatch.setattr(mogp, 'optimise', optimise)
     else:   # the fit "succeeds" but leaves non-finite hyperparameters behind
         real_fit = mogp.MOGP.fit
 
@@ -204,7 +206,7 @@ def test_a_failing_linearisation_publishes_the_nominal_model(base, monkeypatch):
 
 def test_a_failing_selection_is_counted_and_retried(base, monkeypatch):
     learner, t = fitted_learner(base, refit_every=100)
-    import blimp_learning.learner as core
+    import blimp_learning.online.targets as core
     monkeypatch.setattr(core, 'select', lambda *a, **k: (_ for _ in ()).throw(ValueError('bad gains')))
     pub, report = reach(learner, t + 2.5)
     assert pub is None and not report.model_ok and learner.counts['select_failed'] == 1

@@ -21,9 +21,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning.nodes.common import STATE_QOS
-from blimp_learning.nodes.controller import ControllerNode
-from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
+from blimp_learning.ros.controller_node import ControllerNode
+from blimp_learning.ros.parameters import STATE_QOS
+from blimp_learning.ros.sim_node import BlimpSimNode, parameter_overrides_from_yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 LEARNER = executable('blimp_learner_node')

@@ -18,11 +18,11 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning import msgs
-from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS
-from blimp_learning.nodes.controller import ControllerNode
-from blimp_learning.nodes.learner import LearnerNode
-from blimp_sim.sim_node import BlimpSimNode
+from blimp_learning.ros import msgs
+from blimp_learning.ros.controller_node import ControllerNode
+from blimp_learning.ros.learner_node import LearnerNode
+from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS
+from blimp_learning.ros.sim_node import BlimpSimNode
 
 DT = 0.25
 A = np.array([[1.0, DT], [0.0, 1.0]])

@@ -44,7 +44,7 @@ def test_lint_is_clean():
 
 @pytest.mark.parametrize('argv', [['no-such-command'], []])
 def test_cli_rejects_unknown_commands_without_traceback(argv):
-    proc = subprocess.run([sys.executable, '-m', 'blimp_learning.cli', *argv],
+    proc = subprocess.run([sys.executable, '-m', 'blimp_learning.apps.cli', *argv],
                           capture_output=True, text=True)
     assert proc.returncode != 0
     assert 'Traceback' not in proc.stderr

@@ -22,11 +22,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
-from blimp_learning import msgs
-from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS
-from blimp_learning.nodes.controller import ControllerNode
-from blimp_learning.nodes.learner import LearnerNode
-from blimp_sim.sim_node import BlimpSimNode
+from blimp_learning.ros import msgs
+from blimp_learning.ros.controller_node import ControllerNode
+from blimp_learning.ros.learner_node import LearnerNode
+from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS
+from blimp_learning.ros.sim_node import BlimpSimNode
 
 SEED = 20261213
 N_CONTROLLER = 2400        # states, targets and Jacobians at the controller
@@ -262,7 +262,7 @@ def test_fuzz_controller(graph, capfd):
 
 def test_fuzz_learner_and_sim(second_graph, capfd, tmp_path):
     from blimp_learning.bag.reader import open_bag
-    from blimp_learning.nodes.recorder import RecorderNode
+    from blimp_learning.ros.recorder_node import RecorderNode
     graph = second_graph
     # The fuzzer's states reach the learner beside the sim's publisher: its one-source check is off.
     learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=[

@@ -8,10 +8,11 @@ from sklearn.gaussian_process.kernels import RBF
 from sklearn.gaussian_process.kernels import ConstantKernel as C
 
 from blimp_learning.gp import MOGP
+from blimp_learning.gp import fit as gp_fit
 from blimp_learning.gp import mogp as mogp_module
+from blimp_learning.gp.fit import WARM_MAX_ITER
 from blimp_learning.gp.kernel import TrainCovariance, cross_cov
 from blimp_learning.gp.linalg import cholesky
-from blimp_learning.gp.mogp import WARM_MAX_ITER
 
 
 def random_params(rng, m, D, coupled=True):
@@ -326,7 +327,7 @@ def test_nested_start_keeps_each_outputs_covariance():
     rng = np.random.default_rng(17)
     p = random_params(rng, 3, 2, coupled=False)
     p['L'] = p['M'].copy()
-    nested = MOGP._nested(p)
+    nested = gp_fit.nested(p)
     assert np.all(nested['v'] > 0)
     X = rng.uniform(-2, 2, (12, 2))
     for i in range(3):

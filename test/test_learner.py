@@ -2,9 +2,10 @@
 import numpy as np
 import pytest
 
-from blimp_learning.learner import LearnerConfig, OnlineLearner, renamed_settings
-from blimp_learning.loop import ClosedLoop, held_out_set, rmse
-from blimp_learning.transitions import Transition
+from blimp_learning.evaluation.loop import ClosedLoop, held_out_set, rmse
+from blimp_learning.online.config import LearnerConfig, renamed_settings
+from blimp_learning.online.learner import OnlineLearner
+from blimp_learning.online.transitions import Transition
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 
@@ -42,8 +43,8 @@ def test_save_and_restore_give_the_same_model(tmp_path):
     np.testing.assert_allclose(rmse(b.model, X, S1), rmse(a.learner.model, X, S1), rtol=1e-9)
     np.testing.assert_array_equal(b.model.gp_weight, a.learner.model.gp_weight)
     np.testing.assert_array_equal(b.model.gp_mix, a.learner.model.gp_mix)
-    for key, value in a.learner._change.state().items():     # the change detector resumes as it was
-        np.testing.assert_array_equal(b._change.state()[key], value)
+    for key, value in a.learner.change.state().items():     # the change detector resumes as it was
+        np.testing.assert_array_equal(b.change.state()[key], value)
     # A file written before model_output was named target (value 'prior') restores the same.
     with np.load(path) as f:
         data = {k: f[k] for k in f.files}
@@ -125,13 +126,13 @@ def test_length_floor_is_a_fraction_of_each_box_side():
     rng = np.random.default_rng(3)
     X = learner.lo + rng.random((12, 3)) * (learner.hi - learner.lo)
     S1 = X[:, :2] + 0.01 * rng.normal(size=(12, 2))
-    gp = learner._new_model().fit(X[:, :2], X[:, 2:], S1).gp
+    gp = learner.new_model().fit(X[:, :2], X[:, 2:], S1).gp
     np.testing.assert_allclose(gp.length_floor_, 0.5 * (learner.hi - learner.lo))
     assert np.all(gp.params['M'] >= gp.length_floor_ * (1 - 1e-9))
 
 
 def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():
-    from blimp_learning.learner import plausible
+    from blimp_learning.online.linearise import plausible
     A0, B0 = LearnerConfig().prior()
     assert plausible(A0, B0, B0)
     assert not plausible(A0, -B0, B0)                      # thrust pushing down: LQR would diverge
@@ -154,7 +155,7 @@ def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():
 def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
     a = loop(seed=1, change_threshold=0.0)   # a detected change would prune the active set
     calls = []
-    make = a.learner._new_model
+    make = a.learner.new_model
 
     def recording_model():
         model = make()
@@ -165,7 +166,7 @@ def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
             return fit(S, A, S1, **kw)
         model.fit = recorded
         return model
-    a.learner._new_model = recording_model
+    a.learner.new_model = recording_model
     a.run(250.0)
     sizes = [n for n, _ in calls]
     assert len(sizes) >= 4 and sizes == sorted(sizes)
@@ -205,7 +206,7 @@ def test_every_accepted_transition_informs_the_posterior_within_the_window():
     report = lp.record.reports[-1]
     assert report.sparse and len(learner.posterior) == 400 < len(learner.buffer)
     # the posterior holds the newest accepted transitions, in order, but those since the last cycle
-    held = list(learner.posterior) + list(learner._pending)
+    held = list(learner.posterior) + list(learner.pending)
     assert [tr.t for tr in held] == [tr.t for tr in list(learner.buffer)[-len(held):]]
 
 
@@ -217,7 +218,7 @@ def test_the_incremental_posterior_equals_a_batch_rebuild_on_the_same_data():
     gp = learner.model.gp
     X, S1 = held_out_set(BlimpHeave.realistic(), 100, seed=9)
     before = learner.model.predict(X[:, :2], X[:, 2:])
-    S, A, S_next = learner._rows(learner.posterior)
+    S, A, S_next = learner.rows(learner.posterior)
     learner.model.condition(S, A, S_next, inducing=gp.inducing_inputs)
     after = learner.model.predict(X[:, :2], X[:, 2:])
     np.testing.assert_allclose(before[0], after[0], atol=1e-8)
@@ -228,20 +229,20 @@ def test_bad_numbers_in_a_transition_are_counted_and_never_enter_the_model():
     lp = loop(seed=5, rule='paper', exact_max=50)
     lp.run(60.0)
     learner = lp.learner
-    n_post = len(learner.posterior) + len(learner._pending)
+    n_post = len(learner.posterior) + len(learner.pending)
     s = np.array([0.1, 0.0])
     for bad in (Transition(60.0, np.array([np.nan, 0.0]), np.array([0.1]), s),
                 Transition(60.0, s, np.array([np.inf]), s),
                 Transition(60.0, s, np.array([0.1]), np.array([1e6, 0.0]))):
         learner.observe(bad)
     assert learner.counts['rejected_transition'] == 3
-    assert len(learner.posterior) + len(learner._pending) == n_post
+    assert len(learner.posterior) + len(learner.pending) == n_post
     pub, report = learner.cycle(lp.sim.t + 2.5)
     assert report.model_ok and np.all(np.isfinite(pub.f)) and np.all(np.isfinite(pub.A))
 
 
 def test_guard_weight_keeps_noise_out_and_lets_a_real_residual_in():
-    from blimp_learning.learner import GUARD_MIN, guard_weight
+    from blimp_learning.online.guard import GUARD_MIN, guard_weight
     rng = np.random.default_rng(0)
     truth = 0.01 * rng.standard_normal(400)           # the residual the nominal model misses
     r = truth + 0.03 * rng.standard_normal(400)        # what a noisy transition shows of it
@@ -257,15 +258,15 @@ def cross_validated_guard(learner):
     per output the candidate residual (own, matched) whose weight removes more squared error."""
     import copy
 
-    from blimp_learning.learner import GUARD_FOLDS, GUARD_WINDOW, guard_weight, matched_residual
-    everything = learner._rows(learner.posterior)
+    from blimp_learning.online.guard import GUARD_FOLDS, GUARD_WINDOW, guard_weight, matched_residual
+    everything = learner.rows(learner.posterior)
     rows = list(learner.posterior)[-GUARD_WINDOW:]
-    S, A, S1 = learner._rows(rows)
+    S, A, S1 = learner.rows(rows)
     first = len(learner.posterior) - len(rows)
     delta = np.empty_like(S1)
     for fold in np.array_split(np.arange(len(rows)), GUARD_FOLDS):
         model = copy.deepcopy(learner.model)
-        if learner._sparse:
+        if learner.sparse:
             model.forget(S[fold], A[fold], S1[fold])
         else:
             keep = np.setdiff1d(np.arange(len(learner.posterior)), first + fold)
@@ -291,7 +292,7 @@ def test_the_guard_weighs_each_output_by_the_posteriors_cross_validation(exact_m
     lp = loop(seed=3, rule='paper', length_floor=0.3, exact_max=exact_max, n_inducing=32)
     lp.run(60.0)
     learner = lp.learner
-    assert learner._sparse == (len(learner.posterior) > exact_max)
+    assert learner.sparse == (len(learner.posterior) > exact_max)
     weights, mix = cross_validated_guard(learner)
     np.testing.assert_allclose(learner.model.gp_weight, weights, atol=1e-6)
     np.testing.assert_allclose(learner.model.gp_mix, mix, atol=1e-12)
@@ -299,7 +300,7 @@ def test_the_guard_weighs_each_output_by_the_posteriors_cross_validation(exact_m
 
 
 def test_h_learns_from_the_matched_residual():
-    from blimp_learning.learner import matched_residual
+    from blimp_learning.online.guard import matched_residual
     B0 = np.array([[0.0049], [0.04]])
     P = matched_residual(B0)
     np.testing.assert_allclose(P @ B0, B0)                   # a command error is all matched
@@ -313,7 +314,7 @@ def test_h_learns_from_the_matched_residual():
 
 
 def test_a_lift_step_is_detected_and_the_learner_starts_over_from_what_was_flown_since():
-    from blimp_learning.learner import CHANGE_KEEP
+    from blimp_learning.online.learner import CHANGE_KEEP
     # config/learner.yaml's length floor: without it the GP absorbs the step where it flies
     # within a cycle or two; a threshold below the default makes it fire in this short flight.
     lp = loop(seed=1, rule='paper', length_floor=0.3, change_threshold=4.0)
@@ -329,7 +330,7 @@ def test_a_lift_step_is_detected_and_the_learner_starts_over_from_what_was_flown
     # the guard's evidence is the posterior's: only transitions flown since the change
     np.testing.assert_allclose(report.gp_weight, cross_validated_guard(learner)[0], atol=1e-6)
     # the posterior holds the newest transitions of that cycle (at least CHANGE_KEEP), none older
-    held = list(learner.posterior) + list(learner._pending)
+    held = list(learner.posterior) + list(learner.pending)
     assert [tr.t for tr in held] == [tr.t for tr in list(learner.buffer)[-len(held):]]
     since = sum(tr.t + learner.config.dt > report.t + 1e-9 for tr in learner.buffer)
     assert CHANGE_KEEP <= len(held) - since < 1000 and len(held) < len(learner.buffer)

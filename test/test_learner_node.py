@@ -9,11 +9,11 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning import msgs
-from blimp_learning.learner import LearnerConfig
-from blimp_learning.loop import ClosedLoop
-from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS, ConfigError
-from blimp_learning.nodes.learner import LearnerNode
+from blimp_learning.evaluation.loop import ClosedLoop
+from blimp_learning.online.config import LearnerConfig
+from blimp_learning.ros import msgs
+from blimp_learning.ros.learner_node import LearnerNode
+from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS, ConfigError
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 
@@ -198,7 +198,7 @@ def _another(name, value, tmp_path):
 def test_every_parameter_is_applied_at_run_time_or_refused_as_read_only(ros_context, tmp_path):
     from dataclasses import fields
 
-    from blimp_learning.nodes.learner import FIXED_AT_START, LearnerNodeConfig
+    from blimp_learning.ros.learner_node import FIXED_AT_START, LearnerNodeConfig
     node = LearnerNode(context=ros_context, parameter_overrides=[Parameter('inline_cycle', value=True)])
     try:
         applied, refused = [], []

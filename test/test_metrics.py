@@ -1,7 +1,7 @@
 """The one RMSE the experiments, demo and eval report."""
 import numpy as np
 
-from blimp_learning.metrics import rms_error
+from blimp_learning.evaluation.metrics import rms_error
 
 
 def test_rms_error_is_per_output():

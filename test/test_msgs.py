@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from blimp_learning import msgs
+from blimp_learning.ros import msgs
 
 
 def test_state_round_trip_and_frames():

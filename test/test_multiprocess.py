@@ -9,7 +9,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning.bag.reader import read_run
-from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS
+from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS
 
 ROOT = Path(__file__).resolve().parents[1]
 

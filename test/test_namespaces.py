@@ -15,14 +15,14 @@ from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from blimp_learning import msgs
 from blimp_learning.bag.reader import open_bag
 from blimp_learning.contract import hardware_id
-from blimp_learning.nodes.common import STATE_QOS
-from blimp_learning.nodes.controller import ControllerNode
-from blimp_learning.nodes.learner import LearnerNode
-from blimp_learning.nodes.recorder import RecorderNode
-from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
+from blimp_learning.ros import msgs
+from blimp_learning.ros.controller_node import ControllerNode
+from blimp_learning.ros.learner_node import LearnerNode
+from blimp_learning.ros.parameters import STATE_QOS
+from blimp_learning.ros.recorder_node import RecorderNode
+from blimp_learning.ros.sim_node import BlimpSimNode, parameter_overrides_from_yaml
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 PHYSICS = {'/blimp1': {'k_T': 0.3, 'L0': 0.02, 'seed': 1}, '/blimp2': {'k_T': 0.6, 'L0': -0.03, 'seed': 2}}

@@ -7,17 +7,18 @@ import re
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 from rclpy.serialization import serialize_message
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from test_replay_learner import sample
 
-from blimp_learning import msgs
 from blimp_learning.bag import decode
 from blimp_learning.bag.reader import open_bag, read_run
 from blimp_learning.bag.writer import TYPESTORE, BagWriter
 from blimp_learning.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
+from blimp_learning.ros import msgs
 
 # A meta-path finder that refuses rclpy, the rosidl runtime and every message package
 # (``*_msgs``, ``*_interfaces``), as on a laptop that has only requirements.txt.
@@ -46,14 +47,18 @@ BLOCK = textwrap.dedent('''
             raise SystemExit(f'{probe} was not refused')
 ''')
 
-CORE = ['blimp_learning.gp', 'blimp_learning.active', 'blimp_learning.learner', 'blimp_learning.transitions',
-        'blimp_learning.control.lqr', 'blimp_learning.control.supervisor', 'blimp_learning.loop',
-        'blimp_learning.contract', 'blimp_learning.sources', 'blimp_learning.gp.mean',
-        'blimp_sim.dynamics', 'blimp_sim.heave', 'blimp_sim.cartpole', 'blimp_sim.simulation',
-        'blimp_sim.model', 'blimp_learning.bag.scan', 'blimp_learning.bag.run', 'blimp_learning.bag.decode',
-        'blimp_learning.bag.reader', 'blimp_learning.bag.settings', 'blimp_learning.bag.rerun',
-        'blimp_learning.bag.inference', 'blimp_learning.bag.tracking', 'blimp_learning.bag.provenance',
-        'blimp_learning.bag.evaluate', 'blimp_learning.metrics']
+ROOT = Path(__file__).resolve().parents[1]
+#: The ROS shell and the apps on top of it; everything else is the core (docs/architecture.md §1).
+NOT_CORE = ('blimp_learning.ros', 'blimp_learning.apps')
+
+
+def modules(package: str) -> list:
+    """Every module of ``package`` (a top-level package of the repository), dotted."""
+    return sorted('.'.join(p.relative_to(ROOT).with_suffix('').parts).removesuffix('.__init__')
+                  for p in (ROOT / package).rglob('*.py'))
+
+
+CORE = [m for m in modules('blimp_learning') + modules('blimp_sim') if not m.startswith(NOT_CORE)]
 
 
 def without_ros(code: str, timeout: float = 120) -> subprocess.CompletedProcess:
@@ -75,7 +80,7 @@ def test_the_whole_core_imports_with_ros_refused():
 
 def test_blimp_eval_runs_on_a_sample_bag_with_ros_refused(tmp_path):
     proc = without_ros(f'''
-        from blimp_learning.cli import main
+        from blimp_learning.apps.cli import main
         raise SystemExit(main(['eval', {str(sample('sim_ig'))!r}, '--out', {str(tmp_path)!r}, '--no-plot']))
     ''', timeout=300)
     assert proc.returncode == 0, proc.stderr

@@ -18,16 +18,16 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning import msgs
 from blimp_learning.bag import evaluate
 from blimp_learning.bag.reader import open_bag
 from blimp_learning.contract import COMMAND
-from blimp_learning.demo import build_graph
-from blimp_learning.nodes.common import STATE_QOS
-from blimp_learning.nodes.controller import ControllerNode
-from blimp_learning.nodes.learner import LearnerNode
+from blimp_learning.ros import msgs
+from blimp_learning.ros.controller_node import ControllerNode
+from blimp_learning.ros.graph import build_graph
+from blimp_learning.ros.learner_node import LearnerNode
+from blimp_learning.ros.parameters import STATE_QOS
+from blimp_learning.ros.sim_node import COMMAND_TOPIC, CONTRACT_QOS, BlimpSimNode
 from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
-from blimp_sim.sim_node import COMMAND_TOPIC, CONTRACT_QOS, BlimpSimNode
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 DT = 0.25

@@ -16,11 +16,11 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
 from blimp_learning.bag.writer import BagWriteError
-from blimp_learning.nodes.common import ConfigError
-from blimp_learning.nodes.controller import ControllerNode
-from blimp_learning.nodes.learner import LearnerNode
-from blimp_learning.nodes.recorder import RecorderNode
-from blimp_sim.sim_node import BlimpSimNode, SimConfigError
+from blimp_learning.ros.controller_node import ControllerNode
+from blimp_learning.ros.learner_node import LearnerNode
+from blimp_learning.ros.parameters import ConfigError
+from blimp_learning.ros.recorder_node import RecorderNode
+from blimp_learning.ros.sim_node import BlimpSimNode, SimConfigError
 
 # node, parameter, bad value, what the reason must say
 BAD = {

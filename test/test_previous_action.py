@@ -2,11 +2,12 @@
 import numpy as np
 import pytest
 
+from blimp_learning.evaluation.loop import ClosedLoop, held_out_set, rmse
 from blimp_learning.gp import DynamicsModel, LinearMean
-from blimp_learning.learner import LearnerConfig, OnlineLearner
-from blimp_learning.loop import ClosedLoop, held_out_set, rmse
-from blimp_learning.previous_action import PreviousActionModel
-from blimp_learning.transitions import Transition
+from blimp_learning.online.config import LearnerConfig
+from blimp_learning.online.learner import OnlineLearner
+from blimp_learning.online.previous_action import PreviousActionModel
+from blimp_learning.online.transitions import Transition
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 
@@ -83,10 +84,10 @@ def test_a_transition_without_a_prev_never_enters_the_model():
     assert learner.counts['no_previous_action'] == 1 and learner.counts['rejected_transition'] == 1
     assert len(learner.buffer) == 0
     learner.observe(Transition(0.5, s, a, s, a_prev=np.array([-0.4])))
-    np.testing.assert_array_equal(learner._rows(learner.buffer)[1], [[-0.4, 0.2]])
+    np.testing.assert_array_equal(learner.rows(learner.buffer)[1], [[-0.4, 0.2]])
     off = OnlineLearner(LearnerConfig())
     off.observe(Transition(0.0, s, a, s))
-    assert len(off.buffer) == 1 and off._rows(off.buffer)[1].shape == (1, 1)
+    assert len(off.buffer) == 1 and off.rows(off.buffer)[1].shape == (1, 1)
 
 
 def loop(seed, **cfg):
@@ -100,7 +101,7 @@ def test_the_learner_flies_with_it_publishes_the_contract_and_restores_it(tmp_pa
     lp = loop(seed=2, exact_max=40, n_inducing=16)
     lp.run(60.0)
     learner = lp.learner
-    assert learner.fitted and learner._sparse and learner.model.gp.Xt_.shape[1] == 4
+    assert learner.fitted and learner.sparse and learner.model.gp.Xt_.shape[1] == 4
     assert learner.counts['no_previous_action'] == 1         # the flight's first transition only
     assert all(tr.a_prev is not None for tr in learner.buffer)
     t, pub = lp.record.publications[-1]
@@ -114,8 +115,8 @@ def test_the_learner_flies_with_it_publishes_the_contract_and_restores_it(tmp_pa
     back = OnlineLearner(learner.config)
     back.restore(path)
     np.testing.assert_allclose(rmse(back.model, X, S1), rmse(learner.model, X, S1), rtol=1e-9)
-    np.testing.assert_array_equal(learner._rows(back.active)[1], learner._rows(learner.active)[1])
-    np.testing.assert_array_equal(learner._rows(back.posterior)[1], learner._rows(learner.posterior)[1])
+    np.testing.assert_array_equal(learner.rows(back.active)[1], learner.rows(learner.active)[1])
+    np.testing.assert_array_equal(learner.rows(back.posterior)[1], learner.rows(learner.posterior)[1])
     with pytest.raises(ValueError, match='saved with previous_action True, configured False'):
         OnlineLearner(LearnerConfig(noise_floor=0.01)).restore(path)
     with pytest.raises(ValueError, match='fixed at start-up'):

@@ -11,10 +11,10 @@ import pytest
 import yaml
 from entry_points import executable
 
-from blimp_learning import msgs
 from blimp_learning.bag.reader import open_bag, read_run
 from blimp_learning.bag.writer import TYPESTORE, BagWriteError, BagWriter
 from blimp_learning.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
+from blimp_learning.ros import msgs
 
 ROOT = Path(__file__).resolve().parents[1]
 RECORDER = executable('blimp_recorder_node')
@@ -30,8 +30,8 @@ def contract_publishers(node, topics=tuple(CONTRACT), depth_min=1):
     ``depth_min``: a deeper writer history, so reliable repair can resend every sample of a
     burst to another process (keep_last 10 overwrote unacknowledged samples under load).
     """
-    from blimp_learning.nodes.common import rclpy_qos
-    from blimp_learning.nodes.recorder import message_class
+    from blimp_learning.ros.parameters import rclpy_qos
+    from blimp_learning.ros.recorder_node import message_class
     return {t: node.create_publisher(message_class(CONTRACT[t].msgtype), t,
                                      rclpy_qos(CONTRACT[t].qos, depth_min=depth_min))
             for t in topics}
@@ -68,7 +68,7 @@ JACOBIAN_MSG = msgs.jacobians_to_msg(1.5, 7, 0.25, [[1.0, 0.25], [0.0, 0.97]], [
 def recorder_node(context, output_dir, **params):
     from rclpy.parameter import Parameter
 
-    from blimp_learning.nodes.recorder import RecorderNode
+    from blimp_learning.ros.recorder_node import RecorderNode
     overrides = [Parameter('output_dir', value=str(output_dir))]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
     return RecorderNode(context=context, parameter_overrides=overrides)
@@ -81,7 +81,7 @@ def record_run(graph, output_dir, n_states=N_STATES):
     """
     from rclpy.node import Node
 
-    from blimp_learning.bag.replay import spin_until_idle
+    from blimp_learning.ros.replay import spin_until_idle
     talker = graph.add(Node('talker', context=graph.context))
     pubs = contract_publishers(talker)
     # Latched before the recorder exists: only a transient_local subscription catches these.

@@ -19,8 +19,8 @@ def listener(graph, name, topics=TOPICS):
     from rclpy.parameter import Parameter
 
     from blimp_learning.contract import CONTRACT
-    from blimp_learning.nodes.common import rclpy_qos
-    from blimp_learning.nodes.recorder import message_class
+    from blimp_learning.ros.parameters import rclpy_qos
+    from blimp_learning.ros.recorder_node import message_class
     node = graph.add(Node(name, context=graph.context,
                           parameter_overrides=[Parameter('use_sim_time', value=True)]))
     got = []
@@ -42,7 +42,7 @@ def recorded(graph, tmp_path):
 def test_replay_delivers_the_recorded_sequence_with_its_clock(graph, recorded):
     from rclpy.node import Node
 
-    from blimp_learning.bag.replay import BagPlayer, spin_until_idle
+    from blimp_learning.ros.replay import BagPlayer, spin_until_idle
     _, got = listener(graph, 'offline_learner')
     player = BagPlayer(graph.add(Node('player', context=graph.context)), recorded,
                        spin=lambda: spin_until_idle(graph.executor))
@@ -65,7 +65,7 @@ def test_replay_delivers_the_recorded_sequence_with_its_clock(graph, recorded):
 def test_replay_of_chosen_topics_and_rejections(graph, recorded):
     from rclpy.node import Node
 
-    from blimp_learning.bag.replay import BagPlayer, spin_until_idle
+    from blimp_learning.ros.replay import BagPlayer, spin_until_idle
     _, got = listener(graph, 'states_only', (STATE, COMMAND))
     node = graph.add(Node('player', context=graph.context))
     player = BagPlayer(node, recorded, topics=[STATE], spin=lambda: spin_until_idle(graph.executor))
@@ -84,7 +84,7 @@ def test_replay_of_chosen_topics_and_rejections(graph, recorded):
 def test_paced_replay_follows_the_bag_clock(graph, recorded):
     from rclpy.node import Node
 
-    from blimp_learning.bag.replay import BagPlayer, spin_until_idle
+    from blimp_learning.ros.replay import BagPlayer, spin_until_idle
     _, got = listener(graph, 'paced', (STATE,))
     player = BagPlayer(graph.add(Node('player', context=graph.context)), recorded, topics=[STATE],
                        rate=200.0, spin=lambda: spin_until_idle(graph.executor))
@@ -116,7 +116,7 @@ def test_cli_replay_reaches_another_process(tmp_path, ros_domain, graph):
     node.create_subscription(Odometry, STATE, lambda m: got.append(
         (m.pose.pose.position.z, node.get_clock().now().nanoseconds)), 100)
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    proc = subprocess.Popen([sys.executable, '-m', 'blimp_learning.cli', 'replay', str(tmp_path / 'run'),
+    proc = subprocess.Popen([sys.executable, '-m', 'blimp_learning.apps.cli', 'replay', str(tmp_path / 'run'),
                              '--topics', STATE, '--wait-subscribers', '20'],
                             env=env, stderr=subprocess.PIPE, text=True)
     try:
@@ -142,8 +142,8 @@ def test_replay_into_a_namespace_publishes_the_contract_topics_there(graph, reco
     """relative=True (the CLI's --namespace): /blimp/state of the bag goes to /blimp2/blimp/state."""
     from rclpy.node import Node
 
-    from blimp_learning.bag.replay import BagPlayer, spin_until_idle
     from blimp_learning.contract import relative_in_bag
+    from blimp_learning.ros.replay import BagPlayer, spin_until_idle
     moved = ['/blimp2' + t for t in (STATE, COMMAND)]
     _, got = listener(graph, 'in_blimp2', (STATE, COMMAND))   # the root names: must stay silent
     node = graph.add(Node('player', namespace='/blimp2', context=graph.context))

@@ -51,8 +51,8 @@ def learner_node(context, rule: str, seed: int):
     """The learner as `blimp demo` configures it (config/learner.yaml, sim time, inline cycle)."""
     from rclpy.parameter import Parameter
 
-    from blimp_learning.nodes.learner import LearnerNode
-    from blimp_sim.sim_node import parameter_overrides_from_yaml
+    from blimp_learning.ros.learner_node import LearnerNode
+    from blimp_learning.ros.sim_node import parameter_overrides_from_yaml
     params = parameter_overrides_from_yaml(str(CONFIG / 'learner.yaml'), 'blimp_learner_node')
     params += [Parameter('use_sim_time', value=True), Parameter('inline_cycle', value=True),
                Parameter('seed', value=seed), Parameter('rule', value=rule)]
@@ -90,7 +90,7 @@ def recorded_statuses(run):
 def test_replayed_bag_reproduces_the_recorded_learner(graph, name):
     from rclpy.node import Node
 
-    from blimp_learning.bag.replay import BagPlayer, spin_until_idle
+    from blimp_learning.ros.replay import BagPlayer, spin_until_idle
     settings = sample_runs()[name]
     bag = open_bag(sample(name))
     run = read_run(bag)

@@ -17,11 +17,11 @@ import pytest
 from config_copy import edited_config
 from rclpy.parameter import Parameter
 
-from blimp_learning.cli import main as blimp
-from blimp_learning.learner import LearnerConfig
-from blimp_learning.loop import ClosedLoop, held_out_set, rmse
+from blimp_learning.apps.cli import main as blimp
+from blimp_learning.evaluation.loop import ClosedLoop, held_out_set, rmse
+from blimp_learning.online.config import LearnerConfig
+from blimp_learning.ros.sim_node import BlimpSimNode, SimConfigError
 from blimp_sim.heave import BlimpHeave
-from blimp_sim.sim_node import BlimpSimNode, SimConfigError
 from blimp_sim.simulation import CommandHold, Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -107,7 +107,7 @@ def test_sim_node_refuses_a_bad_effect_value_in_one_line_naming_it(ros_context, 
 
 
 def test_sim_entry_point_with_the_config_file_refuses_a_bad_tau_m():
-    proc = subprocess.run([sys.executable, '-m', 'blimp_sim.sim_node', '--ros-args', '--params-file',
+    proc = subprocess.run([sys.executable, '-m', 'blimp_learning.ros.sim_node', '--ros-args', '--params-file',
                            str(ROOT / 'config/sim.yaml'), '-p', 'tau_m:=0.001'],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1 and 'Traceback' not in proc.stderr

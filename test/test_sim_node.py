@@ -16,8 +16,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, MultiArrayLayout
 
-from blimp_learning import msgs
-from blimp_sim.sim_node import (
+from blimp_learning.ros import msgs
+from blimp_learning.ros.sim_node import (
     COMMAND_TOPIC,
     CONTRACT_QOS,
     STATE_TOPIC,
@@ -192,7 +192,8 @@ def test_config_files_load_and_validate(ros_context):
 
 
 def test_entry_point_exits_non_zero_without_traceback_on_a_bad_parameter():
-    proc = subprocess.run([sys.executable, '-m', 'blimp_sim.sim_node', '--ros-args', '-p', 'dt:=-1.0'],
+    proc = subprocess.run([sys.executable, '-m', 'blimp_learning.ros.sim_node',
+                           '--ros-args', '-p', 'dt:=-1.0'],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
     assert "'dt'" in proc.stderr and 'Traceback' not in proc.stderr

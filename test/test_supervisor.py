@@ -6,15 +6,15 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning import msgs
 from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import LQRTracker
 from blimp_learning.control.supervisor import STORE_SIZE, Supervisor
-from blimp_learning.learner import LearnerConfig
-from blimp_learning.loop import ClosedLoop
-from blimp_learning.nodes.common import LATCHED_QOS, STATE_QOS
-from blimp_learning.nodes.controller import ControllerNode
-from blimp_learning.nodes.learner import LearnerNodeConfig
+from blimp_learning.evaluation.loop import ClosedLoop
+from blimp_learning.online.config import LearnerConfig
+from blimp_learning.ros import msgs
+from blimp_learning.ros.controller_node import ControllerNode
+from blimp_learning.ros.learner_node import LearnerNodeConfig
+from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from blimp_learning.transitions import TransitionPairer
+from blimp_learning.online.transitions import TransitionPairer
 
 LO, HI = [-1.0, -0.6, -1.0], [1.0, 0.6, 1.0]
 

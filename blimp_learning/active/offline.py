@@ -12,7 +12,7 @@ from typing import Callable, Dict, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
-from blimp_learning.metrics import rms_error
+from blimp_learning.evaluation.metrics import rms_error
 
 from .gain import information_gain
 from .select import select

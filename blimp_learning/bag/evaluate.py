@@ -28,8 +28,8 @@ from blimp_learning.bag.settings import (
     sim_model_from_yaml,
 )
 from blimp_learning.contract import COMMAND, STATE, hardware_id
-from blimp_learning.learner import RULES
-from blimp_learning.plots import HEAVE_OUTPUTS, learning_curve
+from blimp_learning.evaluation.plots import HEAVE_OUTPUTS, learning_curve
+from blimp_learning.online.config import RULES
 from blimp_learning.share import config_dir, samples_dir
 
 CONFIG = config_dir()

@@ -7,7 +7,8 @@ from blimp_learning.bag import rerun as rr
 from blimp_learning.bag.rerun import Cycle, Reproduction, Transitions
 from blimp_learning.bag.run import Run
 from blimp_learning.bag.settings import RunSettings, with_changes
-from blimp_learning.learner import RULES, OnlineLearner
+from blimp_learning.online.config import RULES
+from blimp_learning.online.learner import OnlineLearner
 
 
 def infer_rule(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: Run,

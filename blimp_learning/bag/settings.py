@@ -11,13 +11,13 @@ from typing import Dict, Optional, Union
 
 import numpy as np
 
-from blimp_learning import params_file
 from blimp_learning.bag.run import Run
 from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import DEFAULT_TOLERANCE, RENAMED
-from blimp_learning.learner import LearnerConfig, renamed_settings
-from blimp_learning.parameters import ConfigError, build_config, refuse_renamed
-from blimp_learning.params_file import ParamsFileError
+from blimp_learning.online.config import LearnerConfig, renamed_settings
+from blimp_learning.params import params_file
+from blimp_learning.params.build import ConfigError, build_config, refuse_renamed
+from blimp_learning.params.params_file import ParamsFileError
 
 LEARNER_STATUS = 'blimp_learning/learner'
 SIM_STATUS = 'blimp_sim/physics'   # the sim node's settings (its PHYSICS_STATUS)

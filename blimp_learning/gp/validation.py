@@ -48,3 +48,17 @@ def check_training_data(X, Y, m: int, min_rows: int = 2):
         if c < min_rows:
             raise ValueError(f'Y[:, {i}] has {c} observed value(s); at least {min_rows} are needed')
     return X, Y
+
+
+def non_finite_state(gp, nll: float) -> str:
+    """What of a fitted GP's state is non-finite ('' if nothing): the LML, params or weights."""
+    if not np.isfinite(nll):
+        return 'log marginal likelihood'
+    for key, value in getattr(gp, 'params_', {}).items():
+        if not np.all(np.isfinite(value)):
+            return f'hyperparameter {key}'
+    if not np.all(np.isfinite(getattr(gp, 'alpha_', 0.0))):
+        return 'posterior weights'
+    if gp.is_sparse and not np.all(np.isfinite(gp.sparse_.weights)):
+        return 'sparse posterior weights'
+    return ''

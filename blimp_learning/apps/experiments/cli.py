@@ -4,7 +4,7 @@ blimp (Fig. 2) and cartpole (Fig. 3) are offline; each writes runs.csv (every se
 training-set size), rmse.png (mean ± std vs points, one panel per output; the paper's rows),
 rmse_all.png (every row, large test set), points.png (the training points of one seed per
 method) and summary.md. online (Fig. 4, through the ROS nodes) is
-:mod:`blimp_learning.experiments.online`, with its own options, imported only when asked for.
+:mod:`blimp_learning.apps.experiments.online`, with its own options, imported only when asked for.
 """
 import argparse
 import importlib
@@ -19,9 +19,9 @@ from .report import summary
 from .runner import read_points, read_rows, run_all
 
 EXPERIMENTS = {'blimp': blimp, 'cartpole': cartpole}
-ONLINE = 'blimp_learning.experiments.online'
-SETTINGS = 'blimp_learning.experiments.settings'
-RULES = 'blimp_learning.experiments.rules'
+ONLINE = 'blimp_learning.apps.experiments.online'
+SETTINGS = 'blimp_learning.apps.experiments.settings'
+RULES = 'blimp_learning.apps.experiments.rules'
 
 
 class _LazyParser(argparse.ArgumentParser):
@@ -91,10 +91,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _run_online(args: argparse.Namespace) -> int:
     """The online experiment; a bad config folder is one line on stderr and exit 1."""
-    from blimp_learning.nodes.common import ConfigError
-    from blimp_learning.params_file import ParamsFileError
+    from blimp_learning.params.params_file import ParamsFileError
+    from blimp_learning.ros.parameters import ConfigError
+    from blimp_learning.ros.sim_node import SimConfigError
     from blimp_sim.model import ModelError
-    from blimp_sim.sim_node import SimConfigError
     try:
         return importlib.import_module(ONLINE).run(args)
     except (ConfigError, ParamsFileError, ModelError, SimConfigError, OSError) as exc:

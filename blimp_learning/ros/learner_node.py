@@ -24,9 +24,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning import msgs
-from blimp_learning.learner import RENAMED, CycleReport, LearnerConfig, OnlineLearner, Publication
-from blimp_learning.nodes.common import (
+from blimp_learning.online.config import RECONFIGURABLE, RENAMED, LearnerConfig
+from blimp_learning.online.learner import OnlineLearner
+from blimp_learning.online.reports import CycleReport, Publication
+from blimp_learning.online.transitions import TransitionPairer
+from blimp_learning.ros import msgs
+from blimp_learning.ros.parameters import (
     LATCHED_QOS,
     STATE_QOS,
     ConfigError,
@@ -37,8 +40,7 @@ from blimp_learning.nodes.common import (
     run,
     status,
 )
-from blimp_learning.source_watch import SourceWatch
-from blimp_learning.transitions import TransitionPairer
+from blimp_learning.ros.source_watch import SourceWatch
 
 N_STATES, N_ACTIONS = 2, 1   # the topic contract: state [h, hdot], command data=[a]
 READ_ONLY = {'read_only': True}
@@ -76,7 +78,7 @@ class LearnerNodeConfig(LearnerConfig):
 
 #: Read once at start-up (the pairer, buffers, model and timers are built from them): the
 #: learner's settings it cannot reconfigure, and the node's marked read-only.
-FIXED_AT_START = tuple(f.name for f in fields(LearnerConfig) if f.name not in OnlineLearner.RECONFIGURABLE) \
+FIXED_AT_START = tuple(f.name for f in fields(LearnerConfig) if f.name not in RECONFIGURABLE) \
     + read_only_fields(LearnerNodeConfig)
 
 
@@ -92,8 +94,7 @@ class LearnerNode(Node):
         self.log = RateLimitedLog(self.get_logger(), c.warn_period)
         self.received: Counter = Counter()     # messages per topic, valid or not
         self.pairer = TransitionPairer(c.dt, c.dt_tolerance, c.x_lo, c.x_hi, c.n_actions)
-        self.learner = OnlineLearner(LearnerConfig(**{k: getattr(c, k) for k in
-                                                      LearnerConfig.__dataclass_fields__}))
+        self.learner = OnlineLearner(c.learner_settings())
         if c.load_path:
             try:
                 self.learner.restore(c.load_path)

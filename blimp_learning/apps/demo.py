@@ -1,8 +1,7 @@
 """`blimp demo`: the simulated closed loop — sim, learner, controller, recorder in one process.
 
-All four real nodes on one SingleThreadedExecutor, the sim in lockstep publishing /clock as
-fast as the loop answers, the others on sim time with the learner's cycle inline: a run is
-reproducible from its seed. Prints progress (active-set size, RMSE on a held-out simulated
+The graph of ``ros.graph.LockstepGraph``: a run is reproducible from its seed.
+Prints progress (active-set size, RMSE on a held-out simulated
 test set, best information gain) every few simulated seconds, then a summary, the bag's path
 and a PNG learning curve.
 """
@@ -15,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from blimp_learning.plots import HEAVE_OUTPUTS, learning_curve
+from blimp_learning.evaluation.plots import HEAVE_OUTPUTS, learning_curve
 from blimp_learning.share import config_dir
 
 STALL_SECONDS = 120.0
@@ -38,44 +37,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              'only, so that two demos at once never hear each other)')
 
 
-def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overridden: list = None):
-    """The four nodes of the demo, configured from ``config_dir`` for a lockstep sim-time run.
-
-    ``overridden``, when given, receives one line per YAML value the run replaces.
-    """
-    from rclpy.parameter import Parameter
-
-    from blimp_learning.nodes.controller import ControllerNode
-    from blimp_learning.nodes.learner import LearnerNode
-    from blimp_sim.sim_node import BlimpSimNode, parameter_overrides_from_yaml
-
-    def params(name, file, **extra):
-        base = parameter_overrides_from_yaml(str(config_dir / file), name)
-        for p in base:
-            if p.name in extra and p.value != extra[p.name] and overridden is not None:
-                overridden.append(f'{file} {p.name}: {p.value!r} -> {extra[p.name]!r}')
-        return [p for p in base if p.name not in extra] + [Parameter(k, value=v) for k, v in extra.items()]
-
-    sim_time = {'use_sim_time': True}
-    sim = BlimpSimNode(context=context, parameter_overrides=params(
-        'blimp_sim_node', 'sim.yaml', publish_clock=True, lockstep=True, lockstep_timeout=0.0,
-        real_time_factor=0.0, seed=seed, wait_for_subscribers=2))
-    learner_extra = dict(sim_time, inline_cycle=True, seed=seed)
-    if rule is not None:
-        learner_extra['rule'] = rule
-    learner = LearnerNode(context=context, parameter_overrides=params(
-        'blimp_learner_node', 'learner.yaml', **learner_extra))
-    # In lockstep a wall-clock pause is the learner's inline fit, not a stalled sim: no watchdog.
-    controller = ControllerNode(context=context, parameter_overrides=params(
-        'blimp_controller_node', 'controller.yaml', state_timeout=1e9, **sim_time))
-    nodes = [sim, learner, controller]
-    if bag_dir is not None:
-        from blimp_learning.nodes.recorder import RecorderNode
-        nodes.append(RecorderNode(context=context, parameter_overrides=params(
-            'blimp_recorder_node', 'recorder.yaml', output_dir=str(bag_dir), **sim_time)))
-    return nodes
-
-
 def plot_curve(path: Path, t, active, err, title: str) -> None:
     """Height and speed RMSE against active-set size (the paper's Fig. 4 layout)."""
     err = np.asarray(err)
@@ -87,34 +48,25 @@ def run(args) -> int:
     """Run the demo; 0 on success."""
     # Measured: two demos on one domain with LOCALHOST discovery pair each other's states.
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST' if args.visible else 'OFF'
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-
     from blimp_learning.bag.writer import BagWriteError
-    from blimp_learning.loop import flight_checkpoints, held_out_set, nominal_rmse, rmse
-    from blimp_learning.nodes.common import ConfigError
+    from blimp_learning.evaluation.loop import flight_checkpoints, held_out_set, nominal_rmse, rmse
+    from blimp_learning.ros.graph import LockstepGraph
+    from blimp_learning.ros.parameters import ConfigError
     from blimp_sim.model import ModelError
 
     config_dir = Path(args.config_dir)
     stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
     bag_dir = None if args.no_record else Path(args.output or f'bags/demo_{stamp}')
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    nodes = []
+    overridden = []
     try:
-        overridden = []
-        try:
-            nodes = build_graph(context, config_dir, bag_dir, args.seed, args.rule, overridden)
-        except (ConfigError, ModelError, ValueError, OSError, BagWriteError) as exc:
-            print(f'blimp demo: {exc}', file=sys.stderr)
-            return 1
+        graph = LockstepGraph(config_dir, bag_dir, args.seed, args.rule, overridden)
+    except (ConfigError, ModelError, ValueError, OSError, BagWriteError) as exc:
+        print(f'blimp demo: {exc}', file=sys.stderr)
+        return 1
+    with graph:
         for line in overridden:
             print(f'blimp demo: overriding {line} (lockstep sim-time run)', file=sys.stderr)
-        sim, learner = nodes[0], nodes[1]
-        for node in nodes:
-            executor.add_node(node)
+        sim, learner, ctrl = graph.sim, graph.learner, graph.controller
         core = learner.learner
         ns = core.n_states
         checkpoints, flight = flight_checkpoints(args.duration), []
@@ -126,8 +78,8 @@ def run(args) -> int:
         print(f'blimp demo: {args.duration:.0f} simulated s, config {config_dir}, rule '
               f'{learner.config.rule}, bag {bag_dir or "(none)"}', file=sys.stderr)
         last_t, last_progress = sim.sim.t, time.monotonic()
-        while sim.sim.t < t_end + 3.0 and rclpy.ok(context=context):   # a little past the end
-            executor.spin_once(timeout_sec=0.05)
+        while sim.sim.t < t_end + 3.0 and graph.ok():   # a little past the end
+            graph.spin_once()
             if sim.failed:
                 print(f'blimp demo: sim.yaml: {sim.failure}', file=sys.stderr)
                 return 1
@@ -154,7 +106,6 @@ def run(args) -> int:
                 if at_checkpoint:
                     flight.append((checkpoints.pop(0), *(err / nominal)))
         wall = time.monotonic() - wall0
-        ctrl = nodes[2]
         print(f'summary: {args.duration:.0f} simulated s in {wall:.1f} wall s '
               f'({args.duration / wall:.1f}x real time), config {config_dir}; '
               f'active set {len(learner.learner.active)}; '
@@ -165,7 +116,7 @@ def run(args) -> int:
         print('learning in flight time (RMSE / nominal model\'s, h, ḣ): '
               + '; '.join(f'{t:.0f} s {h:.2f}, {hd:.2f}' for t, h, hd in flight))
         if bag_dir is not None:
-            nodes[-1].close_bag()
+            graph.recorder.close_bag()
             print(f'bag: {bag_dir}')
             if len(curve) > 1:
                 png = bag_dir.parent / f'{bag_dir.name}_learning_curve.png'
@@ -173,11 +124,3 @@ def run(args) -> int:
                 plot_curve(png, c[:, 0], c[:, 1], c[:, 2:], f'blimp demo, rule {learner.config.rule}')
                 print(f'learning curve: {png}')
         return 0
-    finally:
-        executor.shutdown()
-        for node in nodes:
-            close = getattr(node, 'close', None)
-            if close is not None:
-                close()
-            node.destroy_node()
-        context.try_shutdown()

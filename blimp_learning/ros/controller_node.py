@@ -20,11 +20,11 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning import msgs
 from blimp_learning.control.config import N_ACTIONS, N_STATES, ControllerConfig
 from blimp_learning.control.lqr import RENAMED
 from blimp_learning.control.supervisor import Supervisor
-from blimp_learning.nodes.common import (
+from blimp_learning.ros import msgs
+from blimp_learning.ros.parameters import (
     LATCHED_QOS,
     STATE_QOS,
     RateLimitedLog,
@@ -33,7 +33,7 @@ from blimp_learning.nodes.common import (
     run,
     status,
 )
-from blimp_learning.source_watch import SourceWatch
+from blimp_learning.ros.source_watch import SourceWatch
 
 
 class ControllerNode(Node):

@@ -24,10 +24,10 @@ from pathlib import Path
 
 import numpy as np
 
-from blimp_learning.demo import CONFIG, build_graph
-from blimp_learning.learner import unguarded
-from blimp_learning.loop import held_out_set, nominal_rmse, rmse
-from blimp_learning.plots import learning_curve
+from blimp_learning.evaluation.loop import held_out_set, nominal_rmse, rmse
+from blimp_learning.evaluation.plots import learning_curve
+from blimp_learning.online.guard import unguarded
+from blimp_learning.share import config_dir
 
 OUTPUTS = ('h', 'hdot')
 CHECKPOINTS = (60.0, 120.0, 300.0, 600.0, 800.0)
@@ -48,22 +48,14 @@ def score(learner, test) -> tuple:
 
 def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: int = 500) -> list:
     """One closed-loop run: a row (COLUMNS without seed and rule) per checkpoint ≤ duration."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from blimp_learning.ros.graph import LockstepGraph
 
-    context = Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    nodes = build_graph(context, config_dir, None, seed, rule)
-    try:
-        for node in nodes:
-            executor.add_node(node)
-        sim, core = nodes[0], nodes[1].learner
+    with LockstepGraph(config_dir, None, seed, rule) as graph:
+        sim, core = graph.sim, graph.learner.learner
         checkpoints = [c for c in CHECKPOINTS if c <= duration] or [duration]
         rows, t0 = [], sim.sim.t
         while checkpoints:
-            executor.spin_once(timeout_sec=0.05)
+            graph.spin_once()
             if sim.failed:   # non-finite physics: the sim holds its state, so time would stall here
                 raise SystemExit(f'blimp experiment online: sim.yaml: {sim.failure}')
             if sim.sim.t - t0 >= checkpoints[0]:
@@ -74,11 +66,6 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
                 rows.append((checkpoints.pop(0), len(core.active), len(core.posterior),
                              *learned, *exact, *raw, *nominal))
         return rows
-    finally:
-        executor.shutdown()
-        for node in nodes:
-            node.destroy_node()
-        context.try_shutdown()
 
 
 def _column(rows: list, rule: str, t: float, name: str, seeds: list) -> np.ndarray:
@@ -160,7 +147,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--rules', nargs='+', default=['paper', 'random'])
     parser.add_argument('--duration', type=float, default=300.0, help='simulated seconds per run')
     parser.add_argument('--quick', action='store_true', help='2 seeds, 60 s: a smoke run')
-    parser.add_argument('--config-dir', default=str(CONFIG))
+    parser.add_argument('--config-dir', default=str(config_dir()))
     parser.add_argument('--out', default='results/online')
 
 

@@ -9,10 +9,11 @@ import importlib
 import sys
 
 COMMANDS = {
-    'demo': ('blimp_learning.demo', 'run the simulated closed loop (sim, learner, controller, recorder)'),
-    'replay': ('blimp_learning.bag.replay', 'publish a recorded bag in lockstep with /clock'),
+    'demo': ('blimp_learning.apps.demo',
+             'run the simulated closed loop (sim, learner, controller, recorder)'),
+    'replay': ('blimp_learning.ros.replay', 'publish a recorded bag in lockstep with /clock'),
     'eval': ('blimp_learning.bag.evaluate', 'learning curve and tracking report of a bag, offline'),
-    'experiment': ('blimp_learning.experiments.cli', "reproduce the paper's offline experiments"),
+    'experiment': ('blimp_learning.apps.experiments.cli', "reproduce the paper's offline experiments"),
 }
 
 

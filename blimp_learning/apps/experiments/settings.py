@@ -22,8 +22,8 @@ import numpy as np
 import yaml
 
 from blimp_learning.bag.settings import controller_settings, load_settings, with_changes
-from blimp_learning.learner import LearnerConfig
-from blimp_learning.loop import ClosedLoop, flight_checkpoints, held_out_set, nominal_rmse, rmse
+from blimp_learning.evaluation.loop import ClosedLoop, flight_checkpoints, held_out_set, nominal_rmse, rmse
+from blimp_learning.online.config import LearnerConfig
 from blimp_learning.share import config_dir
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation

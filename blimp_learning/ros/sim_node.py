@@ -40,10 +40,11 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning import msgs, params_file
 from blimp_learning.contract import hardware_id
-from blimp_learning.node_main import run_node
-from blimp_learning.source_watch import SourceWatch
+from blimp_learning.params import params_file
+from blimp_learning.ros import msgs
+from blimp_learning.ros.node_main import run_node
+from blimp_learning.ros.source_watch import SourceWatch
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.model import ModelError
 from blimp_sim.simulation import CommandHold, NonFiniteState, Simulation

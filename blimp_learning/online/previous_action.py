@@ -125,3 +125,10 @@ class PreviousActionModel:
             raise ValueError(f'a must have {self.n_action} entries (a held command), got {a.size}')
         A, B2, f = self.inner.linearize(s, np.concatenate([a, a]))
         return A, B2[:, :self.n_action] + B2[:, self.n_action:], f
+
+
+def model_inputs(X: np.ndarray, n_state: int, n_action: int, previous_action: bool) -> np.ndarray:
+    """The model's inputs at state-actions X (N, n + m): [s, a_prev, a] with a_prev = a held."""
+    if not previous_action:
+        return X
+    return np.hstack([X[:, :n_state], with_previous(X[:, :n_state], X[:, n_state:], n_action)])

@@ -53,8 +53,8 @@ class BagPlayer:
         from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
 
-        from blimp_learning.nodes.common import rclpy_qos
-        from blimp_learning.nodes.recorder import message_class
+        from blimp_learning.ros.parameters import rclpy_qos
+        from blimp_learning.ros.recorder_node import message_class
         if rate is not None and rate <= 0:
             raise ValueError(f'rate must be positive, got {rate}')
         if topics is None:

@@ -17,8 +17,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rosbags.interfaces import QosDurability, QosReliability
 
 from blimp_learning.contract import CONTRACT, STATE, TARGET, hardware_id
-from blimp_learning.node_main import run_node
-from blimp_learning.parameters import ConfigError, build_config, parameter_defaults, refuse_renamed
+from blimp_learning.params.build import ConfigError, build_config, parameter_defaults, refuse_renamed
+from blimp_learning.ros.node_main import run_node
 
 
 def rclpy_qos(qos, depth_min: int = 1) -> QoSProfile:

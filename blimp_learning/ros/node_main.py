@@ -10,7 +10,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, T
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerOptions
 
-from blimp_learning.params_file import ParamsFileError, ros_args_readable
+from blimp_learning.params.params_file import ParamsFileError, ros_args_readable
 
 STOP_POLL_S = 0.1   # how often the spin loop looks for a stop request [wall s]
 

@@ -17,9 +17,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, TYPESTORE, BagWriteError, BagWriter
 from blimp_learning.contract import CONTRACT, TopicSpec, relative, topic_spec
-from blimp_learning.node_main import run_node
-from blimp_learning.nodes.common import ConfigError, declare_config
-from blimp_learning.source_watch import publishers
+from blimp_learning.ros.node_main import run_node
+from blimp_learning.ros.parameters import ConfigError, declare_config
+from blimp_learning.ros.source_watch import publishers
 from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
 
 MAX_CHUNK_SIZE = 1 << 30      # bytes: a chunk is held in memory until committed

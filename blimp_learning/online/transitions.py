@@ -15,7 +15,7 @@ labelled 0.25 s.
 """
 from collections import Counter, deque
 from dataclasses import dataclass
-from typing import Optional
+from typing import List, Optional
 
 import numpy as np
 
@@ -142,3 +142,19 @@ class TransitionPairer:
             return None
         self.accepted += 1
         return Transition(t=t0, s=s0, a=self._a.copy(), s_next=s, a_prev=a_prev)
+
+
+def rows_of(transitions, n: int, m: int, previous_action: bool = False) -> tuple:
+    """(S (N, n), A (N, m), S' (N, n)) of transitions; A (N, 2m) = [a_prev, a] with previous_action."""
+    A = np.array([tr.a for tr in transitions]).reshape(-1, m)
+    if previous_action:
+        A = np.hstack([np.array([tr.a_prev for tr in transitions]).reshape(-1, m), A])
+    return (np.array([tr.s for tr in transitions]).reshape(-1, n), A,
+            np.array([tr.s_next for tr in transitions]).reshape(-1, n))
+
+
+def transitions_of(t, S, A, S1, m: int, previous_action: bool = False) -> List[Transition]:
+    """Transitions of rows in ``rows_of``' layout (A holds [a_prev, a] with previous_action); t (N, 1)."""
+    if previous_action:
+        return [Transition(float(t[i, 0]), S[i], A[i, m:], S1[i], a_prev=A[i, :m]) for i in range(len(S))]
+    return [Transition(float(t[i, 0]), S[i], A[i], S1[i]) for i in range(len(S))]

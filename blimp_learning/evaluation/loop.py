@@ -13,9 +13,11 @@ import numpy as np
 from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import LQRTracker
 from blimp_learning.control.supervisor import Supervisor
-from blimp_learning.learner import CycleReport, LearnerConfig, OnlineLearner, Publication
-from blimp_learning.metrics import rms_error
-from blimp_learning.transitions import TransitionPairer
+from blimp_learning.evaluation.metrics import rms_error
+from blimp_learning.online.config import LearnerConfig
+from blimp_learning.online.learner import OnlineLearner
+from blimp_learning.online.reports import CycleReport, Publication
+from blimp_learning.online.transitions import TransitionPairer
 
 #: Flight times [s] at which learning is reported (experiments, blimp eval, the demo's summary).
 FLIGHT_CHECKPOINTS = (60.0, 120.0, 300.0, 600.0, 800.0)

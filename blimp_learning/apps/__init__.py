@@ -1,0 +1,1 @@
+"""Apps: the `blimp` CLI, the demo (four nodes in one process), the experiments."""

@@ -1,1 +1,0 @@
-"""ROS 2 nodes: thin shells that convert messages and call the numpy core."""

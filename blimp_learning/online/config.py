@@ -1,0 +1,149 @@
+"""The online learner's settings (the learner node's parameters, SI units) and their validation."""
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from blimp_learning.control.linear import controllable
+
+# What the model outputs: 'residual' is s' with the nominal linear model (prior_A, prior_B) as the
+# GP's mean function, 'delta' s' − s, 'next' s' (the paper).
+MODEL_OUTPUTS = ('residual', 'delta', 'next')
+# Settings renamed since runs were recorded: old name -> (new name, old value -> new value).
+RENAMED = {'target': ('model_output', {'prior': 'residual'})}
+RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid', 'flight', 'default')
+DATA = ('all', 'active')
+#: Settings read at each use, so a change applies from the next cycle; the others build the
+#: box, random source, buffer and model at construction and are fixed for its lifetime.
+RECONFIGURABLE = frozenset({'rule', 'targets_per_cycle', 'n_candidates', 'n_initial', 'refit_every',
+                            'full_fit_growth', 'gain_threshold', 'reach_tolerance', 'target_timeout',
+                            'max_active', 'coverage_per_cycle', 'guard', 'guard_z', 'change_threshold'})
+
+
+def renamed_settings(values: dict) -> dict:
+    """A copy of learner settings by name with the names and values of RENAMED brought up to date.
+
+    ValueError if a setting is given under both its old and its new name.
+    """
+    out = dict(values)
+    for old, (new, value_map) in RENAMED.items():
+        if old in out:
+            if new in out:
+                raise ValueError(f'parameter {old}: renamed {new}, and both are given')
+            value = out.pop(old)
+            out[new] = value_map.get(value, value) if isinstance(value, str) else value
+    return out
+
+
+@dataclass
+class LearnerConfig:
+    """Settings of the online learner (the learner node's parameters, in SI units).
+
+    ``x_lo``/``x_hi`` bound the state-action box [s, a] that candidates come from;
+    ``reach_tolerance`` is the fraction of each box side within which a transition counts as
+    having reached the target; ``prior_A``/``prior_B`` the bootstrap linear model.
+    """
+
+    dt: float = 0.25
+    x_lo: tuple = (-1.0, -0.6, -1.0)
+    x_hi: tuple = (1.0, 0.6, 1.0)
+    n_actions: int = 1
+    rule: str = 'paper'          # measured best online (docs/results/online); 'default' is select's (ALC)
+    targets_per_cycle: int = 1
+    n_candidates: int = 1000
+    n_initial: int = 4
+    refit_every: int = 8
+    full_fit_growth: float = 2.0
+    gain_threshold: float = 0.0
+    reach_tolerance: float = 0.1
+    target_timeout: float = 15.0
+    max_active: int = 200
+    buffer_size: int = 20000
+    model_output: str = 'residual'   # what the GP learns: MODEL_OUTPUTS
+    noise_floor: float = 1e-3
+    length_floor: float = 0.0   # GP length scales ≥ this fraction of each box side (0: the GP's own)
+    restarts: int = 2
+    seed: int = 0
+    prior_A: tuple = (1.0, 0.25, 0.0, 1.0)   # row-major n×n
+    prior_B: tuple = (0.0049, 0.04)          # row-major n×m (zero-order hold, config/learner.yaml)
+    data: str = 'all'            # 'all': every accepted transition informs the posterior; 'active'
+    window: int = 2400           # transitions in the posterior: the newest (older ones forgotten)
+    exact_max: int = 300         # exact conditioning up to this many transitions, sparse beyond
+    n_inducing: int = 64         # inducing inputs of the sparse posterior: spread out over the active set
+    coverage_per_cycle: int = 2  # new transitions admitted to the active set per cycle for coverage
+    guard: bool = True           # per output, the nominal model until the GP predicts better
+    guard_z: float = 1.0         # standard errors below the slope the guard's weight is taken at
+    change_threshold: float = 6.0   # the change detector's CUSUM threshold, block std devs (0: off)
+    previous_action: bool = False   # the previous period's command as a model input: x = [s, a_prev, a]
+
+    def validate(self) -> 'LearnerConfig':
+        """Raise ValueError naming the first bad setting; return self.
+
+        Checks run in order and each only once the ones before it hold (a box of the wrong
+        size is blamed on the box, not on the prior sized from it).
+        """
+        lo, hi = np.ravel(np.asarray(self.x_lo, float)), np.ravel(np.asarray(self.x_hi, float))
+        n = lo.size - self.n_actions
+        A0, B0 = np.asarray(self.prior_A, float), np.asarray(self.prior_B, float)
+        checks = [
+            ('dt', lambda: 0 < self.dt < np.inf, 'must be positive and finite'),
+            ('n_actions', lambda: self.n_actions >= 1, 'must be at least 1'),
+            ('x_lo', lambda: n > 0, f'must have more than n_actions ({self.n_actions}) values'),
+            ('x_hi', lambda: hi.shape == lo.shape, f'must have as many values as x_lo ({lo.size})'),
+            ('x_lo', lambda: bool(np.all(np.isfinite(lo))), 'must be finite (candidates come from the box)'),
+            ('x_hi', lambda: bool(np.all(np.isfinite(hi))), 'must be finite (candidates come from the box)'),
+            ('x_hi', lambda: bool(np.all(hi > lo)), 'every bound of x_hi must exceed x_lo'),
+            ('rule', lambda: self.rule in RULES, f'must be one of {", ".join(RULES)}'),
+            ('rule', lambda: self.rule != 'flight' or n == 2,
+             'flight needs a [position, velocity] state (2 entries)'),
+            ('targets_per_cycle', lambda: self.targets_per_cycle >= 1, 'must be at least 1'),
+            ('n_candidates', lambda: self.n_candidates >= 1, 'must be at least 1'),
+            ('n_initial', lambda: self.n_initial >= 2, 'must be at least 2'),
+            ('refit_every', lambda: self.refit_every >= 1, 'must be at least 1'),
+            ('full_fit_growth', lambda: 1 <= self.full_fit_growth < np.inf, 'must be finite and at least 1'),
+            ('gain_threshold', lambda: 0 <= self.gain_threshold < np.inf, 'must be finite and non-negative'),
+            ('reach_tolerance', lambda: 0 < self.reach_tolerance <= 1, 'must be in (0, 1]'),
+            ('target_timeout', lambda: self.target_timeout > 0, 'must be positive'),
+            ('max_active', lambda: self.max_active > self.n_initial, 'must exceed n_initial'),
+            ('data', lambda: self.data in DATA, f'must be one of {", ".join(DATA)}'),
+            ('window', lambda: self.window >= 1, 'must be at least 1'),
+            ('exact_max', lambda: self.exact_max >= 0, 'must be non-negative'),
+            ('n_inducing', lambda: self.n_inducing >= 1, 'must be at least 1'),
+            ('coverage_per_cycle', lambda: self.coverage_per_cycle >= 0, 'must be non-negative'),
+            ('change_threshold', lambda: 0 <= self.change_threshold < np.inf, 'must be finite, ≥ 0 (0: off)'),
+            ('guard_z', lambda: 0 <= self.guard_z < np.inf, 'must be finite and non-negative'),
+            ('previous_action', lambda: isinstance(self.previous_action, (bool, np.bool_)),
+             'must be true or false'),
+            ('buffer_size', lambda: self.buffer_size >= 1, 'must be at least 1'),
+            ('model_output', lambda: self.model_output in MODEL_OUTPUTS,
+             f'must be one of {", ".join(MODEL_OUTPUTS)}'),
+            ('noise_floor', lambda: 0 < self.noise_floor < np.inf, 'must be positive and finite'),
+            ('length_floor', lambda: 0 <= self.length_floor <= 10, 'must be in [0, 10] (of a box side)'),
+            ('restarts', lambda: self.restarts >= 0, 'must be non-negative'),
+            ('seed', lambda: self.seed >= 0, 'must be non-negative'),
+            ('prior_A', lambda: A0.size == n * n, f'must have {n * n} values (row-major {n}x{n})'),
+            ('prior_B', lambda: B0.size == n * self.n_actions,
+             f'must have {n * self.n_actions} values (row-major {n}x{self.n_actions})'),
+            ('prior_A', lambda: bool(np.all(np.isfinite(A0))), 'must be finite'),
+            ('prior_B', lambda: bool(np.all(np.isfinite(B0))), 'must be finite'),
+            ('prior_B', lambda: controllable(*self.prior()),
+             'the nominal model (prior_A, prior_B) is not controllable: the controller cannot steer by it'),
+        ]
+        for name, ok, why in checks:
+            if not ok():
+                raise ValueError(f'parameter {name}: {why}')
+        return self
+
+    def learner_settings(self) -> 'LearnerConfig':
+        """A plain LearnerConfig copy of these settings (of a node's config: its learner's part)."""
+        return LearnerConfig(**{f.name: getattr(self, f.name) for f in fields(LearnerConfig)})
+
+    def prior(self) -> tuple:
+        """(A0 (n, n), B0 (n, m)) of the nominal linear model."""
+        n = len(self.x_lo) - self.n_actions
+        return (np.reshape(np.asarray(self.prior_A, float), (n, n)),
+                np.reshape(np.asarray(self.prior_B, float), (n, self.n_actions)))
+
+    def nominal(self, S, A) -> np.ndarray:
+        """The nominal model's next state A0 s + B0 a for rows S (N, n), A (N, m), or one s, a."""
+        A0, B0 = self.prior()
+        return np.asarray(S, float) @ A0.T + np.asarray(A, float) @ B0.T

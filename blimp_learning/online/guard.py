@@ -1,0 +1,88 @@
+"""The guard: how much of the GP's residual the published model uses, per output (docs/architecture.md §5).
+
+After each conditioning, the newest GUARD_WINDOW transitions of the posterior are cross-validated
+in GUARD_FOLDS blocks of consecutive ones: the GP's residual δ = g(x) at each from the posterior
+without its block (``held_out_gp_mean``, closed form), against the observed residual
+r = s' − (A0 s + B0 a), per output. The least-squares weight β̂ = Σδr / Σδ² says how much of δ the
+data bear out; the model uses the residual scaled by w = clip(β̂ − guard_z·se(β̂), 0, 1). A weight
+w ≤ β̂ lowers the expected squared error below the nominal model's whenever β̂ > 0 (the error is
+quadratic in w with its minimum at β̂), so an output the GP does not improve stays nominal, and one
+it improves moves to the GP as the evidence grows. Each output may use instead the residual that
+enters through the actuators (``matched_residual``), whichever removes more held-out squared
+error. The current posterior is cross-validated, not each transition scored by the model of its
+time: those models' errors held ḣ's weight down, at 1.2-1.3x the error of the unguarded model at
+60 and 120 s (docs/results/settings/guard).
+"""
+import numpy as np
+
+# The guard's evidence: (GP residual, observed residual) of the newest GUARD_WINDOW transitions
+# of the posterior per output, each GP residual predicted without its fold of GUARD_FOLDS
+# consecutive ones; the weight is the lower guard_z-standard-error bound of their regression
+# slope, 0 below GUARD_MIN of them. Folds of 100 transitions (25 s of flight) rather than 40:
+# with 10 folds h reached 1.19x nominal in one of 20 realistic flights (bench_guard).
+GUARD_WINDOW = 400
+GUARD_FOLDS = 4
+GUARD_MIN = 30
+
+
+def guard_weight(pairs, z: float = 1.0) -> float:
+    """Weight in [0, 1] of a GP residual from (δ, r) pairs: the lower z-se bound of r ~ β δ."""
+    if len(pairs) < GUARD_MIN:
+        return 0.0
+    d, r = np.array(pairs, dtype=float).T
+    dd = float(d @ d)
+    if not dd > 0:
+        return 0.0
+    beta = float(d @ r) / dd
+    se = np.sqrt(np.sum((r - beta * d) ** 2) / (d.size - 1) / dd)
+    return float(np.clip(beta - z * se, 0.0, 1.0))
+
+
+def unguarded(model):
+    """``model`` with each output's own full GP residual (weight 1, no mix), changed in place."""
+    model.gp_weight, model.gp_mix = np.ones(model.n_state), np.eye(model.n_state)
+    return model
+
+
+def error_removed(pairs, w: float) -> float:
+    """Squared error of the observed residuals r the weighted GP residual w·δ removes: w(2Σδr − wΣδ²)."""
+    d, r = np.asarray(pairs, dtype=float).T
+    return float(w * (2 * d @ r - w * d @ d))
+
+
+def matched_residual(B0: np.ndarray) -> np.ndarray:
+    """The projection B0 B0⁺ (n, n) of the GP's residuals onto the nominal actuator directions.
+
+    A force the nominal model misses (drag, lift, asymmetric thrust) acts like a command error:
+    it changes s' by B0 times an unknown input, so h's residual is (dt/2)·ḣ's. ḣ's residual is
+    learned ~10x above its noise, h's is a tenth of it: through this row h learns from ḣ
+    (measured, 20 seeds x 2 blimps: h 0.61-0.65x nominal at 120 s against 0.77-0.79x with its
+    own residual alone, docs/results/settings/guard).
+    """
+    return B0 @ np.linalg.pinv(B0)
+
+
+def guard_weights(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray, B0: np.ndarray, z: float) -> tuple:
+    """(gp_weight (n,), gp_mix (n, n)) from the blocked cross-validation of ``model``'s posterior.
+
+    Rows S, A, S1 are the posterior's newest transitions (at most GUARD_WINDOW). Per output, of
+    its own GP residual and the matched one (``matched_residual``), the one whose guard weight
+    removes more of the squared error on the held-out transitions.
+    """
+    n = S.shape[1]
+    weight, mix = np.zeros(n), np.eye(n)
+    if len(S) < GUARD_MIN:
+        return weight, mix
+    folds = np.array_split(np.arange(len(S)), GUARD_FOLDS)
+    nominal = model.mean(S, A)
+    delta, r = model.held_out_gp_mean(S, A, S1, folds) - nominal, S1 - nominal
+    own, matched = np.eye(n), matched_residual(B0)
+    for i in range(n):
+        removed = -np.inf
+        for row in (own[i], matched[i]):   # own first: it wins a tie
+            pairs = np.column_stack([delta @ row, r[:, i]])
+            w = guard_weight(pairs, z)
+            gain = error_removed(pairs, w)
+            if gain > removed:
+                removed, weight[i], mix[i] = gain, w, row
+    return weight, mix

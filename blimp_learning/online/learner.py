@@ -1,0 +1,398 @@
+"""The online learner's cycle (paper Algorithm 1 run online; docs/architecture.md §6), without ROS.
+
+Between cycles the learner sees transitions (from ``transitions.TransitionPairer``); every
+retrain period the node calls ``cycle(t)``, which
+
+1. admits to the active set (``active_set``) the transition that reached the current target
+   (within a tolerance scaled by the box) or, when the target timed out, the one that came
+   closest; and ``coverage_per_cycle`` of the new transitions farthest from the active set;
+2. refits the hyperparameters on the active set every ``refit_every`` admissions (with restarts
+   when the set grew ``full_fit_growth``-fold since the last such fit, else warm-only);
+3. conditions the posterior on every accepted transition of the last ``window`` (``data='all'``):
+   exactly while they are at most ``exact_max``, beyond that through the sparse posterior
+   (``gp.sparse``) whose ``n_inducing`` inducing inputs are spread over the active set, updated
+   per transition and rebuilt only when the hyperparameters change; then the guard (``guard``)
+   sets how much of the GP's residual each output uses. ``data='active'`` conditions on the
+   active set alone;
+4. scores a candidate set over the box and picks the next target(s) by the configured rule;
+5. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there
+   (``linearise``).
+
+Until ``n_initial`` points are in the active set there is no GP: targets are drawn at random
+from the box (seeded, so every method starts from the same points) and the Jacobians come from
+the nominal linear model ``prior_A``, ``prior_B`` of the configuration. With ``model_output='residual'``
+(the default) that model is also the GP's mean function: measured in the closed loop, a zero-mean
+GP's Jacobians at 4-10 points drove the blimp out of its box (344 of 800 transitions), the
+nominal-mean model's kept it flying.
+"""
+import copy
+import time
+from collections import Counter, deque
+from dataclasses import fields
+from typing import List, Optional
+
+import numpy as np
+
+from blimp_learning.gp import DynamicsModel, LinearMean
+from blimp_learning.gp.validation import non_finite_state
+from blimp_learning.online import active_set, persist
+from blimp_learning.online.change import ChangeDetector
+from blimp_learning.online.config import RECONFIGURABLE, LearnerConfig
+from blimp_learning.online.guard import GUARD_WINDOW, guard_weights
+from blimp_learning.online.linearise import hover, linearisation
+from blimp_learning.online.previous_action import PreviousActionModel, model_inputs
+from blimp_learning.online.reports import CycleReport, Publication
+from blimp_learning.online.targets import random_in_box, select_targets
+from blimp_learning.online.transitions import Transition, rows_of
+
+# After a detected change the model keeps at least CHANGE_KEEP transitions: those flown since it
+# began (the detector's onset), or the newest CHANGE_KEEP if that is fewer.
+CHANGE_KEEP = 40
+
+
+class OnlineLearner:
+    """Active set, model and target queue of the online loop (thread-safe use: one caller)."""
+
+    def reconfigure(self, config: LearnerConfig) -> None:
+        """Use ``config`` from the next cycle; ValueError naming a fixed setting it changes."""
+        new = config.learner_settings().validate()
+        for f in fields(LearnerConfig):
+            if f.name not in RECONFIGURABLE and getattr(new, f.name) != getattr(self.config, f.name):
+                raise ValueError(f'parameter {f.name}: fixed at start-up; restart the node to change it')
+        self.config = new
+
+    def __init__(self, config: LearnerConfig, model: Optional[DynamicsModel] = None):
+        self.config = config.validate()
+        self.lo = np.asarray(config.x_lo, dtype=float)
+        self.hi = np.asarray(config.x_hi, dtype=float)
+        self.n_states = self.lo.size - config.n_actions
+        self.rng = np.random.default_rng(config.seed)
+        self.buffer: deque = deque(maxlen=config.buffer_size)
+        self.active: List[Transition] = []
+        self.model = model
+        self.fitted = model is not None and model.gp.is_fitted
+        self.model_seq = 0
+        self.queue: List[np.ndarray] = []      # pending targets x* = [s*, a*]
+        self.target: Optional[np.ndarray] = None
+        self.target_since = 0.0
+        self.best: Optional[Transition] = None  # closest transition to the target so far
+        self.best_dist = np.inf
+        self.reached_best = False
+        self.converged = False
+        self.counts: Counter = Counter()
+        self.posterior: deque = deque()         # transitions the posterior is conditioned on
+        self.pending: deque = deque(maxlen=config.window)   # observed, not yet in the posterior
+        self.sparse = False                     # the posterior is the sparse one
+        self._active_changed = False            # inducing inputs to move at the next update
+        self.change = ChangeDetector(self.n_states, np.inf)   # its threshold: change_threshold, at each use
+        self.since_refit = 0                    # admissions since the last refit
+        self._full_fit_size = 0   # active-set size at the last fit with restarts (0: none yet)
+        self._hold_pub: Optional[Publication] = None
+        self._last_state = np.zeros(self.n_states)   # where the blimp is: the newest s'
+
+    # --- data --------------------------------------------------------------------------------
+
+    def _distance(self, x: np.ndarray) -> float:
+        """Largest per-dimension distance to the target in units of the box sides."""
+        return float(np.max(np.abs(x - self.target) / (self.hi - self.lo)))
+
+    def observe(self, tr: Transition) -> None:
+        """Buffer a transition and track how close it came to the current target.
+
+        ``transitions`` counts every transition handed here, accepted or not: a bag's re-run
+        (``bag.rerun``) feeds, per cycle, as many of the run's transitions as that count, so a
+        transition the learner refused must be counted too or the re-run falls one behind.
+        Those that do not enter the buffer are also counted by reason: one with a non-finite
+        value, or one more than a box side outside the box (its x or s'; with
+        ``previous_action`` its a_prev too), under ``rejected_transition``; with
+        ``previous_action`` one without a_prev (after a gap) under ``no_previous_action``.
+        """
+        self.counts['transitions'] += 1
+        x, n = tr.x, self.n_states
+        span = self.hi - self.lo
+        lo, hi = self.lo - span, self.hi + span
+        if not (np.isfinite(tr.t) and np.all(np.isfinite(x)) and np.all(np.isfinite(tr.s_next))
+                and np.all((x >= lo) & (x <= hi)) and np.all((tr.s_next >= lo[:n]) & (tr.s_next <= hi[:n]))):
+            self.counts['rejected_transition'] += 1
+            return
+        if self.config.previous_action:
+            if tr.a_prev is None:   # the first transition after a gap: no previous command is made up
+                self.counts['no_previous_action'] += 1
+                return
+            a_prev = np.ravel(np.asarray(tr.a_prev, dtype=float))
+            if not (a_prev.size == self.config.n_actions and np.all(np.isfinite(a_prev))
+                    and np.all((a_prev >= lo[n:]) & (a_prev <= hi[n:]))):
+                self.counts['rejected_transition'] += 1
+                return
+        self.buffer.append(tr)
+        self.pending.append(tr)
+        self._last_state = tr.s_next
+        if self.target is None:
+            return
+        d = self._distance(x)
+        if d < self.best_dist:
+            self.best, self.best_dist = tr, d
+            self.reached_best = d <= self.config.reach_tolerance
+
+    # --- the cycle ---------------------------------------------------------------------------
+
+    def cycle(self, t: float) -> tuple:
+        """One retrain cycle at time t: (Publication or None, CycleReport)."""
+        report = CycleReport(t=t, active_set_size=len(self.active))
+        if self.target is not None and t < self.target_since:
+            # The clock went back (a sim reset): time the target from now, not from the future.
+            self.target_since = t
+            self.counts['clock_backwards'] += 1
+        added = self._collect(t)
+        if self.config.data == 'all':
+            added = self._cover() or added
+        fresh = self.config.data == 'all' and bool(self.pending)   # new transitions to condition on
+        if len(self.active) >= self.config.n_initial and (added or fresh):
+            self._update_model(report)
+        if self.config.data == 'active':
+            self.pending.clear()
+        report.active_set_size = len(self.active)
+        report.n_posterior = len(self.posterior) if self.config.data == 'all' else len(self.active)
+        report.sparse = self.sparse
+        if self.guarded():
+            report.gp_weight = tuple(float(w) for w in self.model.gp_weight)
+            report.gp_matched = tuple(bool(not np.array_equal(row, e)) for row, e in
+                                      zip(self.model.gp_mix, np.eye(self.n_states), strict=True))
+        if self.target is None and not self.converged:
+            try:
+                self._next_target(t, report)
+            except Exception as exc:  # noqa: BLE001 -- a scoring failure must not stop the loop
+                self.queue = []
+                self.counts['select_failed'] += 1
+                report.model_ok, report.reason = False, f'target selection failed: {exc!r}'
+        report.converged = self.converged
+        report.counts = self.counts.copy()
+        if self.target is None:
+            return (self._hold() if self.converged else None), report
+        return self._publication(self.target), report
+
+    def _collect(self, t: float) -> bool:
+        """Admit the transition that reached (or came closest to) the target to the active set."""
+        if self.target is None:
+            return False
+        timed_out = t - self.target_since >= self.config.target_timeout
+        if not (self.reached_best or timed_out):
+            return False
+        self.counts['reached' if self.reached_best else 'abandoned'] += 1
+        tr = self.best
+        self.target, self.best, self.best_dist, self.reached_best = None, None, np.inf, False
+        if tr is None:
+            return False
+        self._admit(tr)
+        return True
+
+    def _cover(self) -> bool:
+        """Admit the new transitions farthest from the active set (coverage of box and time)."""
+        picked = False
+        for _ in range(self.config.coverage_per_cycle):
+            tr = active_set.farthest_new(self.pending, self.active, self.lo, self.hi)
+            if tr is None:
+                break
+            self._admit(tr)
+            picked = True
+        return picked
+
+    def _admit(self, tr: Transition) -> None:
+        if active_set.admit(self.active, tr, self.config.max_active, self.lo, self.hi):
+            self.counts['replaced'] += 1
+        self.since_refit += 1
+        self._active_changed = True
+
+    def rows(self, transitions):
+        """(S (N, n), A (N, m), S' (N, n)) of transitions; A (N, 2m) = [a_prev, a] with previous_action."""
+        return rows_of(transitions, self.n_states, self.config.n_actions, self.config.previous_action)
+
+    def model_inputs(self, X: np.ndarray) -> np.ndarray:
+        """The model's inputs at state-actions X (N, n + m): [s, a_prev, a] with a_prev = a held."""
+        return model_inputs(X, self.n_states, self.config.n_actions, self.config.previous_action)
+
+    def exact_reference(self):
+        """The model conditioned exactly on every buffered transition, hyperparameters and guard kept.
+
+        What the learner would publish with no budget: the reference of docs/architecture.md §7.
+        """
+        ref = copy.deepcopy(self.model)
+        ref.condition(*self.rows(self.buffer))
+        return ref
+
+    def _score_change(self, rows, report: CycleReport) -> None:
+        """Score transitions not yet in the model: the change detector's evidence."""
+        if not rows:
+            return
+        S, A, S1 = self.rows(rows)
+        # The GP's own prediction: its variance describes its error, not that of the guard's
+        # shrunken mean nominal + w·δ, whose bias (1 − w)·δ varies over the box.
+        gp_mean, var = self.model.gp_mean(S, A), self.model.predict(S, A)[1]
+        z = (S1 - gp_mean) / np.sqrt(var + self.model.gp.noise_var)
+        self.change.threshold = self.config.change_threshold or np.inf
+        skipped = self.change.skipped
+        changed = self.change.update(z)
+        if self.change.skipped > skipped:
+            self.counts['change_skipped'] += self.change.skipped - skipped   # a non-finite prediction
+        report.change_statistic = self.change.statistic
+        if changed:
+            self._forget_before_change(report)
+
+    def _forget_before_change(self, report: CycleReport) -> None:
+        """The blimp no longer behaves as the model says: keep only what was flown since.
+
+        The posterior and the active set keep the transitions since the change (the guard's
+        evidence is the posterior's), a new target is chosen. The hyperparameters stay and are
+        refitted, warm, on the usual schedule: a full refit on the ~20 points left found a ḣ model
+        flat in a (length scale 885 against 3.4 before) and left the ḣ error at 1.1x the nominal
+        model's for five minutes after a +0.08 N lift step; warm, it was at 0.2-0.4x within two.
+        """
+        self.counts['change_detected'] += 1
+        keep = max(CHANGE_KEEP, self.change.seen - self.change.onset)
+        report.reason = (f'change detected (CUSUM over {self.config.change_threshold:g}); '
+                         f'keeping the newest {keep}')
+        recent = (list(self.posterior) + list(self.pending))[-keep:]
+        t_cut = recent[0].t
+        self.posterior, self.pending = deque(), deque(recent, maxlen=self.config.window)
+        self.active = [tr for tr in self.active if tr.t >= t_cut]
+        for tr in recent[::max(1, keep // (2 * self.config.n_initial))]:
+            if len(self.active) >= 2 * self.config.n_initial:
+                break
+            if not any(tr is a for a in self.active):
+                self.active.append(tr)
+        self._active_changed = True
+        self.queue, self.target, self.best, self.best_dist, self.reached_best = [], None, None, np.inf, False
+
+    def guarded(self) -> bool:
+        """Whether the model has a mean function for the guard to fall back to."""
+        return getattr(self.model, 'mean', None) is not None
+
+    def _apply_guard(self) -> None:
+        if self.config.guard and self.guarded():
+            S, A, S1 = self.rows(list(self.posterior)[-GUARD_WINDOW:])
+            self.model.gp_weight, self.model.gp_mix = guard_weights(
+                self.model, S, A, S1, self.config.prior()[1], self.config.guard_z)
+
+    def _sync_posterior(self, rebuild: bool) -> None:
+        """Condition on the new transitions, forget those past the window, move inducing inputs."""
+        c = self.config
+        new, self.pending = list(self.pending), deque(maxlen=c.window)
+        self.posterior.extend(new)
+        old = [self.posterior.popleft() for _ in range(max(0, len(self.posterior) - c.window))]
+        if len(self.posterior) <= c.exact_max:
+            self.model.condition(*self.rows(self.posterior))
+            self.sparse = False
+        elif rebuild or not self.sparse:
+            self.model.condition(*self.rows(self.posterior), inducing=self._inducing())
+            self.sparse = True
+        else:
+            if new:
+                self.model.add(*self.rows(new))
+            if old:
+                self.model.forget(*self.rows(old))
+            if self._active_changed:
+                self.model.set_inducing(self._inducing(), *self.rows(self.posterior))
+        self._active_changed = False
+
+    def _inducing(self) -> np.ndarray:
+        """Inducing inputs: n_inducing of the active set's distinct inputs, spread out over the box."""
+        S, A, _ = self.rows(self.active)
+        return active_set.spread(np.hstack([S, A]), self.model_inputs(self.lo[None])[0],
+                                 self.model_inputs(self.hi[None])[0], self.config.n_inducing)
+
+    def _update_model(self, report: CycleReport) -> None:
+        t0 = time.perf_counter()
+        # A fit that raises half-way can leave the GP inconsistent (new params, old factor), and
+        # one can "succeed" with non-finite numbers: restore this copy of the last good model.
+        last_good, was_fitted = copy.deepcopy(self.model), self.fitted
+        posterior = (copy.copy(self.posterior), self.sparse, copy.copy(self.pending))
+        try:
+            if self.fitted and self.config.data == 'all':
+                self._score_change(self.pending, report)   # the model of the last cycle: not yet seen
+            S, A, S1 = self.rows(self.active)   # after _score_change: a detected change prunes the set
+            refit = not self.fitted or self.since_refit >= self.config.refit_every
+            if refit:
+                if self.model is None:
+                    self.model = self.new_model()
+                # Restarts only when the set has grown by full_fit_growth since the last such fit
+                # (at 4, 8, 16, ... points): a warm-only refit costs a fraction of one (bench_loop).
+                full = not self.fitted or len(S) >= self.config.full_fit_growth * self._full_fit_size
+                self.model.fit(S, A, S1, warm_only=not full)
+                self.since_refit = 0
+                if full:
+                    self._full_fit_size = len(S)
+                report.refit = True
+                if not getattr(self.model.gp, 'last_fit_ok_', True):
+                    # Every optimiser start failed: the GP kept its previous hyperparameters.
+                    self.counts['optimiser_failed'] += 1
+                    report.model_ok = False
+                    report.reason = f'optimiser failed ({self.model.gp.fit_message_}); kept the last params'
+            if self.config.data == 'all':
+                self._sync_posterior(rebuild=refit)
+                self._apply_guard()
+            elif not refit:
+                self.model.condition(S, A, S1)
+            nll = -float(self.model.gp.log_marginal_likelihood())
+            problem = non_finite_state(self.model.gp, nll)
+            if problem:
+                raise FloatingPointError(f'non-finite {problem}')
+            self.fitted = True
+            report.nll = nll
+        except Exception as exc:  # noqa: BLE001 -- any failure of the model keeps the last good one
+            self.model, self.fitted = last_good, was_fitted
+            self.posterior, self.sparse, self.pending = posterior
+            self.since_refit = max(self.since_refit, self.config.refit_every)  # next: a full fit
+            self._full_fit_size = 0
+            report.model_ok = False
+            report.reason = f'fit failed: {exc}; kept the last good model'
+            self.counts['fit_failed'] += 1
+        self.model_seq += 1
+        report.fit_seconds = time.perf_counter() - t0
+
+    def new_model(self):
+        """A new, unfitted dynamics model of these settings."""
+        c = self.config
+        side = self.model_inputs(self.hi[None])[0] - self.model_inputs(self.lo[None])[0]
+        length_floor = c.length_floor * side if c.length_floor > 0 else None
+        gp_kwargs = dict(restarts=c.restarts, seed=c.seed, noise_floor=c.noise_floor,
+                         length_floor=length_floor)
+        model = PreviousActionModel if c.previous_action else DynamicsModel
+        if c.model_output == 'residual':
+            return model(self.n_states, c.n_actions, output='next', mean=LinearMean(*c.prior()), **gp_kwargs)
+        return model(self.n_states, c.n_actions, output=c.model_output, **gp_kwargs)
+
+    def _next_target(self, t: float, report: CycleReport) -> None:
+        if not self.queue:
+            self.queue = self._select(report)
+        if self.queue:
+            self.target, self.target_since = self.queue.pop(0), t
+            self.model_seq += 1
+
+    def _select(self, report: CycleReport) -> List[np.ndarray]:
+        if not self.fitted:
+            return [random_in_box(self.rng, self.lo, self.hi)]
+        targets, self.converged = select_targets(self.model.gp, self.config, self.rng, self.lo, self.hi,
+                                                 self.model_inputs, self._last_state, report)
+        return targets
+
+    def _hold(self) -> Publication:
+        """Hover at the centre of the box, at the model's trim action (``linearise.hover``)."""
+        if self._hold_pub is None:
+            self.model_seq += 1
+            self._hold_pub = self._publication(hover(self.model, self.fitted, self.config, self.lo, self.hi))
+        return self._hold_pub
+
+    def _publication(self, x: np.ndarray) -> Publication:
+        s_star, a_star = x[:self.n_states], x[self.n_states:]
+        A, B, f = linearisation(self.model, self.fitted, self.config, s_star, a_star, self.counts)
+        return Publication(self.model_seq, s_star.copy(), a_star.copy(), A, B, f)
+
+    # --- persistence -------------------------------------------------------------------------
+
+    def save(self, path) -> None:
+        """Write the active set and the model's params to ``path`` (``persist.save``)."""
+        persist.save(self, path)
+
+    def restore(self, path) -> None:
+        """Resume from a file written by :meth:`save`; ValueError if it is corrupt or foreign."""
+        persist.restore(self, path)

@@ -1,0 +1,38 @@
+"""What one cycle of the online learner gives: the publication and the cycle's report."""
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class Publication:
+    """What one cycle publishes: the target and the model's linearisation at it."""
+
+    model_seq: int
+    s_star: np.ndarray
+    a_star: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    f: np.ndarray
+
+
+@dataclass
+class CycleReport:
+    """Health of one cycle, for /diagnostics and logs."""
+
+    t: float
+    active_set_size: int
+    fit_seconds: float = 0.0
+    nll: float = float('nan')
+    best_gain: float = float('nan')
+    refit: bool = False
+    converged: bool = False
+    reason: str = ''
+    model_ok: bool = True
+    n_posterior: int = 0        # transitions the posterior is conditioned on
+    sparse: bool = False        # through the sparse posterior
+    gp_weight: tuple = ()       # per output: the share of the GP's residual used (the guard)
+    gp_matched: tuple = ()      # per output: True when that residual is the matched one
+    change_statistic: float = float('nan')   # the change detector's larger CUSUM sum (block std devs)
+    counts: Counter = field(default_factory=Counter)

@@ -1,0 +1,46 @@
+"""The next target: a candidate set drawn over the box, scored by the configured rule (paper §III-B)."""
+from typing import Callable, List
+
+import numpy as np
+
+from blimp_learning.active import select
+from blimp_learning.active.flight import flight_select
+from blimp_learning.online.config import LearnerConfig
+from blimp_learning.online.reports import CycleReport
+
+FLIGHT_T0 = 2.5   # s added to every flight time of the 'flight' rule: one retrain period
+
+
+def random_in_box(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, n: int = None) -> np.ndarray:
+    """A uniform draw from the box [lo, hi]: one point (D,), or n rows (n, D)."""
+    u = rng.random(lo.size if n is None else (n, lo.size))
+    return lo + u * (hi - lo)
+
+
+def select_targets(gp, config: LearnerConfig, rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray,
+                   model_inputs: Callable, s_now: np.ndarray, report: CycleReport) -> tuple:
+    """(targets x* = [s*, a*], converged) chosen by ``config.rule`` among ``n_candidates`` in the box.
+
+    ``model_inputs`` maps state-actions to the model's inputs (a target holds its a*:
+    a_prev = a*); ``s_now`` is where the blimp is (the 'flight' rule's start). The best gain goes
+    to ``report``; converged when it is below ``gain_threshold``.
+    """
+    n = lo.size - config.n_actions
+    cand = random_in_box(rng, lo, hi, config.n_candidates)
+    inputs = model_inputs(cand)
+    if config.rule == 'flight':
+        B0 = config.prior()[1]
+        acc = float(np.abs(B0[1]).max()) / config.dt   # nominal ḣ change per second at |a| = 1
+        q, report.best_gain = flight_select(gp, inputs, s_now, acc, float(hi[1]), FLIGHT_T0)
+        return [cand[q]], False
+    rule = None if config.rule == 'default' else config.rule
+    k = config.targets_per_cycle
+    if rule == 'paper':   # the paper asks for the argmax of every output each round
+        k *= n
+    idx, gains = select(gp, inputs, k, rule=rule, rng=rng, return_gains=True)
+    report.best_gain = float(np.max(gains)) if np.size(gains) else float('nan')
+    if config.gain_threshold > 0 and report.best_gain < config.gain_threshold:
+        report.reason = 'best information gain below threshold'
+        return [], True
+    targets: List[np.ndarray] = [cand[i] for i in idx]
+    return targets, False
