@@ -57,3 +57,18 @@ def spread(X: np.ndarray, lo: np.ndarray, hi: np.ndarray, k: int) -> np.ndarray:
         picked.append(q)
         d = np.minimum(d, np.sum((C - C[q]) ** 2, axis=1))
     return X[np.sort(picked)]
+
+
+def keep_since(active: list, recent: list, n_min: int, keep: int) -> list:
+    """After a change: the members flown since ``recent[0]``, topped up to n_min from ``recent``.
+
+    The top-up takes every (keep // n_min)-th of the ``recent`` transitions (the newest ``keep``
+    flown), so the kept set spreads over the time since the change.
+    """
+    kept = [tr for tr in active if tr.t >= recent[0].t]
+    for tr in recent[::max(1, keep // n_min)]:
+        if len(kept) >= n_min:
+            break
+        if not any(tr is a for a in kept):
+            kept.append(tr)
+    return kept

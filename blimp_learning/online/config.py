@@ -74,6 +74,7 @@ class LearnerConfig:
     guard_z: float = 1.0         # standard errors below the slope the guard's weight is taken at
     change_threshold: float = 6.0   # the change detector's CUSUM threshold, block std devs (0: off)
     previous_action: bool = False   # the previous period's command as a model input: x = [s, a_prev, a]
+    viable_targets: bool = True     # ask only for targets the blimp can reach and stop from in the box
 
     def validate(self) -> 'LearnerConfig':
         """Raise ValueError naming the first bad setting; return self.
@@ -112,6 +113,8 @@ class LearnerConfig:
             ('change_threshold', lambda: 0 <= self.change_threshold < np.inf, 'must be finite, ≥ 0 (0: off)'),
             ('guard_z', lambda: 0 <= self.guard_z < np.inf, 'must be finite and non-negative'),
             ('previous_action', lambda: isinstance(self.previous_action, (bool, np.bool_)),
+             'must be true or false'),
+            ('viable_targets', lambda: isinstance(self.viable_targets, (bool, np.bool_)),
              'must be true or false'),
             ('buffer_size', lambda: self.buffer_size >= 1, 'must be at least 1'),
             ('model_output', lambda: self.model_output in MODEL_OUTPUTS,

@@ -42,8 +42,9 @@ from blimp_learning.online.guard import GUARD_WINDOW, guard_weights
 from blimp_learning.online.linearise import hover, linearisation
 from blimp_learning.online.previous_action import PreviousActionModel, model_inputs
 from blimp_learning.online.reports import CycleReport, Publication
-from blimp_learning.online.targets import random_in_box, select_targets
-from blimp_learning.online.transitions import Transition, rows_of
+from blimp_learning.online.targets import first_target, select_targets, viable_mask
+from blimp_learning.online.transitions import Transition, refusal, rows_of
+from blimp_learning.online.viable import published_predict
 
 # After a detected change the model keeps at least CHANGE_KEEP transitions: those flown since it
 # began (the detector's onset), or the newest CHANGE_KEEP if that is fewer.
@@ -80,6 +81,7 @@ class OnlineLearner:
         self.reached_best = False
         self.converged = False
         self.counts: Counter = Counter()
+        self.reach_times: List[float] = []      # s from a target's publication to the transition reaching it
         self.posterior: deque = deque()         # transitions the posterior is conditioned on
         self.pending: deque = deque(maxlen=config.window)   # observed, not yet in the posterior
         self.sparse = False                     # the posterior is the sparse one
@@ -108,28 +110,16 @@ class OnlineLearner:
         ``previous_action`` one without a_prev (after a gap) under ``no_previous_action``.
         """
         self.counts['transitions'] += 1
-        x, n = tr.x, self.n_states
-        span = self.hi - self.lo
-        lo, hi = self.lo - span, self.hi + span
-        if not (np.isfinite(tr.t) and np.all(np.isfinite(x)) and np.all(np.isfinite(tr.s_next))
-                and np.all((x >= lo) & (x <= hi)) and np.all((tr.s_next >= lo[:n]) & (tr.s_next <= hi[:n]))):
-            self.counts['rejected_transition'] += 1
+        refused = refusal(tr, self.lo, self.hi, self.config.n_actions, self.config.previous_action)
+        if refused:
+            self.counts[refused] += 1
             return
-        if self.config.previous_action:
-            if tr.a_prev is None:   # the first transition after a gap: no previous command is made up
-                self.counts['no_previous_action'] += 1
-                return
-            a_prev = np.ravel(np.asarray(tr.a_prev, dtype=float))
-            if not (a_prev.size == self.config.n_actions and np.all(np.isfinite(a_prev))
-                    and np.all((a_prev >= lo[n:]) & (a_prev <= hi[n:]))):
-                self.counts['rejected_transition'] += 1
-                return
         self.buffer.append(tr)
         self.pending.append(tr)
         self._last_state = tr.s_next
         if self.target is None:
             return
-        d = self._distance(x)
+        d = self._distance(tr.x)
         if d < self.best_dist:
             self.best, self.best_dist = tr, d
             self.reached_best = d <= self.config.reach_tolerance
@@ -158,6 +148,10 @@ class OnlineLearner:
             report.gp_weight = tuple(float(w) for w in self.model.gp_weight)
             report.gp_matched = tuple(bool(not np.array_equal(row, e)) for row, e in
                                       zip(self.model.gp_mix, np.eye(self.n_states), strict=True))
+        if self.target is not None and self.fitted and not viable_mask(
+                published_predict(self.model), self.config, self.target[None], self.lo, self.hi)[0]:
+            self.counts['unviable_dropped'] += 1   # the model learned the blimp cannot stop from it
+            self.target, self.best, self.best_dist, self.reached_best = None, None, np.inf, False
         if self.target is None and not self.converged:
             try:
                 self._next_target(t, report)
@@ -180,6 +174,8 @@ class OnlineLearner:
             return False
         self.counts['reached' if self.reached_best else 'abandoned'] += 1
         tr = self.best
+        if self.reached_best:
+            self.reach_times.append(tr.t - self.target_since)
         self.target, self.best, self.best_dist, self.reached_best = None, None, np.inf, False
         if tr is None:
             return False
@@ -252,14 +248,8 @@ class OnlineLearner:
         report.reason = (f'change detected (CUSUM over {self.config.change_threshold:g}); '
                          f'keeping the newest {keep}')
         recent = (list(self.posterior) + list(self.pending))[-keep:]
-        t_cut = recent[0].t
         self.posterior, self.pending = deque(), deque(recent, maxlen=self.config.window)
-        self.active = [tr for tr in self.active if tr.t >= t_cut]
-        for tr in recent[::max(1, keep // (2 * self.config.n_initial))]:
-            if len(self.active) >= 2 * self.config.n_initial:
-                break
-            if not any(tr is a for a in self.active):
-                self.active.append(tr)
+        self.active = active_set.keep_since(self.active, recent, 2 * self.config.n_initial, keep)
         self._active_changed = True
         self.queue, self.target, self.best, self.best_dist, self.reached_best = [], None, None, np.inf, False
 
@@ -362,6 +352,10 @@ class OnlineLearner:
         return model(self.n_states, c.n_actions, output=c.model_output, **gp_kwargs)
 
     def _next_target(self, t: float, report: CycleReport) -> None:
+        if self.queue and self.fitted:   # picked by an older model: still viable by this one?
+            ok = viable_mask(published_predict(self.model), self.config, np.array(self.queue),
+                             self.lo, self.hi)
+            self.queue = [x for x, keep in zip(self.queue, ok, strict=True) if keep]
         if not self.queue:
             self.queue = self._select(report)
         if self.queue:
@@ -370,9 +364,13 @@ class OnlineLearner:
 
     def _select(self, report: CycleReport) -> List[np.ndarray]:
         if not self.fitted:
-            return [random_in_box(self.rng, self.lo, self.hi)]
-        targets, self.converged = select_targets(self.model.gp, self.config, self.rng, self.lo, self.hi,
-                                                 self.model_inputs, self._last_state, report)
+            return [first_target(self.rng, self.config, self.lo, self.hi)]
+        targets, self.converged = select_targets(
+            self.model.gp, published_predict(self.model), self.config, self.rng, self.lo, self.hi,
+            self.model_inputs, self._last_state, report)
+        if not targets and not self.converged:   # nothing viable: hover at the centre meanwhile
+            self.counts['no_viable_target'] += 1
+            targets = [hover(self.model, self.fitted, self.config, self.lo, self.hi)]
         return targets
 
     def _hold(self) -> Publication:

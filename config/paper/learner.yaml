@@ -31,3 +31,4 @@
     save_period: 60.0            # s (wall)
     load_path: ''                # resume from a saved learner state
     source_check_period: 1.0     # wall s between looks at the state's and command's publishers; > 1: pair nothing; 0: off
+    viable_targets: false       # the paper asks for any state-action of the box (no walls)

@@ -1,0 +1,91 @@
+"""Viable targets: the learner asks only for state-actions the blimp can reach and stop from."""
+import numpy as np
+
+from blimp_learning.apps.experiments.settings import flight_loop
+from blimp_learning.online.targets import viable_mask
+from blimp_learning.online.viable import KAPPA, published_predict, viable
+
+DT = 0.25
+
+
+def constant_authority(up: float, down: float, sigma: float = 0.0):
+    """A model of s' with a drag-free ḣ change of ``up`` (a > 0) or ``down`` (a < 0) per period at |a| = 1."""
+    def predict(S, A):
+        a = A[:, 0]
+        dv = np.where(a >= 0, up, down) * a
+        mean = np.column_stack([S[:, 0] + S[:, 1] * DT, S[:, 1] + dv])
+        return mean, np.full_like(mean, sigma ** 2)
+    return predict
+
+
+def stop_height(h, v, up, down):
+    """Brute force: one period at v, then brake at full thrust period by period; the extreme height."""
+    h = h + v * DT
+    acc = down if v > 0 else up
+    while v * np.sign(v) > 0:
+        v_next = v - np.sign(v) * acc
+        if np.sign(v_next) != np.sign(v):
+            h += v * (v / acc) * DT / 2   # the last partial period, decelerating to rest
+            break
+        h += (v + v_next) / 2 * DT
+        v = v_next
+    return h
+
+
+def test_a_target_at_rest_inside_the_box_is_viable_and_one_outside_is_not():
+    predict = constant_authority(0.04, 0.04)
+    X = np.array([[0.0, 0.0, 0.1], [0.99, 0.0, 0.0], [1.01, 0.0, 0.0], [-1.2, 0.0, 0.0]])
+    assert viable(predict, X, -1.0, 1.0, DT).tolist() == [True, True, False, False]
+
+
+def test_the_stopping_test_agrees_with_braking_period_by_period():
+    up, down = 0.04, 0.024          # the weaker reverse thrust brakes an upward target
+    predict = constant_authority(up, down)
+    rng = np.random.default_rng(3)
+    X = np.column_stack([rng.uniform(-1, 1, 400), rng.uniform(-0.6, 0.6, 400), rng.uniform(-1, 1, 400)])
+    mask = viable(predict, X, -1.0, 1.0, DT)
+    run_up = X[:, 0] - np.sign(X[:, 1]) * X[:, 1] ** 2 / (2 * np.where(X[:, 1] >= 0, up, down) / DT)
+    stops = np.array([stop_height(h, v, up, down) for h, v in X[:, :2]])
+    inside = (np.minimum(run_up, stops) >= -1.0) & (np.maximum(run_up, stops) <= 1.0)
+    # The continuous stopping distance against the discrete one: they differ only at the edge.
+    near_edge = (np.abs(np.abs(stops) - 1.0) < 0.05) | (np.abs(np.abs(run_up) - 1.0) < 0.05)
+    assert np.all(mask[~near_edge] == inside[~near_edge])
+    assert 0.2 < mask.mean() < 0.8
+    # Upward targets need more room above them than downward ones need below (weaker braking).
+    fast = np.abs(X[:, 1]) > 0.4
+    up_high, down_low = fast & (X[:, 1] > 0) & (X[:, 0] > 0), fast & (X[:, 1] < 0) & (X[:, 0] < 0)
+    assert mask[up_high].mean() < mask[down_low].mean()
+
+
+def test_uncertainty_shrinks_the_viable_set():
+    X = np.column_stack([np.linspace(-1, 1, 201), np.full(201, 0.4), np.zeros(201)])
+    sure = viable(constant_authority(0.04, 0.04), X, -1.0, 1.0, DT).sum()
+    unsure = viable(constant_authority(0.04, 0.04, sigma=0.004), X, -1.0, 1.0, DT).sum()
+    assert KAPPA > 0 and 0 < unsure < sure
+
+
+def test_a_speed_the_thrust_cannot_hold_against_drag_is_never_viable():
+    def dragging(S, A):   # terminal speed 0.3 m/s: above it the full thrust loses to drag
+        v = S[:, 1]
+        mean = np.column_stack([S[:, 0] + v * DT, v + 0.04 * A[:, 0] - 0.04 * v * np.abs(v) / 0.09])
+        return mean, np.zeros_like(mean)
+    X = np.array([[0.0, 0.2, 0.0], [0.0, 0.5, 0.0], [0.0, -0.5, 0.0]])
+    assert viable(dragging, X, -1.0, 1.0, DT).tolist() == [True, False, False]
+
+
+def test_no_target_outside_the_viable_set_is_ever_published():
+    loop = flight_loop(seed=2, blimp={})
+    learner, published = loop.learner, 0
+
+    def nominal(S, A):
+        return learner.config.nominal(S, A), np.zeros((len(S), 2))
+    while loop.sim.t < 150.0:
+        n = len(loop.record.publications)
+        loop.step()
+        if len(loop.record.publications) > n:
+            _, pub = loop.record.publications[-1]
+            x = np.concatenate([pub.s_star, pub.a_star])[None]
+            predict = published_predict(learner.model) if learner.fitted else nominal
+            assert viable_mask(predict, learner.config, x, learner.lo, learner.hi)[0], (loop.sim.t, x)
+            published += 1
+    assert published > 40 and loop.learner.counts['reached'] > 5
