@@ -8,13 +8,19 @@ state is [h, ḣ, T] (3 entries); the observable state stays s = [h, ḣ] (``obs
 drifts slowly (helium leak, temperature): ``advance_drift`` moves it by one period, and the sim
 calls it once per step; ``step`` itself never changes L0, so it stays a pure map, and
 ``replaced(L0=...)`` gives the same blimp at another lift (the dynamics at another time).
+
+The flight room's floor and ceiling, ``h_min`` and ``h_max``, stop the blimp: an inelastic
+contact (ḣ set to 0, the motor's thrust state untouched) checked after every RK4 sub-step and
+after the process noise, so the true height never leaves [h_min, h_max]; the blimp stays on a
+wall while the net force pushes into it and leaves when it pulls away. ``step_with_contact``
+reports a contact; ±inf (or None) is no wall.
 """
 import math
 from typing import Any, Dict, Optional
 
 import numpy as np
 
-from blimp_sim.model import DiscreteModel, ModelError
+from blimp_sim.model import DiscreteModel, ModelError, Walls
 
 _NO_EFFECTS = {'seed': None, 'L0_rate': 0.0, 'L0_walk': 0.0, 'tau_m': 0.0, 'reverse_thrust_ratio': 1.0}
 
@@ -22,19 +28,21 @@ _NO_EFFECTS = {'seed': None, 'L0_rate': 0.0, 'L0_walk': 0.0, 'tau_m': 0.0, 'reve
 #: the real-blimp box. Terminal speed at a = 1 is ≈ 0.73 m/s (the paper saw 0.7). The effects of
 #: a real one, estimated in docs/sim_preset.md: a cambered propeller's weaker reverse thrust, the
 #: motor's lag, helium permeating a polyurethane envelope, the air's temperature changing the lift
-#: of a taut envelope.
+#: of a taut envelope. Floor and ceiling at ±1.1 m: the paper's blimp had 2.2 m of height.
 REALISTIC: Dict[str, Any] = {
     'seed': None, 'm': 1.135, 'm_a': 0.77, 'L0': 0.02, 'k_T': 0.3, 'c1': 0.05, 'c2': 0.51,
     'reverse_thrust_ratio': 0.6, 'tau_m': 0.1, 'L0_rate': -3.8e-6, 'L0_walk': 3.2e-4,
+    'h_min': -1.1, 'h_max': 1.1,
     'dt': 0.25, 'substeps': 10, 'process_noise_std': [0.002, 0.005], 'sensor_noise_std': [0.01, 0.02],
     'box_low': [-1.0, -0.6, -1.0], 'box_high': [1.0, 0.6, 1.0],
 }
 
 #: The paper's simulated blimp (section IV-A): F_m = 10 N·a on m = 1 kg, δt = 0.2 s (5 samples/s),
 #: box h∈[−5,5] m, ḣ∈[−1,1] m/s. The paper gives no drag or noise figures; the drag is the
-#: realistic preset's, the noise a small Gaussian as the paper describes.
+#: realistic preset's, the noise a small Gaussian as the paper describes. No walls.
 PAPER: Dict[str, Any] = {
     **_NO_EFFECTS, 'm': 1.0, 'm_a': 0.0, 'L0': 0.0, 'k_T': 10.0, 'c1': 0.05, 'c2': 0.5,
+    'h_min': -math.inf, 'h_max': math.inf,
     'dt': 0.2, 'substeps': 10, 'process_noise_std': [0.01, 0.01], 'sensor_noise_std': [0.0, 0.0],
     'box_low': [-5.0, -1.0, -1.0], 'box_high': [5.0, 1.0, 1.0],
 }
@@ -46,8 +54,10 @@ class BlimpHeave(DiscreteModel):
     Parameters (``from_params`` keys; presets ``realistic`` (default) and ``paper``):
     m, m_a [kg], L0 [N], k_T [N], reverse_thrust_ratio (k_T⁻/k_T), c1 [N·s/m], c2 [kg/m],
     tau_m [s] (0: no lag, else ≥ dt/substeps/2), L0_rate [N/s], L0_walk [N/√s] (random walk,
-    needs a random source), dt [s], substeps, process_noise_std and sensor_noise_std [σ_h, σ_ḣ],
-    box_low/box_high over [h, ḣ, a], seed (None: noise only from an explicit rng).
+    needs a random source), h_min, h_max [m] (floor and ceiling; −inf/inf or None: none; the
+    box's h range must lie within them), dt [s], substeps, process_noise_std and
+    sensor_noise_std [σ_h, σ_ḣ], box_low/box_high over [h, ḣ, a], seed (None: noise only from
+    an explicit rng).
     """
 
     STATE_NAMES = ('h', 'hdot')
@@ -80,7 +90,37 @@ class BlimpHeave(DiscreteModel):
         if 0 < p['tau_m'] < min_tau:
             raise ModelError(f"parameter 'tau_m': must be 0 (no lag) or >= dt/substeps/2 = {min_tau:g} s "
                              f"(raise substeps for a faster motor), got {p['tau_m']!r}")
+        self._validate_walls(p)
         return p
+
+    @staticmethod
+    def _validate_walls(p):
+        for name, none, wall in (('h_min', -math.inf, 'floor'), ('h_max', math.inf, 'ceiling')):
+            value = p[name]
+            try:
+                p[name] = none if value is None else float(value)
+            except (TypeError, ValueError):
+                raise ModelError(f"parameter '{name}': must be a number, {none} or None (no {wall}), "
+                                 f"got {value!r}") from None
+            if math.isnan(p[name]) or p[name] == -none:
+                raise ModelError(f"parameter '{name}': must be a finite number, {none} or None "
+                                 f"(no {wall}), got {value!r}")
+        if not p['h_min'] < p['h_max']:
+            raise ModelError(f"parameter 'h_min': must be < h_max = {p['h_max']!r} (floor below ceiling), "
+                             f"got {p['h_min']!r}")
+        if p['box_low'][0] < p['h_min']:
+            raise ModelError(f"parameter 'box_low': its h = {p['box_low'][0]!r} lies below the floor "
+                             f"h_min = {p['h_min']!r} (the box's h range must lie within [h_min, h_max])")
+        if p['box_high'][0] > p['h_max']:
+            raise ModelError(f"parameter 'box_high': its h = {p['box_high'][0]!r} lies above the ceiling "
+                             f"h_max = {p['h_max']!r} (the box's h range must lie within [h_min, h_max])")
+
+    @property
+    def walls(self) -> Optional[Walls]:
+        """(0, 1, h_min, h_max): h (velocity ḣ) between floor and ceiling; None when both are infinite."""
+        if math.isinf(self.h_min) and math.isinf(self.h_max):
+            return None
+        return 0, 1, self.h_min, self.h_max
 
     @property
     def m_eff(self) -> float:

@@ -5,8 +5,13 @@ the action a (zero-order hold) and integrated by RK4 in ``substeps`` sub-steps, 
 process noise. Noise is drawn only from a random source: the ``rng`` argument of ``step``, else
 the model's own generator when its ``seed`` parameter is set; with neither, or with
 ``noise_free=True``, the step is the exact noise-free map (test-set ground truth).
+
+A model may hold one state entry between walls (``walls``: the blimp's floor and ceiling).
+The walls act after every RK4 sub-step and after the process noise: a state past a wall is put
+back on it and a velocity into it is zeroed (an inelastic contact, exact to the sub-step), so
+the state never passes a wall. ``step_with_contact`` also says whether that happened.
 """
-from typing import Any, Dict, Mapping, Optional, Sequence
+from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -21,6 +26,27 @@ class ModelError(ValueError):
 def _check(name: str, ok: bool, need: str, value) -> None:
     if not ok:
         raise ModelError(f"parameter '{name}': must be {need}, got {value!r}")
+
+
+#: (position index, velocity index, low wall, high wall) of a state entry held between walls.
+Walls = Tuple[int, int, float, float]
+
+
+def stop_at_walls(x: np.ndarray, walls: Walls) -> Tuple[np.ndarray, np.ndarray]:
+    """Inelastic walls: (x with the position clamped and a velocity into a wall zeroed, touched).
+
+    ``touched`` (x.shape[:-1]) is True where the position was past a wall, or on one with its
+    velocity into it. A state on a wall moving away (or at rest) is left alone.
+    """
+    pos, vel, lo, hi = walls
+    p, v = x[..., pos], x[..., vel]
+    into = ((p <= lo) & (v < 0)) | ((p >= hi) & (v > 0))
+    touched = into | (p < lo) | (p > hi)
+    if np.any(touched):
+        x = x.copy()
+        x[..., pos] = np.clip(p, lo, hi)
+        x[..., vel] = np.where(into, 0.0, v)
+    return x, touched
 
 
 class DiscreteModel:
@@ -150,24 +176,51 @@ class DiscreteModel:
             return None
         return rng if rng is not None else self.rng
 
+    @property
+    def walls(self) -> Optional[Walls]:
+        """(position index, velocity index, low, high) of a state entry held between walls; None: none."""
+        return None
+
     def step(self, state, action, rng: Optional[np.random.Generator] = None,
              noise_free: bool = False) -> np.ndarray:
-        """Next state after ``dt`` with the action held: RK4 plus process noise.
+        """Next state after ``dt`` with the action held: RK4 plus process noise, within the walls.
 
         state (..., n_states), action (..., n_actions) (or (...) for one action); batches
         broadcast. Noise is drawn from ``rng``, else from the model's seeded generator; none
-        with neither or with ``noise_free``.
+        with neither or with ``noise_free``. ``step_with_contact`` also reports wall contacts.
+        """
+        return self.step_with_contact(state, action, rng=rng, noise_free=noise_free)[0]
+
+    def step_with_contact(self, state, action, rng: Optional[np.random.Generator] = None,
+                          noise_free: bool = False):
+        """(next state, touched): ``step``'s result and whether it met a wall in the period.
+
+        ``touched`` is a bool for one state, a boolean array (state.shape[:-1]) for a batch;
+        always False for a model without walls. It is True when, at the end of any RK4
+        sub-step or after the process noise, the state was past a wall or on one moving into
+        it (and was stopped there). Same draws from the random source as without walls.
         """
         s = self._as_state(state)
         a = self._as_action(s, action)
-        nxt = rk4(self.derivative, s, a, self.dt, self.substeps)
+        walls = self.walls
+        touched = np.zeros(s.shape[:-1], dtype=bool)
+        if walls is None:
+            nxt = rk4(self.derivative, s, a, self.dt, self.substeps)
+        else:   # the same sub-steps as rk4(..., dt, substeps), the walls applied after each
+            nxt, h = s, self.dt / self.substeps
+            for _ in range(self.substeps):
+                nxt, hit = stop_at_walls(rk4(self.derivative, nxt, a, h), walls)
+                touched |= hit
         src = self._noise_source(rng, noise_free)
         sigma = np.asarray(self.process_noise_std)
         if src is not None and np.any(sigma > 0):
             noise = src.standard_normal(nxt.shape[:-1] + (self.n_observed,)) * sigma
             nxt = nxt.copy()
             nxt[..., :self.n_observed] += noise
-        return nxt
+            if walls is not None:
+                nxt, hit = stop_at_walls(nxt, walls)
+                touched |= hit
+        return nxt, (bool(touched) if touched.ndim == 0 else touched)
 
     def observe(self, state, rng: Optional[np.random.Generator] = None,
                 noise_free: bool = False) -> np.ndarray:
