@@ -3,13 +3,17 @@
 ``Simulation`` is what the sim node steps: it owns the model, the full internal state, the
 integer-nanosecond sim time and the random generator, so every random draw happens in one
 fixed order per step (process noise, lift drift, sensor noise) and a seed fixes a run.
-``CommandHold`` is the zero-order hold of the motor command with its staleness rule.
+It also counts the steps in which the blimp touched its floor or ceiling (``contacts``,
+``last_step_touched``, ``last_contact_time``): a transition over such a step is not the free
+dynamics. ``CommandHold`` is the zero-order hold of the motor command with its staleness rule.
 """
+import math
 from typing import Optional, Sequence
 
 import numpy as np
 
 from blimp_sim.heave import BlimpHeave
+from blimp_sim.model import ModelError, stop_at_walls
 
 
 class NonFiniteState(ValueError):
@@ -62,6 +66,13 @@ class Simulation:
     ``observed`` is the sensor reading of the current state (drawn once per state), the
     thing to publish. Noise comes from ``seed`` (None: OS entropy); zero noise parameters
     make the run deterministic whatever the seed.
+
+    Wall contacts: ``last_step_touched`` says whether the last step met the floor or the
+    ceiling (the transition from the previous state to ``state`` is then not the free
+    dynamics), ``contacts`` counts such steps, ``last_contact_time`` [s] / ``last_contact_ns``
+    is the sim time of the state that ended the last of them (None before any) and
+    ``last_contact_wall`` names its wall ('floor' or 'ceiling'). The sensor noise is on
+    ``observed`` only: ``state`` never leaves [h_min, h_max], ``observed`` may.
     """
 
     def __init__(self, model: BlimpHeave, initial_state: Sequence[float], seed: Optional[int],
@@ -70,9 +81,16 @@ class Simulation:
         self.rng = np.random.default_rng(seed)
         self.hold = hold
         self.state = model.full_state(np.asarray(initial_state, dtype=float), hold.safe_action)
+        if not model.h_min <= self.state[0] <= model.h_max:
+            raise ModelError(f"parameter 'initial_state': h = {self.state[0]!r} must lie within the floor "
+                             f"and ceiling [h_min, h_max] = [{model.h_min!r}, {model.h_max!r}]")
         self.t_ns = int(start_ns)
         self.k = 0
         self.stale_steps = 0
+        self.contacts = 0
+        self.last_step_touched = False
+        self.last_contact_ns: Optional[int] = None
+        self.last_contact_wall: Optional[str] = None
         self.last_action = hold.safe_action.copy()
         self.observed = model.observe(self.state, rng=self.rng)
 
@@ -80,6 +98,11 @@ class Simulation:
     def t(self) -> float:
         """Sim time of the current state [s]."""
         return self.t_ns * 1e-9
+
+    @property
+    def last_contact_time(self) -> Optional[float]:
+        """Sim time [s] of the state that ended the last step with a wall contact; None before any."""
+        return None if self.last_contact_ns is None else self.last_contact_ns * 1e-9
 
     @property
     def dt_ns(self) -> int:
@@ -90,7 +113,7 @@ class Simulation:
         """Advance one period with ``action`` (else the held command or the safe action).
 
         Returns the new observed state. A step whose state is not finite raises NonFiniteState
-        and leaves the simulation at its last finite state.
+        and leaves the simulation at its last finite state (and its contact record as it was).
         """
         if action is None:
             if self.hold.stale(self.t):
@@ -99,7 +122,7 @@ class Simulation:
         else:
             a = np.clip(np.asarray(action, dtype=float).ravel(), -1.0, 1.0)
         with np.errstate(over='ignore', invalid='ignore'):   # divergence is reported below
-            new = self.model.step(self.state, a, rng=self.rng)
+            new, touched = self.model.step_with_contact(self.state, a, rng=self.rng)
         if not np.all(np.isfinite(new)):
             raise NonFiniteState(f'the state went non-finite in the step from t = {self.t:.3f} s '
                                  f'(state {np.round(self.state, 4).tolist()}, action {a.tolist()})')
@@ -108,14 +131,27 @@ class Simulation:
         self.model.advance_drift(self.rng)
         self.t_ns += self.dt_ns
         self.k += 1
+        self.last_step_touched = touched
+        if touched:
+            self.contacts += 1
+            self.last_contact_ns = self.t_ns
+            m = self.model
+            ceiling = math.isinf(m.h_min) or (not math.isinf(m.h_max) and new[0] > 0.5 * (m.h_min + m.h_max))
+            self.last_contact_wall = 'ceiling' if ceiling else 'floor'
         self.observed = self.model.observe(self.state, rng=self.rng)
         return self.observed
 
     def replace_model(self, model: BlimpHeave, keep_lift: bool = True) -> None:
-        """Swap in new parameters mid-run; the state carries over (motor state added or dropped)."""
+        """Swap in new parameters mid-run; the state carries over (motor state added or dropped).
+
+        New walls that exclude the current height put the blimp on the nearer one, its speed
+        into it zeroed (not counted as a contact: no step was taken).
+        """
         if keep_lift:
             model.L0 = self.model.L0
             model._params['L0'] = model.L0
         s = self.state[:2]
         self.state = model.full_state(s, self.last_action) if model.n_states != 2 else s.copy()
+        if model.walls is not None:
+            self.state = stop_at_walls(self.state, model.walls)[0]
         self.model = model
