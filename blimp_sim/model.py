@@ -239,8 +239,17 @@ class DiscreteModel:
         For models with hidden state (motor lag) the hidden entries start at their steady
         value for the row's action (see ``full_state``).
         """
+        return self.transitions_with_contact(X, rng=rng, noise_free=noise_free)[0]
+
+    def transitions_with_contact(self, X, rng: Optional[np.random.Generator] = None,
+                                 noise_free: bool = False):
+        """(``transitions(X)``, touched (N,)): which rows' steps met a wall (see ``step_with_contact``).
+
+        A row that touched is not the free dynamics; a test set of the free dynamics drops it.
+        """
         S, A = self.box.split(X)
-        return self.step(self.full_state(S, A), A, rng=rng, noise_free=noise_free)[..., :self.n_observed]
+        nxt, touched = self.step_with_contact(self.full_state(S, A), A, rng=rng, noise_free=noise_free)
+        return nxt[..., :self.n_observed], touched
 
     def full_state(self, s, a=None) -> np.ndarray:
         """The internal state for observable s (no hidden state here: s itself)."""

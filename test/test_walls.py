@@ -165,3 +165,12 @@ def test_simulation_refuses_an_initial_height_outside_the_walls_and_clamps_on_ne
     sim = Simulation(BlimpHeave.paper(), [7.0, 0.5], 0, CommandHold([0.0], 1.0))
     sim.replace_model(BlimpHeave.paper(h_max=6.0))
     assert sim.state.tolist() == [6.0, 0.0] and sim.contacts == 0
+
+
+def test_transitions_with_contact_marks_the_box_rows_that_reach_a_wall():
+    m = BlimpHeave.realistic()
+    X = np.array([[0.0, 0.0, 0.0], [1.0, 0.6, 1.0], [-1.0, -0.6, -1.0], [1.0, -0.6, 1.0]])
+    S1, touched = m.transitions_with_contact(X, noise_free=True)
+    assert touched.tolist() == [False, True, True, False]
+    np.testing.assert_array_equal(S1, m.transitions(X, noise_free=True))
+    assert S1[1].tolist() == [1.1, 0.0] and S1[2].tolist() == [-1.1, 0.0]
