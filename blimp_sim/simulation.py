@@ -13,7 +13,7 @@ from typing import Optional, Sequence
 import numpy as np
 
 from blimp_sim.heave import BlimpHeave
-from blimp_sim.model import ModelError, stop_at_walls
+from blimp_sim.model import stop_at_walls
 
 
 class NonFiniteState(ValueError):
@@ -72,7 +72,8 @@ class Simulation:
     dynamics), ``contacts`` counts such steps, ``last_contact_time`` [s] / ``last_contact_ns``
     is the sim time of the state that ended the last of them (None before any) and
     ``last_contact_wall`` names its wall ('floor' or 'ceiling'). The sensor noise is on
-    ``observed`` only: ``state`` never leaves [h_min, h_max], ``observed`` may.
+    ``observed`` only: ``state`` never leaves [h_min, h_max], ``observed`` may. An initial
+    height beyond a wall starts on it (the sim node's ``initial_state`` is not refused for it).
     """
 
     def __init__(self, model: BlimpHeave, initial_state: Sequence[float], seed: Optional[int],
@@ -80,10 +81,8 @@ class Simulation:
         self.model = model
         self.rng = np.random.default_rng(seed)
         self.hold = hold
-        self.state = model.full_state(np.asarray(initial_state, dtype=float), hold.safe_action)
-        if not model.h_min <= self.state[0] <= model.h_max:
-            raise ModelError(f"parameter 'initial_state': h = {self.state[0]!r} must lie within the floor "
-                             f"and ceiling [h_min, h_max] = [{model.h_min!r}, {model.h_max!r}]")
+        self.state = self._within_walls(model, model.full_state(np.asarray(initial_state, dtype=float),
+                                                                hold.safe_action))
         self.t_ns = int(start_ns)
         self.k = 0
         self.stale_steps = 0
@@ -152,6 +151,10 @@ class Simulation:
             model._params['L0'] = model.L0
         s = self.state[:2]
         self.state = model.full_state(s, self.last_action) if model.n_states != 2 else s.copy()
-        if model.walls is not None:
-            self.state = stop_at_walls(self.state, model.walls)[0]
+        self.state = self._within_walls(model, self.state)
         self.model = model
+
+    @staticmethod
+    def _within_walls(model: BlimpHeave, state: np.ndarray) -> np.ndarray:
+        """``state`` with a height beyond a wall put on it, its speed into it zeroed."""
+        return state if model.walls is None else stop_at_walls(state, model.walls)[0]

@@ -159,9 +159,10 @@ def test_bad_walls_name_the_parameter(params, name, text):
     assert text in str(err.value)
 
 
-def test_simulation_refuses_an_initial_height_outside_the_walls_and_clamps_on_new_walls():
-    with pytest.raises(ModelError, match="parameter 'initial_state'"):
-        Simulation(BlimpHeave.realistic(), [1.5, 0.0], 0, CommandHold([0.0], 1.0))
+def test_simulation_starts_an_initial_height_beyond_a_wall_on_it_and_clamps_on_new_walls():
+    sim = Simulation(BlimpHeave.realistic(), [1.5, 0.3], 0, CommandHold([0.0], 1.0))
+    assert sim.state.tolist() == [1.1, 0.0, 0.0] and sim.contacts == 0
+    assert Simulation(BlimpHeave.realistic(), [-1e6, -0.3], 0, CommandHold([0.0], 1.0)).state[0] == -1.1
     sim = Simulation(BlimpHeave.paper(), [7.0, 0.5], 0, CommandHold([0.0], 1.0))
     sim.replace_model(BlimpHeave.paper(h_max=6.0))
     assert sim.state.tolist() == [6.0, 0.0] and sim.contacts == 0
