@@ -24,6 +24,7 @@ STATE = '/blimp/state'
 COMMAND = '/blimp/motor_cmd'
 TARGET = '/blimp/learner/target'
 JACOBIANS = '/blimp/learner/jacobians'
+CONTACT = '/blimp/contact'   # a wall contact in the period ending at its stamp (docs/driver_contract.md §2a)
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 GLOBAL = (DIAGNOSTICS, CLOCK)
@@ -86,6 +87,7 @@ CONTRACT = {spec.name: spec for spec in [
     TopicSpec(COMMAND, 'std_msgs/msg/Float64MultiArray', make_qos(10)),
     TopicSpec(TARGET, 'std_msgs/msg/Float64MultiArray', make_qos(1, transient_local=True)),
     TopicSpec(JACOBIANS, 'std_msgs/msg/Float64MultiArray', make_qos(1, transient_local=True)),
+    TopicSpec(CONTACT, 'std_msgs/msg/Header', make_qos(10)),
     TopicSpec(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', make_qos(10)),
     # rclcpp's ClockQoS: best effort, depth 1.
     TopicSpec(CLOCK, 'rosgraph_msgs/msg/Clock', make_qos(1, reliable=False)),
@@ -177,6 +179,11 @@ def state_of(msg) -> Tuple[float, np.ndarray]:
     """(t, s = [h, ḣ]) of an Odometry (an rclpy message or a rosbags dataclass); ValueError if non-finite."""
     s = state_values(msg.pose.pose.position.z, msg.twist.twist.linear.z)
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, s
+
+
+def contact_of(msg) -> float:
+    """The stamp [s] of a /blimp/contact Header: that of the state ending the period that touched."""
+    return msg.stamp.sec + msg.stamp.nanosec * 1e-9
 
 
 # --- /blimp/motor_cmd: std_msgs/Float64MultiArray ----------------------------------------------

@@ -7,6 +7,7 @@
       - blimp/motor_cmd
       - blimp/learner/target
       - blimp/learner/jacobians
+      - blimp/contact        # wall contacts (std_msgs/Header, stamped as the state that ends the period)
       - /diagnostics
       - /clock
     chunk_size: 262144       # bytes; a chunk is committed to disk when it grows past this

@@ -48,9 +48,13 @@ def test_constant_net_force_without_drag_is_exact_parabola():
     np.testing.assert_allclose(s, [1.0 - 0.2 * t + 0.5 * acc * t * t, -0.2 + acc * t], rtol=1e-12)
 
 
+# Terminal speeds take more room than the lab's 2.2 m: these fly without the walls.
+FREE_AIR = {'h_min': -math.inf, 'h_max': math.inf}
+
+
 @pytest.mark.parametrize('a', [1.0, 0.4, -0.7])
 def test_terminal_velocity_matches_drag_coefficients(a):
-    m = BlimpHeave.realistic(L0=0.0)
+    m = BlimpHeave.realistic(L0=0.0, **FREE_AIR)
     F = m.k_T * a * (1.0 if a > 0 else 0.6)          # the preset's reverse thrust ratio
     v_term = math.copysign((-m.c1 + math.sqrt(m.c1 ** 2 + 4 * m.c2 * abs(F))) / (2 * m.c2), F)
     s = np.zeros(3)
@@ -62,7 +66,7 @@ def test_terminal_velocity_matches_drag_coefficients(a):
 
 def test_realistic_full_thrust_speed_is_the_papers_0_7_m_per_s():
     s = np.zeros(3)
-    m = BlimpHeave.realistic(L0=0.0)
+    m = BlimpHeave.realistic(L0=0.0, **FREE_AIR)
     for _ in range(400):
         s = m.step(s, 1.0, noise_free=True)
     assert 0.65 < s[1] < 0.8

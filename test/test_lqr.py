@@ -138,8 +138,9 @@ def test_slow_targets_and_runup_off_use_the_plain_law():
 def symmetric_plant():
     # With the preset's reverse thrust ratio (0.6) the blimp sinks at most 0.51 m/s, so the
     # ḣ* = −0.56 m/s targets below would be out of its reach: these tests are about the tracker.
+    # No walls: the run-up point may lie runup.margin beyond the box, and past the ceiling.
     from blimp_sim.heave import BlimpHeave
-    return BlimpHeave.realistic(reverse_thrust_ratio=1.0)
+    return BlimpHeave.realistic(reverse_thrust_ratio=1.0, h_min=-np.inf, h_max=np.inf)
 
 
 def heave_step(model):

@@ -26,7 +26,7 @@ from blimp_learning.ros.controller_node import ControllerNode
 from blimp_learning.ros.graph import build_graph
 from blimp_learning.ros.learner_node import LearnerNode
 from blimp_learning.ros.parameters import STATE_QOS
-from blimp_learning.ros.sim_node import COMMAND_TOPIC, CONTRACT_QOS, BlimpSimNode
+from blimp_learning.ros.sim_node import COMMAND_TOPIC, BlimpSimNode
 from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
@@ -59,7 +59,7 @@ def test_a_second_commander_holds_the_sim_on_the_safe_action_until_it_leaves(gra
         CHECK, Parameter('safe_action', value=[-0.2]), Parameter('command_timeout', value=0.0)]))
     monitor = Monitor(graph)
     ctrl = graph.add(Node('controller', context=graph.context))
-    cmd = ctrl.create_publisher(Float64MultiArray, COMMAND_TOPIC, CONTRACT_QOS)
+    cmd = ctrl.create_publisher(Float64MultiArray, COMMAND_TOPIC, STATE_QOS)
     assert graph.spin_until(lambda: cmd.get_subscription_count() > 0
                             and sim.sources.guard.counts['checks'] > 0)
 
@@ -73,7 +73,7 @@ def test_a_second_commander_holds_the_sim_on_the_safe_action_until_it_leaves(gra
     assert command_and_step(0.6, 'commands_accepted') == [0.6]
     teleop = graph.add(Node('teleop', context=graph.context, namespace='/bench'))
     # Absolute: the relative name would resolve in /bench, beside the loop, not on it.
-    intruder = teleop.create_publisher(Float64MultiArray, COMMAND, CONTRACT_QOS)
+    intruder = teleop.create_publisher(Float64MultiArray, COMMAND, STATE_QOS)
     assert graph.spin_until(lambda: sim.sources.guard.holding)
     intruder.publish(msgs.command_to_msg([0.9]))
     sim.step_once()                                   # the held 0.6 was dropped at the trip
@@ -161,7 +161,7 @@ def test_a_bag_recorded_with_a_second_commander_is_flagged_by_blimp_eval(graph, 
     assert graph.spin_until(lambda: sim.sim.t >= 20.0, 60)
     assert sim.sources.guard.counts['checks'] > 0 and not sim.sources.guard.holding
     teleop = graph.add(Node('teleop', context=graph.context))
-    intruder = teleop.create_publisher(Float64MultiArray, COMMAND_TOPIC, CONTRACT_QOS)
+    intruder = teleop.create_publisher(Float64MultiArray, COMMAND_TOPIC, STATE_QOS)
     assert graph.spin_until(lambda: sim.sources.guard.holding and learner.sources.guard.holding, 10)
     t_trip = sim.sim.t
     assert graph.spin_until(lambda: sim.sim.t >= t_trip + 5.0, 30)   # the loop goes on, held

@@ -19,7 +19,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayLayout
 from blimp_learning.ros import msgs
 from blimp_learning.ros.sim_node import (
     COMMAND_TOPIC,
-    CONTRACT_QOS,
+    STATE_QOS,
     STATE_TOPIC,
     BlimpSimNode,
     SimConfigError,
@@ -39,8 +39,8 @@ class Commander(Node):
     def __init__(self, context, timer_period=None, name='commander'):
         super().__init__(name, context=context, parameter_overrides=_params(use_sim_time=True))
         self.states, self.commands, self.ticks = [], [], 0
-        self.pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, CONTRACT_QOS)
-        self.create_subscription(Odometry, STATE_TOPIC, self._on_state, CONTRACT_QOS)
+        self.pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, STATE_QOS)
+        self.create_subscription(Odometry, STATE_TOPIC, self._on_state, STATE_QOS)
         if timer_period is not None:
             self.create_timer(timer_period, self._tick)
 
@@ -130,7 +130,7 @@ def test_bad_commands_are_counted_and_the_held_command_kept(graph):
     sim = graph.add(BlimpSimNode(context=graph.context, start_timer=False, parameter_overrides=_params(
         command_timeout=0.5, safe_action=[-0.1])))
     tester = graph.add(Node('tester', context=graph.context))
-    pub = tester.create_publisher(Float64MultiArray, COMMAND_TOPIC, CONTRACT_QOS)
+    pub = tester.create_publisher(Float64MultiArray, COMMAND_TOPIC, STATE_QOS)
     assert graph.spin_until(lambda: pub.get_subscription_count() > 0)
 
     sim.step_once()                                   # no command yet: safe action

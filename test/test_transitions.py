@@ -121,3 +121,14 @@ def test_no_a_prev_is_made_up_across_an_interruption(interrupt):
     assert tr is not None and tr.a[0] == -0.4 and tr.a_prev is None
     p.on_command([0.2])
     assert p.on_state(t + 0.25, [0.0, 0.0]).a_prev[0] == -0.4   # known again after one clean period
+
+
+def test_a_period_that_touched_a_wall_is_refused_and_a_late_contact_counted():
+    p = TransitionPairer(0.25, 0.2, [-1, -1, -1], [1, 1, 1])
+    p.on_state(0.0, [0.0, 0.0])
+    p.on_command([0.5])
+    p.on_contact(0.25)                       # the contact of the period ending at 0.25 s comes first
+    assert p.on_state(0.25, [0.1, 0.0]) is None and p.rejected['wall_contact'] == 1
+    assert p.on_state(0.5, [0.1, 0.0]) is not None
+    p.on_contact(0.5)                        # heard after its state: the transition was taken
+    assert p.rejected['late_contact'] == 1

@@ -175,3 +175,53 @@ def test_transitions_with_contact_marks_the_box_rows_that_reach_a_wall():
     assert touched.tolist() == [False, True, True, False]
     np.testing.assert_array_equal(S1, m.transitions(X, noise_free=True))
     assert S1[1].tolist() == [1.1, 0.0] and S1[2].tolist() == [-1.1, 0.0]
+
+
+def test_a_wall_contact_is_counted_by_the_sim_the_pairer_and_the_bag(graph, tmp_path):
+    from pathlib import Path
+
+    from rclpy.node import Node
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64MultiArray
+
+    from blimp_learning.bag.reader import open_bag, read_run
+    from blimp_learning.contract import CONTACT
+    from blimp_learning.ros import msgs
+    from blimp_learning.ros.learner_node import LearnerNode
+    from blimp_learning.ros.parameters import STATE_QOS
+    from blimp_learning.ros.recorder_node import RecorderNode
+    from blimp_learning.ros.sim_node import BlimpSimNode, parameter_overrides_from_yaml
+
+    config = Path(__file__).resolve().parents[1] / 'config'
+
+    def params(name, file, **extra):
+        base = parameter_overrides_from_yaml(str(config / file), name)
+        return [p for p in base if p.name not in extra] + [Parameter(k, value=v) for k, v in extra.items()]
+
+    sim = graph.add(BlimpSimNode(context=graph.context, parameter_overrides=params(
+        'blimp_sim_node', 'sim.yaml', publish_clock=True, lockstep=True, lockstep_timeout=0.0,
+        real_time_factor=0.0, initial_state=[0.8, 0.3], wait_for_subscribers=3)))
+    learner = graph.add(LearnerNode(context=graph.context, parameter_overrides=params(
+        'blimp_learner_node', 'learner.yaml', use_sim_time=True, inline_cycle=True)))
+    recorder = graph.add(RecorderNode(context=graph.context, parameter_overrides=params(
+        'blimp_recorder_node', 'recorder.yaml', output_dir=str(tmp_path / 'bag'), use_sim_time=True)))
+    pilot = graph.add(Node('pilot', context=graph.context))
+    cmd = pilot.create_publisher(Float64MultiArray, 'blimp/motor_cmd', STATE_QOS)
+    seen = []
+
+    def on_state(msg):   # full thrust up into the ceiling for 10 s, then down and away
+        seen.append(msg)
+        cmd.publish(msgs.command_to_msg([1.0 if len(seen) <= 40 else -1.0]))
+    pilot.create_subscription(msgs.Odometry, 'blimp/state', on_state, STATE_QOS)
+    assert graph.spin_until(lambda: sim.sim.t >= 16.0, timeout=120)
+    recorder.close_bag()
+    contacts = sim.sim.contacts
+    assert contacts > 10 and max(m.pose.pose.position.z for m in seen) < 1.15   # stopped at 1.1 m (+ noise)
+    assert sim.stats['wall_contacts'] == contacts
+    # Each period that touched closes a transition the pairer refuses (the first, from the
+    # state before the learner had any command, may not).
+    assert contacts - 1 <= learner.pairer.rejected['wall_contact'] <= contacts
+    bag = open_bag(tmp_path / 'bag')
+    assert bag.topics[CONTACT].count == contacts
+    statuses = [v for v in read_run(bag).diagnostics.values if 'wall_contacts' in v]
+    assert statuses and int(statuses[-1]['wall_contacts']) >= contacts - 1

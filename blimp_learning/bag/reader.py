@@ -46,7 +46,7 @@ def loop_view(bag: Bag) -> Bag:
                        f'({", ".join(ns or "/" for ns in spaces)}); one loop per bag can be read')
     if not spaces or not spaces[0]:
         return bag
-    return bag.renamed({spaces[0] + name: name for name in LOOP_TOPICS}, spaces[0])
+    return bag.renamed({spaces[0] + name: name for name in (*LOOP_TOPICS, CONTACT)}, spaces[0])
 
 
 def check_types(bag: Bag, require: Sequence[str] = ()) -> None:

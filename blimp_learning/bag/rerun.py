@@ -25,7 +25,7 @@ from blimp_learning.bag import decode
 from blimp_learning.bag.run import Run
 from blimp_learning.bag.scan import Bag
 from blimp_learning.bag.settings import LEARNER_STATUS, RunSettings, with_changes
-from blimp_learning.contract import CLOCK, COMMAND, DIAGNOSTICS, STATE, hardware_id
+from blimp_learning.contract import CLOCK, COMMAND, CONTACT, DIAGNOSTICS, STATE, contact_of, hardware_id
 from blimp_learning.evaluation.loop import flight_checkpoints, held_out_set, rmse
 from blimp_learning.evaluation.metrics import rms_error
 from blimp_learning.online.learner import OnlineLearner
@@ -52,7 +52,8 @@ def rebuild_transitions(bag: Bag, run: Run, settings: RunSettings) -> Transition
     """Pair states and commands in recording order, as the learner node's pairer did."""
     c = settings.learner
     pairer = TransitionPairer(c.dt, settings.dt_tolerance, c.x_lo, c.x_hi, c.n_actions)
-    order = [m.topic == STATE for m in bag.messages([STATE, COMMAND])]
+    order = [m.topic for m in bag.messages([STATE, COMMAND, CONTACT])]
+    contacts = (contact_of(bag.decode(m)) for m in bag.messages([CONTACT]))   # a wall touched: refused
     if run.rejected.get(STATE) or run.rejected.get(COMMAND):
         # Messages the reader dropped must still reach the pairer (a bad state resets it).
         states, commands = _decode_each(bag)
@@ -61,8 +62,10 @@ def rebuild_transitions(bag: Bag, run: Run, settings: RunSettings) -> Transition
         commands = list(run.commands.a)
     items, closed = [], []
     si = ci = 0
-    for is_state in order:
-        if is_state:
+    for topic in order:
+        if topic == CONTACT:
+            pairer.on_contact(next(contacts))
+        elif topic == STATE:
             t, s = states[si]
             si += 1
             tr = pairer.on_state(t, s)

@@ -44,9 +44,13 @@ def held_out_set(sim_model, n: int, seed: int, L0: Optional[float] = None):
     lift at the time a model is scored).
     """
     rng = np.random.default_rng(seed)
-    X = sim_model.box.sample(n, rng)
     model = sim_model if L0 is None else sim_model.replaced(L0=L0)
-    return X, model.transitions(X, noise_free=True)
+    X, S1 = np.empty((0, sim_model.box.low.size)), np.empty((0, model.n_observed))
+    while len(X) < n:   # rows whose step meets a wall are not the free dynamics: drawn again
+        Xi = sim_model.box.sample(n - len(X), rng)
+        S1i, touched = model.transitions_with_contact(Xi, noise_free=True)
+        X, S1 = np.vstack([X, Xi[~touched]]), np.vstack([S1, S1i[~touched]])
+    return X, S1
 
 
 def rmse(model, X: np.ndarray, S1: np.ndarray) -> np.ndarray:
@@ -71,6 +75,7 @@ class LoopRecord:
     best_gain: List[float] = field(default_factory=list)
     fit_seconds: List[float] = field(default_factory=list)
     commands: List[float] = field(default_factory=list)
+    h: List[float] = field(default_factory=list)               # the observed height at each step
     reports: List[CycleReport] = field(default_factory=list)
     publications: List[Tuple[float, Publication]] = field(default_factory=list)   # (t, what was sent)
 
@@ -136,7 +141,10 @@ class ClosedLoop:
         a = self.supervisor.command(t, s)
         self.pairer.on_command(a)
         self.record.commands.append(float(a[0]))
+        self.record.h.append(float(s[0]))
         self.sim.step(a)
+        if self.sim.last_step_touched:
+            self.pairer.on_contact(self.sim.t)
 
     def run(self, duration: float) -> LoopRecord:
         """Step for ``duration`` sim seconds; return the record."""

@@ -22,6 +22,7 @@ import numpy as np
 PERIOD_WINDOW = 16       # periods in the median (4 s at 4 Hz): one gap or a late state does not move it
 MIN_PERIODS = 4          # periods before the stream's period is judged
 STREAM_TOLERANCE = 0.05  # relative: a driver's jitter moves the median far less
+CONTACT_MATCH = 1e-6     # s: a contact's stamp is its state's, exactly (ns integers as float seconds)
 
 
 @dataclass(frozen=True)
@@ -53,7 +54,8 @@ class TransitionPairer:
 
     ``rejected`` counts rejections by reason: ``non_finite``, ``outside_box``, ``period``,
     ``stream_period`` (every pair while ``period_error`` is set), ``time_backwards``,
-    ``no_command``, ``bad_command``.
+    ``no_command``, ``bad_command``, ``wall_contact`` (a contact in the period, ``on_contact``:
+    not the free dynamics); ``late_contact`` counts contacts heard after their state.
 
     """
 
@@ -74,6 +76,7 @@ class TransitionPairer:
         self._a: Optional[np.ndarray] = None  # the command currently held
         self._a_prev: Optional[np.ndarray] = None   # the command of the last clean period, if any
         self._periods: deque = deque(maxlen=PERIOD_WINDOW)   # recent positive periods [s]
+        self._contacts: deque = deque(maxlen=PERIOD_WINDOW)  # stamps of states that ended a contact
 
     @property
     def measured_period(self) -> float:
@@ -105,6 +108,16 @@ class TransitionPairer:
         self._a = a
         return True
 
+    def on_contact(self, stamp: float) -> None:
+        """A wall contact in the period that ends at the state stamped ``stamp`` [s].
+
+        The contact comes before its state (docs/driver_contract.md §2a); one heard after it is
+        counted (``late_contact``): its transition was taken already.
+        """
+        if self._last is not None and stamp <= self._last[0] + CONTACT_MATCH:
+            self.rejected['late_contact'] += 1
+        self._contacts.append(float(stamp))
+
     def on_state(self, t: float, s) -> Optional[Transition]:
         """Take the state at time t; return the transition it closes, or None."""
         s = np.ravel(np.asarray(s, dtype=float))
@@ -134,6 +147,9 @@ class TransitionPairer:
             return None
         if self._a is None:
             self.rejected['no_command'] += 1
+            return None
+        if any(abs(c - t) <= CONTACT_MATCH for c in self._contacts):
+            self.rejected['wall_contact'] += 1
             return None
         x = np.concatenate([s0, self._a])
         if np.any(x < self.x_lo) or np.any(x > self.x_hi) or np.any(s < self.x_lo[:self.n_states]) \

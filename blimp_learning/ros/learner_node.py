@@ -22,8 +22,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 
+from blimp_learning.contract import contact_of
 from blimp_learning.online.config import RECONFIGURABLE, RENAMED, LearnerConfig
 from blimp_learning.online.learner import OnlineLearner
 from blimp_learning.online.reports import CycleReport, Publication
@@ -113,6 +114,8 @@ class LearnerNode(Node):
         self.target_pub = self.create_publisher(Float64MultiArray, 'blimp/learner/target', LATCHED_QOS)
         self.jac_pub = self.create_publisher(Float64MultiArray, 'blimp/learner/jacobians', LATCHED_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        # Before the state's: a contact and the state that ends its period arrive together in lockstep.
+        self.create_subscription(Header, 'blimp/contact', self.on_contact, STATE_QOS)
         subs = [self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS),
                 self.create_subscription(Float64MultiArray, 'blimp/motor_cmd', self.on_command, STATE_QOS)]
         # One state source and one commander, or the transitions would mix two vehicles: pair nothing.
@@ -169,6 +172,11 @@ class LearnerNode(Node):
             self.log.warn('bad_command', str(exc))
             return
         self.pairer.on_command(a)
+
+    def on_contact(self, msg: Header) -> None:
+        """A wall contact: the transition ending at its stamp is not the free dynamics."""
+        self.received['contact'] += 1
+        self.pairer.on_contact(contact_of(msg))
 
     def on_state(self, msg: Odometry) -> None:
         """Pair the state with the previous one; queue the transition for the next cycle."""

@@ -14,9 +14,11 @@ Lockstep. With ``lockstep`` the step from s_k waits for the first valid command 
 s_k was published (or ``lockstep_timeout`` wall seconds; 0 waits forever) and is taken as soon
 as it arrives, so a controller that answers each state makes the run reproducible for a seed.
 
-In-process use (the ``blimp demo``): ``BlimpSimNode(context=ctx, parameter_overrides=[...])``
-added to the same SingleThreadedExecutor as the other nodes; ``start_timer=False`` leaves the
-stepping to the caller through ``step_once()``.
+In-process use (``ros.graph``): ``BlimpSimNode(context=ctx, parameter_overrides=[...])`` on the
+executor of the other nodes; ``start_timer=False`` leaves the stepping to ``step_once()``.
+
+Walls. A step that touched the floor or ceiling publishes ``blimp/contact`` (a Header stamped as
+the state ending it) before that state, a rate-limited WARN and the physics status.
 
 One commander. With more than one publisher on ``/blimp/motor_cmd`` (``source_watch``, every
 ``source_check_period`` wall seconds) the sim applies its safe action and reports ERROR on
@@ -36,27 +38,25 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosgraph_msgs.msg import Clock as ClockMsg
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, Header
 
-from blimp_learning.contract import hardware_id
+from blimp_learning.contract import COMMAND, CONTACT, STATE, hardware_id, relative
 from blimp_learning.params import params_file
 from blimp_learning.ros import msgs
 from blimp_learning.ros.node_main import run_node
+from blimp_learning.ros.parameters import STATE_QOS
 from blimp_learning.ros.source_watch import SourceWatch
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.model import ModelError
 from blimp_sim.simulation import CommandHold, NonFiniteState, Simulation
 
 # Relative: they resolve in the node's namespace (-r __ns:=/blimp2 moves them); /clock is global.
-STATE_TOPIC = 'blimp/state'
-COMMAND_TOPIC = 'blimp/motor_cmd'
-CONTRACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
+STATE_TOPIC, COMMAND_TOPIC, CONTACT_TOPIC = relative(STATE), relative(COMMAND), relative(CONTACT)
 #: BlimpHeave parameters the node exposes (the box is the learner's business, not the sim's).
 PHYSICS = ('m', 'm_a', 'L0', 'k_T', 'reverse_thrust_ratio', 'c1', 'c2', 'tau_m', 'L0_rate', 'L0_walk',
-           'dt', 'substeps', 'process_noise_std', 'sensor_noise_std')
+           'dt', 'substeps', 'process_noise_std', 'sensor_noise_std', 'h_min', 'h_max')
 #: Node parameters and defaults; the physics defaults come from the ``preset``.
 NODE_DEFAULTS: Dict[str, Any] = {
     'initial_state': [0.0, 0.0],   # [h, ḣ]; the motor state (lag) starts at the safe action's thrust
@@ -75,8 +75,7 @@ NODE_DEFAULTS: Dict[str, Any] = {
 READ_ONLY = ('preset', 'seed', 'initial_state', 'publish_clock', 'start_time', 'source_check_period')
 #: RK4 sub-steps per period at most: 1000 already cost ~100x the default 10 per state.
 MAX_SUBSTEPS = 1000
-#: The physics settings go out on /diagnostics at the first state and every this many steps.
-PHYSICS_STATUS_EVERY = 40
+PHYSICS_STATUS_EVERY = 40   # steps between physics statuses on /diagnostics (and the first, and contacts)
 PHYSICS_STATUS = 'blimp_sim/physics'
 
 
@@ -192,13 +191,14 @@ class BlimpSimNode(Node):
         self._published_wall = time.monotonic()
         self._next_due = time.monotonic()
 
-        self.state_pub = self.create_publisher(Odometry, STATE_TOPIC, CONTRACT_QOS)
+        self.state_pub = self.create_publisher(Odometry, STATE_TOPIC, STATE_QOS)
+        self.contact_pub = self.create_publisher(Header, CONTACT_TOPIC, STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._physics_sent = False
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
                           if self.cfg['publish_clock'] else None)
         command_sub = self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
-                                               CONTRACT_QOS)
+                                               STATE_QOS)
         # One commander (docs/driver_contract.md): with more, hold the safe action.
         self.sources = (SourceWatch(self, [command_sub], 'blimp_sim/sources', self.cfg['source_check_period'],
                                     on_check=self._on_sources, diag_pub=self.diag_pub)
@@ -316,9 +316,14 @@ class BlimpSimNode(Node):
         sigma = self.sim.model.sensor_noise_std
         msg = msgs.state_to_msg(0.0, self.sim.observed, sigma[0] ** 2, sigma[1] ** 2)
         msg.header.stamp = stamp    # exact integer ns; a float of wall seconds would round
+        if self.sim.last_step_touched:   # before the state it ends (docs/driver_contract.md §2a)
+            self.contact_pub.publish(Header(stamp=stamp, frame_id=self.sim.last_contact_wall))
+            self._warn('wall_contact', f'the blimp touched the {self.sim.last_contact_wall} at '
+                       f'h = {self.sim.state[0]:.3f} m (contact {self.sim.contacts})')
         self.state_pub.publish(msg)
-        if not self._physics_sent or self.sim.k % PHYSICS_STATUS_EVERY == 0:
-            self._publish_physics('OK', 'simulating')
+        if not self._physics_sent or self.sim.k % PHYSICS_STATUS_EVERY == 0 or self.sim.last_step_touched:
+            self._publish_physics('WARN' if self.sim.last_step_touched else 'OK',
+                                  'wall contact' if self.sim.last_step_touched else 'simulating')
         self._published_first = True
         self._command_since_publish = False
         self._published_wall = time.monotonic()
@@ -376,16 +381,14 @@ class BlimpSimNode(Node):
 
     @property
     def stats(self) -> Dict[str, int]:
-        """Counters: steps, commands, stale steps, lockstep timeouts, holds for extra commanders.
-
-        ``held_steps`` and ``commands_ignored`` count the steps with the safe action and the
-        good commands not applied while more than one node published commands.
-        """
+        """Counters: steps, commands, stale and held steps (more than one commander), contacts."""
         return {'steps': self.sim.k, 'commands_accepted': self.sim.hold.accepted,
                 'commands_rejected': self.sim.hold.rejected, 'stale_steps': self.sim.stale_steps,
                 'lockstep_timeouts': self.lockstep_timeouts, 'held_steps': self.held_steps,
                 'commands_ignored': self.commands_ignored,
-                'commander_intrusions': self.sources.guard.counts['intrusions'] if self.sources else 0}
+                'commander_intrusions': self.sources.guard.counts['intrusions'] if self.sources else 0,
+                'wall_contacts': self.sim.contacts,
+                'last_contact': '' if self.sim.contacts == 0 else f'{self.sim.last_contact_time:.3f}'}
 
 
 def main(args: Optional[list] = None) -> int:
