@@ -20,6 +20,7 @@ from blimp_learning.bag.scan import Bag, BagError, open_bag
 from blimp_learning.contract import (
     CLOCK,
     COMMAND,
+    CONTACT,
     CONTRACT,
     DIAGNOSTICS,
     JACOBIANS,
