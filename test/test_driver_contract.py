@@ -207,8 +207,10 @@ def test_contract_holds_for_the_sim_as_a_separate_process(ros_domain, monkeypatc
     import rclpy
     from rclpy.context import Context
     env = {**os.environ, 'ROS_DOMAIN_ID': str(ros_domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    # Held until the probe listens: at 8x real time the lift alone would have put the blimp on the
+    # ceiling during discovery, where no command moves it up.
     proc = subprocess.Popen([sys.executable, '-m', 'blimp_learning.ros.sim_node', '--ros-args',
-                             '-p', f'real_time_factor:={SIM_RTF}'],
+                             '-p', f'real_time_factor:={SIM_RTF}', '-p', 'wait_for_subscribers:=1'],
                             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')   # read by rclpy.init below
     context = Context()

@@ -108,7 +108,8 @@ def test_two_namespaces_run_two_loops_without_cross_talk(graph, tmp_path):
 
     bag = open_bag(tmp_path / 'bag2')
     assert {'/blimp2/blimp/state', '/blimp2/blimp/motor_cmd', '/blimp2/blimp/learner/target',
-            '/blimp2/blimp/learner/jacobians', '/diagnostics', '/clock'} == set(bag.topics)
+            '/blimp2/blimp/learner/jacobians', '/blimp2/blimp/contact', '/diagnostics',
+            '/clock'} == set(bag.topics)
     recorded = {tuple(msgs.state_from_msg(m)[1]) for m in _decoded(bag, '/blimp2/blimp/state')}
     assert recorded and recorded <= states['/blimp2']
 

@@ -13,7 +13,7 @@ from entry_points import executable
 
 from blimp_learning.bag.reader import open_bag, read_run
 from blimp_learning.bag.writer import TYPESTORE, BagWriteError, BagWriter
-from blimp_learning.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
+from blimp_learning.contract import CLOCK, COMMAND, CONTACT, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
 from blimp_learning.ros import msgs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -35,6 +35,13 @@ def contract_publishers(node, topics=tuple(CONTRACT), depth_min=1):
     return {t: node.create_publisher(message_class(CONTRACT[t].msgtype), t,
                                      rclpy_qos(CONTRACT[t].qos, depth_min=depth_min))
             for t in topics}
+
+
+def contact_msg(t_ns):
+    from std_msgs.msg import Header
+    msg = Header(frame_id='ceiling')
+    msg.stamp.sec, msg.stamp.nanosec = divmod(t_ns, 1_000_000_000)
+    return msg
 
 
 def clock_msg(t_ns):
@@ -94,7 +101,9 @@ def record_run(graph, output_dir, n_states=N_STATES):
     sent = {TARGET: [(0, TARGET_MSG)], JACOBIANS: [(0, JACOBIAN_MSG)]}
     for k in range(n_states):
         t = (k + 1) * DT_NS
-        for topic, msg in [(CLOCK, clock_msg(t)), (STATE, state_of(k)), (COMMAND, command_of(k))] + (
+        contact = [(CONTACT, contact_msg(t))] if k % 25 == 3 else []   # before the state it ends
+        loop = [(CLOCK, clock_msg(t)), *contact, (STATE, state_of(k)), (COMMAND, command_of(k))]
+        for topic, msg in loop + (
                 [(DIAGNOSTICS, diag_msg(k))] if k % 20 == 0 else []):
             pubs[topic].publish(msg)
             spin_until_idle(graph.executor)
@@ -119,6 +128,9 @@ def assert_same(decoded, sent):
         assert [d.label for d in decoded.layout.dim] == [d.label for d in sent.layout.dim]
     elif hasattr(sent, 'clock'):
         assert (decoded.clock.sec, decoded.clock.nanosec) == (sent.clock.sec, sent.clock.nanosec)
+    elif hasattr(sent, 'frame_id'):   # a contact's Header
+        assert (decoded.stamp.sec, decoded.stamp.nanosec, decoded.frame_id) == \
+            (sent.stamp.sec, sent.stamp.nanosec, sent.frame_id)
     else:
         assert [(kv.key, kv.value) for kv in decoded.status[0].values] == \
             [(kv.key, kv.value) for kv in sent.status[0].values]
