@@ -22,7 +22,7 @@ DEPENDENCY = {
     'yaml': 'python3-yaml', 'pytest': 'python3-pytest', 'catkin_pkg': 'python3-catkin-pkg',
     'sklearn': 'python3-sklearn',
     'control': 'pip:control', 'mcap': 'pip:mcap', 'rosbags': 'pip:rosbags',
-    'threadpoolctl': 'pip:threadpoolctl', 'mcap_ros2': 'pip:mcap-ros2-support',
+    'threadpoolctl': 'pip:threadpoolctl', 'mcap_ros2': 'pip:mcap-ros2-support', 'osqp': 'pip:osqp',
 }
 #: Used by the tests without an import: the pytest.ini timeout, the lint test, test_colcon.py.
 TEST_TOOLS = {'python3-pytest-timeout': 'timeout =', 'pip:ruff': "'ruff'",
