@@ -1,0 +1,397 @@
+"""Constrained MPC of the heave loop on the learned model's linearisation (docs/architecture.md §3).
+
+The learner publishes, at its target x* = [s*, a*], the discrete model
+s' ≈ f* + A (s − s*) + B (a − a*) (state s = [h, ḣ], action a). Every period the tracker
+solves, with OSQP, over states s_1..s_N, actions a_0..a_{N−1} and slacks e_1..e_N:
+
+    min  Σ_k (s_k − s*)ᵀ W_k (s_k − s*) + R (a_k − a_ref)² + R_Δ (a_k − a_{k−1})² + ρ Σ_k 1ᵀ(e_k + e_k²)
+    s.t. s_{k+1} = f* + A (s_k − s*) + B (a_k − a*),   a_min ≤ a_k ≤ a_max,
+         lo − e_k ≤ s_k ≤ hi + e_k,   e_k ≥ 0
+
+with s_0 the measured state (never bounded) and a_{−1} the previous command. The state box is
+soft (ρ = ``slack_weight``): a hard bound on s_1 would be infeasible for any measured state too
+fast to be brought inside in one period. The QP is built once; each period only ``update``s
+q, l, u (Px and Ax on a new model or weights), warm-started, with the sparsity pattern kept.
+
+* Target at rest (|ḣ*| ≤ ``min_speed``): W_k = Q, W_N = the discrete Riccati solution of
+  (A, B, Q, R), a_ref = LQRTracker's feed-forward a* + B⁺(s* − f*): with no constraint active
+  the first action is the LQR law.
+* Target at speed: s* is no fixed point. ``reference='arrival'`` weighs s* at one step only,
+  the planned arrival k_a, with ``arrival_weight``·diag(1/tolerance²); elsewhere only the box
+  and R (a − a*)² act, so the plan runs up, passes s* and brakes for the box. k_a starts at
+  ⌈T/dt⌉, T the minimum time of a double integrator of acceleration
+  α = |B_ḣ|(a_max − a_min)/(2·dt·``arrival_scale``) from s to s*; it counts down while the plan
+  arrives within tolerance, else slips a period (to at most N: a target out of reach within the
+  horizon is waited for at the plan's best start), and is predicted again after a miss.
+  ``'every_step'`` weighs s* at every step (W_N = Riccati), the LQR's cost. Measured
+  (bench/bench_control.py, BlimpHeave.realistic on its own linearisation at 240 targets):
+  'arrival' reached 115, 'every_step' 45, LQRTracker 78, past |h| = 1.1 m in 2.6 %, 0.5 %
+  and 15 % of the periods.
+
+Within ``tolerance`` of s* the tracker applies a* (LQRTracker's rule). A failed solve (status
+other than solved, or a non-finite result) applies the last solved plan's action for this
+period, then, with no plan left, ``safe_command``; ``counts`` tallies each outcome and status.
+"""
+import math
+import time
+from collections import Counter, deque
+from dataclasses import dataclass, replace
+from typing import Optional, Tuple
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+REFERENCES = ('arrival', 'every_step')
+#: Settings OSQP takes after setup; a change of any other field rebuilds the QP.
+SOLVER_FIELDS = ('max_iter', 'time_limit', 'eps_abs', 'eps_rel', 'warm_start')
+
+
+@dataclass(frozen=True)
+class MPCParams:
+    """The MPC's settings: the controller's parameters ``mpc.<field>`` (module docstring).
+
+    horizon : N steps, N·dt ≥ 3 s: the blimp needs 3 s to stop from 0.3 m/s upward, 4.5 s from 0.5.
+    Q : state weight, 2 values (diagonal) or 4 (row-major); R : action weight.
+    R_delta : weight of (a_k − a_{k−1})². slack_weight : ρ, linear and quadratic, per slack.
+    reference : 'arrival' or 'every_step', for targets at speed; min_speed : |ḣ*| [m/s] up to
+        which a target is at rest. arrival_scale : > 1 lengthens the predicted run.
+    arrival_weight : the cost of one tolerance of error at the planned arrival.
+    max_iter, time_limit [s], eps_abs, eps_rel, warm_start : OSQP's settings.
+    """
+
+    horizon: int = 16
+    Q: tuple = (10.0, 1.0)
+    R: float = 1.0
+    R_delta: float = 0.5
+    slack_weight: float = 1000.0
+    reference: str = 'arrival'
+    min_speed: float = 0.1
+    arrival_scale: float = 1.5
+    arrival_weight: float = 3.0
+    max_iter: int = 4000
+    time_limit: float = 0.05
+    eps_abs: float = 1e-4
+    eps_rel: float = 1e-4
+    warm_start: bool = True
+
+    def weights(self) -> np.ndarray:
+        """The (2, 2) Q; ValueError 'parameter mpc.Q: ...' for a wrong number of values."""
+        from blimp_learning.control.lqr import weight_matrix
+        return weight_matrix(self.Q, 2, 'mpc.Q')
+
+    def validate(self) -> 'MPCParams':
+        """Raise ValueError naming the first bad field (``parameter mpc.<field>: ...``); return self."""
+        def positive(v):
+            return isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+
+        def non_negative(v):
+            return isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
+
+        Q = self.weights()
+        psd = bool(np.all(np.isfinite(Q)) and np.allclose(Q, Q.T)) and np.linalg.eigvalsh(Q).min() >= -1e-12
+        checks = [
+            ('horizon', isinstance(self.horizon, int) and self.horizon >= 2, 'must be an integer >= 2'),
+            ('Q', psd, 'must be finite, symmetric positive semi-definite'),
+            ('R', positive(self.R), 'must be positive and finite'),
+            ('R_delta', non_negative(self.R_delta), 'must be finite and non-negative'),
+            ('slack_weight', positive(self.slack_weight), 'must be positive and finite'),
+            ('reference', self.reference in REFERENCES, f'must be one of {list(REFERENCES)}'),
+            ('min_speed', non_negative(self.min_speed), 'must be finite and non-negative'),
+            ('arrival_scale', positive(self.arrival_scale), 'must be positive and finite'),
+            ('arrival_weight', positive(self.arrival_weight), 'must be positive and finite'),
+            ('max_iter', isinstance(self.max_iter, int) and self.max_iter >= 1, 'must be an integer >= 1'),
+            ('time_limit', positive(self.time_limit), 'must be positive and finite [s]'),
+            ('eps_abs', non_negative(self.eps_abs), 'must be finite and non-negative'),
+            ('eps_rel', non_negative(self.eps_rel) and self.eps_abs + self.eps_rel > 0,
+             'must be finite and non-negative, and not 0 with eps_abs 0'),
+        ]
+        for name, ok, why in checks:
+            if not ok:
+                raise ValueError(f'parameter mpc.{name}: {why}')
+        return self
+
+    def solver_settings(self) -> dict:
+        """OSQP's settings of these parameters."""
+        return dict(max_iter=self.max_iter, time_limit=self.time_limit, eps_abs=self.eps_abs,
+                    eps_rel=self.eps_rel, warm_starting=self.warm_start)
+
+
+@dataclass
+class MPCModel:
+    """One target's affine model, its terminal weight and the action reference."""
+
+    A: np.ndarray        # (2, 2)
+    B: np.ndarray        # (2, 1)
+    f: np.ndarray        # (2,)
+    s_star: np.ndarray   # (2,)
+    a_star: np.ndarray   # (1,)
+    P: np.ndarray        # (2, 2) discrete Riccati solution of (A, B, Q, R)
+    a_ref: float         # a* at speed, the feed-forward a* + B⁺(s* − f*) at rest
+    at_speed: bool
+    accel: float         # α of the arrival prediction [m/s²]
+
+
+def min_time(h0: float, v0: float, h1: float, v1: float, accel: float) -> float:
+    """Minimum time [s] from (h0, v0) to (h1, v1) of ḧ = u, |u| ≤ accel (bang-bang, one switch)."""
+    best = math.inf
+    for u in ((accel, -accel) if accel > 0 else ()):
+        vm2 = u * (h1 - h0) + 0.5 * (v0 * v0 + v1 * v1)   # speed² at the switch
+        for vm in ((math.sqrt(vm2), -math.sqrt(vm2)) if vm2 >= 0 else ()):
+            t1, t2 = (vm - v0) / u, (vm - v1) / u
+            if t1 >= -1e-12 and t2 >= -1e-12:
+                best = min(best, t1 + t2)
+    return best
+
+
+def time_summary(times) -> Tuple[float, float]:
+    """(mean, p99) of a sequence of durations, in their unit; (nan, nan) if empty."""
+    t = np.asarray(times, dtype=float)
+    return (float(t.mean()), float(np.percentile(t, 99))) if t.size else (math.nan, math.nan)
+
+
+def _status_name(status_val: int) -> str:
+    try:
+        return osqp.SolverStatus(status_val).name.removeprefix('OSQP_').lower()
+    except ValueError:
+        return f'status_{status_val}'
+
+
+def _pattern(mask: np.ndarray) -> tuple:
+    """(rows, cols, indptr, shape) of the CSC nonzeros of ``mask``: the fixed sparsity pattern."""
+    csc = sp.csc_matrix(mask != 0)
+    csc.sort_indices()
+    cols = np.repeat(np.arange(mask.shape[1]), np.diff(csc.indptr))
+    return csc.indices.copy(), cols, csc.indptr.copy(), mask.shape
+
+
+class MPCTracker:
+    """Plans N steps on the learned linearisation; LQRTracker's ``set_model``, ``command``, ``reached``.
+
+    Parameters
+    ----------
+    params : MPCParams.
+    tolerance : (2,) per-state distance |s − s*| under which s counts as reached.
+    a_min, a_max : hard action limits.
+    dt : state period [s]. box_lo, box_hi : (2,) soft state box [h, ḣ].
+    safe_command : the action after a failed solve with no plan left.
+
+    """
+
+    def __init__(self, params: MPCParams = MPCParams(), tolerance=(0.05, 0.05), a_min: float = -1.0,
+                 a_max: float = 1.0, *, dt: float = 0.25, box_lo=(-1.0, -0.6), box_hi=(1.0, 0.6),
+                 safe_command: float = 0.0):
+        self.tolerance = np.asarray(tolerance, dtype=float)
+        self.box_lo, self.box_hi = np.asarray(box_lo, dtype=float), np.asarray(box_hi, dtype=float)
+        checks = [
+            ('tolerance', self.tolerance.shape == (2,) and bool(np.all(self.tolerance > 0)),
+             'must be 2 positive values'),
+            ('a_min', a_min < a_max, 'must be below a_max'),
+            ('dt', math.isfinite(dt) and dt > 0, 'must be positive and finite'),
+            ('box_hi', self.box_lo.shape == self.box_hi.shape == (2,)
+             and bool(np.all(self.box_hi > self.box_lo)), 'must exceed box_lo in every entry (2 values)'),
+            ('safe_command', a_min <= safe_command <= a_max, 'must be within [a_min, a_max]'),
+        ]
+        for name, ok, why in checks:
+            if not ok:
+                raise ValueError(f'{name}: {why}')
+        self.a_min, self.a_max, self.dt = float(a_min), float(a_max), float(dt)
+        self.safe_command = float(safe_command)
+        self.law: Optional[MPCModel] = None
+        self.phase = 'direct'
+        self.phase_counts: Counter = Counter()          # commands per phase (diagnostics)
+        self.counts: Counter = Counter()                # solve outcomes and OSQP statuses
+        self.solve_times: deque = deque(maxlen=10000)   # [s] per solve, update + solve
+        self.iterations: deque = deque(maxlen=10000)
+        self.last_command: Optional[float] = None
+        self.plan: Optional[np.ndarray] = None          # (N,) actions of the last solved QP
+        self.plan_age = 0                               # periods since it was solved
+        self.arrival = 0                                # steps to the planned arrival (< 1: predict)
+        self.configure(params)
+
+    def configure(self, params: MPCParams) -> None:
+        """New settings (ValueError naming a bad one); the plan is kept, the QP rebuilt if needed."""
+        params.validate()
+        old, self.params = getattr(self, 'params', None), params
+        if old is not None and self._solver is not None and replace(old, **{
+                k: getattr(params, k) for k in SOLVER_FIELDS}) == params:
+            self._solver.update_settings(**params.solver_settings())
+            return
+        self.Q, self.R, self.N = params.weights(), float(params.R), params.horizon
+        N = self.N   # variables z = [s_1..s_N | a_0..a_{N−1} | e_1..e_N]
+        self._iS, self._iU, self._iE = slice(0, 2 * N), slice(2 * N, 3 * N), slice(3 * N, 5 * N)
+        self._P_pattern = _pattern(np.triu(self._hessian([np.ones((2, 2))] * N, 1.0)))
+        self._A_pattern = _pattern(self._constraint_matrix(np.ones((2, 2)), np.ones((2, 1))))
+        self._solver, self._weights_key = None, None
+        if self.plan is not None and self.plan.size != N:
+            self.plan = None
+        if self.law is not None:
+            law = self.law
+            self.set_model(law.A, law.B, law.f, law.s_star, law.a_star)
+
+    # --- the QP's matrices: dense, gathered at the fixed sparsity pattern ------------------------
+
+    def _hessian(self, W, R_delta: float) -> np.ndarray:
+        """OSQP's P (twice the cost's quadratic form) for the state weights W_1..W_N."""
+        N = self.N
+        H = np.zeros((5 * N, 5 * N))
+        for k in range(N):
+            H[2 * k:2 * k + 2, 2 * k:2 * k + 2] = W[k]
+        iu, ie = np.arange(2 * N, 3 * N), np.arange(3 * N, 5 * N)
+        H[iu, iu] = self.R + R_delta * np.r_[np.full(N - 1, 2.0), 1.0]   # a_k in two Δ terms, a_{N−1} in one
+        H[iu[1:], iu[:-1]] = H[iu[:-1], iu[1:]] = -R_delta
+        H[ie, ie] = self.params.slack_weight
+        return 2.0 * H
+
+    def _constraint_matrix(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
+        """Rows: s_{k+1} − A s_k − B a_k; s + e (≥ lo); s − e (≤ hi); e (≥ 0); a (in limits)."""
+        N, eye = self.N, np.eye(2 * self.N)
+        M = np.zeros((9 * N, 5 * N))
+        for k in range(N):
+            M[2 * k:2 * k + 2, 2 * k:2 * k + 2] = np.eye(2)
+            if k:
+                M[2 * k:2 * k + 2, 2 * k - 2:2 * k] = -A
+            M[2 * k:2 * k + 2, 2 * N + k] = -B[:, 0]
+        M[2 * N:4 * N, self._iS], M[2 * N:4 * N, self._iE] = eye, eye
+        M[4 * N:6 * N, self._iS], M[4 * N:6 * N, self._iE] = eye, -eye
+        M[6 * N:8 * N, self._iE] = eye
+        M[8 * N:, self._iU] = np.eye(N)
+        return M
+
+    def _state_weights(self, s: np.ndarray) -> Tuple[list, int]:
+        """W_1..W_N and the arrival step k_a (0: s* weighted at every step)."""
+        law, N = self.law, self.N
+        if not law.at_speed or self.params.reference == 'every_step':
+            return [self.Q] * (N - 1) + [law.P], 0
+        if self.arrival < 1:       # a new target, or the last arrival passed unreached
+            T = min_time(s[0], s[1], law.s_star[0], law.s_star[1], law.accel)
+            self.arrival = int(np.clip(math.ceil(T / self.dt - 1e-9), 1, N)) if math.isfinite(T) else N
+        Wa = self.params.arrival_weight * np.diag(1.0 / self.tolerance ** 2)
+        return [Wa if k == self.arrival else np.zeros((2, 2)) for k in range(1, N + 1)], self.arrival
+
+    # --- the tracker's interface -------------------------------------------------------------------
+
+    def set_model(self, A, B, f, s_star, a_star) -> MPCModel:
+        """Keep the model s' ≈ f + A (s − s*) + B (a − a*); ModelRejected (law dropped) if unusable.
+
+        A re-publication of the same target (a refreshed linearisation) keeps the planned arrival.
+        """
+        import control
+
+        from blimp_learning.control.lqr import ModelRejected
+        previous, self.law = self.law, None
+        A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
+        B = B.reshape(-1, 1) if B.ndim == 1 else B
+        f, s_star, a_star = (np.ravel(np.asarray(v, dtype=float)) for v in (f, s_star, a_star))
+        if A.shape != (2, 2) or B.shape != (2, 1) or f.size != 2 or s_star.size != 2 or a_star.size != 1:
+            raise ModelRejected('model shapes do not match the heave loop (2 states, 1 action)')
+        if not all(np.all(np.isfinite(v)) for v in (A, B, f, s_star, a_star)):
+            raise ModelRejected('model has non-finite values')
+        if np.linalg.matrix_rank(control.ctrb(A, B)) < 2:
+            raise ModelRejected('(A, B) is not controllable')
+        try:
+            P = np.asarray(control.dare(A, B, self.Q, np.array([[self.R]]))[0], dtype=float)
+        except Exception as exc:  # python-control raises several types for unsolvable Riccati
+            raise ModelRejected(f'dare failed: {exc}') from exc
+        if not np.all(np.isfinite(P)):
+            raise ModelRejected('dare returned a non-finite solution')
+        at_speed = abs(s_star[1]) > self.params.min_speed
+        u_ff = float(a_star[0] + (np.linalg.pinv(B) @ (s_star - f))[0])
+        a_ref = float(np.clip(a_star[0] if at_speed else u_ff, self.a_min, self.a_max))
+        accel = float(abs(B[1, 0]) * (self.a_max - self.a_min) / (2 * self.dt * self.params.arrival_scale))
+        law = MPCModel(A, B, f, s_star, a_star, 0.5 * (P + P.T), a_ref, at_speed, accel)
+        Ax = self._constraint_matrix(A, B)[self._A_pattern[0], self._A_pattern[1]]
+        if self._solver is None:
+            rows, _, indptr, shape = self._P_pattern
+            Px = self._hessian([law.P] * self.N, self.params.R_delta)[rows, self._P_pattern[1]]
+            P_csc = sp.csc_matrix((Px, rows, indptr), shape=shape)
+            A_csc = sp.csc_matrix((Ax, self._A_pattern[0], self._A_pattern[2]), shape=self._A_pattern[3])
+            self._solver = osqp.OSQP()
+            inf = np.full(9 * self.N, np.inf)
+            self._solver.setup(P_csc, np.zeros(5 * self.N), A_csc, -inf, inf, verbose=False, polishing=False,
+                               **self.params.solver_settings())
+        else:
+            self._solver.update(Ax=Ax)
+        self._weights_key = None                 # P (Riccati) changed: Px at the next solve
+        if previous is None or not (np.array_equal(previous.s_star, s_star)
+                                    and np.array_equal(previous.a_star, a_star)):
+            self.arrival = 0
+        self.phase = self.params.reference if at_speed else 'direct'
+        self.law = law
+        return law
+
+    def reached(self, s) -> bool:
+        """Whether s is within tolerance of the current s*."""
+        if self.law is None:
+            return False
+        return bool(np.all(np.abs(np.asarray(s, dtype=float) - self.law.s_star) <= self.tolerance))
+
+    def command(self, s, a_prev: Optional[float] = None) -> Tuple[np.ndarray, bool]:
+        """(a, reached) for state s: a* when reached, else the plan's first action or a fallback.
+
+        a_prev : the command applied last period (R_Δ's a_{−1}); None: this tracker's last one.
+        """
+        if self.law is None:
+            raise RuntimeError('no model: call set_model first')
+        s = np.asarray(s, dtype=float)
+        self.phase_counts[self.phase] += 1
+        self.plan_age += 1
+        self.arrival -= 1
+        if self.reached(s):
+            return self._out(float(np.clip(self.law.a_star[0], self.a_min, self.a_max))), True
+        if not np.all(np.isfinite(s)):
+            self.counts['non_finite_state'] += 1
+            return self._fallback(), False
+        a_prev = self.last_command if a_prev is None else float(a_prev)
+        a = self._solve(s, self.law.a_ref if a_prev is None or not math.isfinite(a_prev) else a_prev)
+        return (self._fallback() if a is None else self._out(a)), False
+
+    def _solve(self, s: np.ndarray, a_prev: float) -> Optional[float]:
+        law, p, N = self.law, self.params, self.N
+        t0 = time.perf_counter()
+        W, k_a = self._state_weights(s)
+        update = {}
+        if k_a != self._weights_key:             # a refactorisation: only when the weights move
+            update['Px'] = self._hessian(W, p.R_delta)[self._P_pattern[0], self._P_pattern[1]]
+            self._weights_key = k_a
+        q = np.zeros(5 * N)
+        q[self._iS] = np.concatenate([-2.0 * w @ law.s_star for w in W])
+        q[self._iU] = -2.0 * self.R * law.a_ref
+        q[2 * N] -= 2.0 * p.R_delta * a_prev
+        q[self._iE] = p.slack_weight
+        rhs = np.tile(law.f - law.A @ law.s_star - law.B[:, 0] * law.a_star[0], N)
+        rhs[:2] += law.A @ s
+        inf = np.full(2 * N, np.inf)
+        lo = np.r_[rhs, np.tile(self.box_lo, N), -inf, np.zeros(2 * N), np.full(N, self.a_min)]
+        hi = np.r_[rhs, inf, np.tile(self.box_hi, N), inf, np.full(N, self.a_max)]
+        self._solver.update(q=q, l=lo, u=hi, **update)
+        res = self._solver.solve(raise_error=False)
+        self.solve_times.append(time.perf_counter() - t0)
+        self.iterations.append(res.info.iter)
+        status = _status_name(res.info.status_val)
+        x = None if res.x is None else np.asarray(res.x, dtype=float)
+        if status != 'solved' or x is None or not np.all(np.isfinite(x)):
+            self.counts[status if status != 'solved' else 'non_finite_result'] += 1
+            return None
+        self.counts['solved'] += 1
+        if 0 < k_a < N and np.any(np.abs(x[2 * k_a - 2:2 * k_a] - law.s_star) > self.tolerance):
+            self.arrival = k_a + 1               # not reachable this soon: the arrival slips a period
+        self.plan, self.plan_age = np.clip(x[self._iU], self.a_min, self.a_max), 0
+        return float(self.plan[0])
+
+    def _fallback(self) -> np.ndarray:
+        """The last plan's action for this period, or the safe command once the plan is used up."""
+        if self.plan is not None and self.plan_age < self.plan.size:
+            self.counts['reused_plan'] += 1
+            return self._out(float(self.plan[self.plan_age]))
+        self.plan = None
+        self.counts['safe_command'] += 1
+        return self._out(float(self.safe_command))
+
+    def _out(self, a: float) -> np.ndarray:
+        self.last_command = a
+        return np.array([a])
+
+    def solve_time_summary(self) -> Tuple[float, float]:
+        """(mean, p99) of the recorded solve times [s]."""
+        return time_summary(self.solve_times)

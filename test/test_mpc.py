@@ -1,0 +1,218 @@
+"""MPC tracker: feasibility outside the box, LQR agreement, limits and box on the blimp, failures."""
+from dataclasses import replace
+
+import control
+import numpy as np
+import pytest
+
+from blimp_learning.control.lqr import ModelRejected
+from blimp_learning.control.mpc import MPCParams, MPCTracker, min_time, time_summary
+from blimp_sim.dynamics import BlimpHeave
+
+DT = 0.25
+A0 = np.array([[1.0, DT], [0.0, 1.0]])   # the nominal prior model (config/learner.yaml)
+B0 = np.array([[0.0049], [0.04]])
+
+
+def random_model(rng):
+    """A plausible learned linearisation: A near [[1, dt], [0, 0.97]], B near [[0], [0.04]]."""
+    A = np.array([[1.0, DT], [0.0, 0.97]]) + rng.normal(0, [[0.01, 0.01], [0.02, 0.03]])
+    B = np.array([[0.0], [0.04]]) + rng.normal(0, [[0.002], [0.008]])
+    return A, B
+
+
+def plant_linearisation(model, s_star, a_star, eps=1e-5):
+    """Finite-difference linearisation of the noise-free BlimpHeave at x*, the motor settled on a*."""
+    def f(s, a):
+        return model.transitions(np.concatenate([s, a])[None], noise_free=True)[0]
+    s_star, a_star = np.asarray(s_star, float), np.asarray(a_star, float)
+    f0 = f(s_star, a_star)
+    A = np.column_stack([(f(s_star + eps * e, a_star) - f0) / eps for e in np.eye(2)])
+    return A, ((f(s_star, a_star + eps) - f0) / eps).reshape(2, 1), f0
+
+
+def fly(tracker, s0, a0, s_star, a_star, periods, rng=None, republish=10):
+    """Closed loop on BlimpHeave.realistic, the target re-published (re-linearised) every ``republish``."""
+    model = BlimpHeave.realistic()
+    full = model.full_state(np.asarray(s0, float), a0)
+    states, commands = [], []
+    for k in range(periods):
+        if k % republish == 0:
+            tracker.set_model(*plant_linearisation(model, s_star, a_star), s_star, a_star)
+        a, _ = tracker.command(full[:2])
+        commands.append(a[0])
+        full = model.step(full, a, rng=rng, noise_free=rng is None)
+        states.append(full[:2])
+    return np.array(states), np.array(commands)
+
+
+# --- 1. never infeasible ----------------------------------------------------------------------------
+
+def test_states_outside_the_box_never_make_the_qp_infeasible():
+    rng = np.random.default_rng(0)
+    tr = MPCTracker()
+    solves = 0
+    for _ in range(40):
+        A, B = random_model(rng)
+        s_star = rng.uniform([-0.9, -0.5], [0.9, 0.5])
+        a_star = rng.uniform(-1, 1, 1)
+        tr.set_model(A, B, s_star + rng.normal(0, 0.02, 2), s_star, a_star)
+        states = [[2.0, 1.0], [-2.0, -1.0]] + rng.uniform([-3, -2], [3, 2], (10, 2)).tolist()
+        for s in states:
+            a, reached = tr.command(s)
+            solves += 1
+            assert not reached and a.shape == (1,) and -1.0 <= a[0] <= 1.0
+    assert tr.counts['solved'] == solves, tr.counts
+    assert not any('infeasible' in k for k in tr.counts)
+
+
+# --- 2. the LQR law when no constraint is active ----------------------------------------------------
+
+@pytest.mark.parametrize('offset', [0.0, 0.2])
+def test_unconstrained_first_action_is_the_lqr_law(offset):
+    # Terminal cost = the discrete Riccati solution: the finite-horizon plan's first action is the
+    # infinite-horizon LQR's. f* = s* + B·offset puts the hold command at a* − offset.
+    A, B = np.array([[1.0, DT], [0.0, 0.97]]), np.array([[0.0049], [0.04]])
+    Q, R = np.diag([10.0, 1.0]), np.array([[1.0]])
+    params = MPCParams(horizon=40, R_delta=0.0, eps_abs=1e-9, eps_rel=1e-9)
+    tr = MPCTracker(params, box_lo=(-10, -10), box_hi=(10, 10))
+    s_star, a_star = np.array([0.1, 0.0]), np.array([0.05])
+    tr.set_model(A, B, s_star + B[:, 0] * offset, s_star, a_star)
+    K = control.dlqr(A, B, Q, R)[0]
+    for s in ([0.2, 0.05], [0.0, -0.1], [0.3, 0.0]):
+        a, _ = tr.command(s)
+        expected = a_star - offset - K @ (np.array(s) - s_star)
+        assert abs(expected[0]) < 1.0                                 # the limits are not active
+        np.testing.assert_allclose(a, expected, atol=1e-4)
+
+
+def test_with_a_previous_command_the_change_is_penalised():
+    tr = MPCTracker(MPCParams(R_delta=0.0))
+    tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
+    a_free = tr.command([0.3, 0.0], a_prev=0.5)[0][0]
+    tr = MPCTracker(MPCParams(R_delta=5.0))
+    tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
+    a_smooth = tr.command([0.3, 0.0], a_prev=0.5)[0][0]
+    assert a_free < a_smooth < 0.5
+
+
+# --- 3. action limits and the soft box on the blimp -------------------------------------------------
+
+def test_from_fast_upward_near_the_top_it_brakes_at_once_with_full_authority():
+    # From h = 0.9 m at 0.5 m/s upward no command stops the blimp below 1.1 m: a = −1 throughout
+    # stops it at 1.98 m (weak reverse thrust, lift). The MPC must do just that, then come back.
+    model = BlimpHeave.realistic()
+    full, h_bound = model.full_state(np.array([0.9, 0.5]), 0.5), 0.9
+    while full[1] > 0:
+        full = model.step(full, np.array([-1.0]), noise_free=True)
+        h_bound = max(h_bound, full[0])
+    for s_star, a_star in (([0.5, 0.0], [-0.11]), ([0.95, 0.55], [0.75])):
+        states, commands = fly(MPCTracker(), [0.9, 0.5], 0.5, s_star, a_star, 80)
+        stop = int(np.argmax(states[:, 1] <= 0))                    # the first period at rest
+        np.testing.assert_allclose(commands[:stop + 1], -1.0, atol=1e-3)
+        assert states[:, 0].max() == pytest.approx(h_bound, abs=1e-3)
+        assert np.all(np.abs(commands) <= 1.0)
+        assert abs(states[-1, 0]) <= 1.0                              # back inside the box
+
+
+@pytest.mark.parametrize('s0', [[0.0, 0.0], [0.5, 0.0], [-0.8, 0.3], [0.8, 0.2]])
+def test_an_edge_target_at_full_speed_never_takes_the_blimp_past_the_wall(s0):
+    # h* = 0.95 m at 0.55 m/s upward cannot be reached without coasting to ≈ 2 m: the soft box
+    # keeps the blimp below the wall at 1.1 m while the target is asked for 50 s.
+    states, commands = fly(MPCTracker(), s0, 0.0, [0.95, 0.55], [0.75], 200, rng=np.random.default_rng(0))
+    assert states[:, 0].max() <= 1.1
+    assert np.all(np.abs(commands) <= 1.0)
+
+
+@pytest.mark.parametrize('s_star,a_star,s0', [
+    ([0.0, 0.3], [0.3], [-0.6, 0.0]),
+    ([0.3, 0.3], [0.6], [0.5, 0.0]),      # from the wrong side: the plan runs up from below
+    ([0.0, -0.3], [-0.5], [0.6, 0.0]),
+])
+def test_arrival_plans_the_run_up_and_reaches_a_target_at_speed(s_star, a_star, s0):
+    tr = MPCTracker()
+    model = BlimpHeave.realistic()
+    tr.set_model(*plant_linearisation(model, s_star, a_star), s_star, a_star)
+    full = model.full_state(np.array(s0), 0.0)
+    for _ in range(60):
+        a, reached = tr.command(full[:2])
+        if reached:
+            break
+        full = model.step(full, a, noise_free=True)
+    assert reached, f'not reached; final state {full[:2]}'
+    np.testing.assert_array_equal(a, a_star)
+    assert tr.phase == 'arrival' and tr.counts['solved'] > 0
+
+
+def test_at_the_target_it_applies_a_star():
+    tr = MPCTracker()
+    tr.set_model(A0, B0, A0 @ [0.2, 0.0] + B0[:, 0] * 0.1, [0.2, 0.0], [0.1])
+    assert tr.reached([0.23, 0.04]) and not tr.reached([0.26, 0.0])
+    a, reached = tr.command([0.23, 0.04])
+    assert reached and a[0] == 0.1
+
+
+# --- 4. failures: reused plan, then the safe command ------------------------------------------------
+
+def test_a_failed_solve_reuses_the_plan_then_gives_the_safe_command():
+    tr = MPCTracker(safe_command=-0.1)
+    tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
+    tr.command([0.5, 0.0])
+    plan = tr.plan.copy()
+    tr.configure(replace(tr.params, max_iter=1))            # one ADMM iteration: never converges
+    got = [tr.command([0.5 + 0.05 * k, 0.1])[0][0] for k in range(1, tr.N + 2)]
+    np.testing.assert_array_equal(got[:tr.N - 1], plan[1:])
+    assert got[tr.N - 1:] == [-0.1, -0.1]
+    assert tr.counts['reused_plan'] == tr.N - 1 and tr.counts['safe_command'] == 2
+    assert tr.counts['max_iter_reached'] == tr.N + 1 and tr.counts['solved'] == 1
+    tr.configure(replace(tr.params, max_iter=4000))
+    tr.command([0.5, 0.0])
+    assert tr.counts['solved'] == 2 and tr.plan is not None
+
+
+def test_a_non_finite_state_reuses_the_plan_and_a_non_finite_model_is_rejected():
+    tr = MPCTracker()
+    tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
+    a0, _ = tr.command([0.5, 0.0])
+    a1, _ = tr.command([np.nan, 0.0])
+    assert a1[0] == tr.plan[1] and tr.counts['non_finite_state'] == 1 and tr.counts['reused_plan'] == 1
+    with pytest.raises(ModelRejected, match='non-finite'):
+        tr.set_model(np.array([[np.inf, DT], [0.0, 1.0]]), B0, np.zeros(2), np.zeros(2), [0.0])
+    assert tr.law is None
+    with pytest.raises(RuntimeError, match='set_model'):
+        tr.command([0.5, 0.0])
+    with pytest.raises(ModelRejected, match='controllable'):
+        tr.set_model(np.eye(2), np.zeros((2, 1)), np.zeros(2), np.zeros(2), [0.0])
+
+
+def test_solve_times_and_iterations_are_recorded():
+    tr = MPCTracker()
+    tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
+    for h in (-0.5, -0.25, 0.25, 0.5, 0.75):
+        tr.command([h, 0.0])
+    mean, p99 = tr.solve_time_summary()
+    assert len(tr.solve_times) == len(tr.iterations) == 5 and 0 < mean <= p99
+    assert np.isnan(time_summary([])[0])
+
+
+# --- settings ----------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize('field,value', [
+    ('horizon', 1), ('Q', (1.0, 2.0, 3.0)), ('Q', (1.0, -1.0)), ('R', 0.0), ('R_delta', -1.0),
+    ('slack_weight', float('nan')), ('reference', 'sometimes'), ('max_iter', 0), ('time_limit', 0.0),
+    ('arrival_weight', float('inf')), ('eps_rel', -1.0),
+])
+def test_bad_parameters_are_named(field, value):
+    with pytest.raises(ValueError, match=rf'^parameter mpc\.{field}: '):
+        MPCParams(**{field: value}).validate()
+
+
+def test_horizon_covers_three_seconds_by_default():
+    assert MPCParams().horizon * DT >= 3.0
+
+
+def test_min_time_of_the_double_integrator():
+    assert min_time(0.0, 0.0, 1.0, 0.0, 1.0) == pytest.approx(2.0)     # accelerate 1 s, brake 1 s
+    assert min_time(0.0, 0.0, 0.5, 1.0, 1.0) == pytest.approx(1.0)     # full acceleration only
+    assert min_time(0.0, 1.0, 0.0, -1.0, 1.0) == pytest.approx(2.0)    # reverse through the start
+    assert min_time(0.0, 0.0, 1.0, 0.0, 0.0) == np.inf
