@@ -7,6 +7,7 @@ import pytest
 
 from blimp_learning.control.lqr import ModelRejected
 from blimp_learning.control.mpc import MPCParams, MPCTracker, min_time, time_summary
+from blimp_learning.control.supervisor import Supervisor
 from blimp_sim.dynamics import BlimpHeave
 
 DT = 0.25
@@ -68,13 +69,14 @@ def test_states_outside_the_box_never_make_the_qp_infeasible():
 
 # --- 2. the LQR law when no constraint is active ----------------------------------------------------
 
-@pytest.mark.parametrize('offset', [0.0, 0.2])
-def test_unconstrained_first_action_is_the_lqr_law(offset):
-    # Terminal cost = the discrete Riccati solution: the finite-horizon plan's first action is the
-    # infinite-horizon LQR's. f* = s* + B·offset puts the hold command at a* − offset.
+@pytest.mark.parametrize('horizon,offset', [(4, 0.0), (4, 0.2), (40, 0.0)])
+def test_unconstrained_first_action_is_the_lqr_law(horizon, offset):
+    # Terminal cost = the discrete Riccati solution: the plan's first action is the infinite-horizon
+    # LQR's for any horizon (with Q as terminal cost, N = 4 is off by 0.44).
+    # f* = s* + B·offset puts the hold command at a* − offset.
     A, B = np.array([[1.0, DT], [0.0, 0.97]]), np.array([[0.0049], [0.04]])
     Q, R = np.diag([10.0, 1.0]), np.array([[1.0]])
-    params = MPCParams(horizon=40, R_delta=0.0, eps_abs=1e-9, eps_rel=1e-9)
+    params = MPCParams(horizon=horizon, R_delta=0.0, eps_abs=1e-9, eps_rel=1e-9)
     tr = MPCTracker(params, box_lo=(-10, -10), box_hi=(10, 10))
     s_star, a_star = np.array([0.1, 0.0]), np.array([0.05])
     tr.set_model(A, B, s_star + B[:, 0] * offset, s_star, a_star)
@@ -193,6 +195,17 @@ def test_solve_times_and_iterations_are_recorded():
     mean, p99 = tr.solve_time_summary()
     assert len(tr.solve_times) == len(tr.iterations) == 5 and 0 < mean <= p99
     assert np.isnan(time_summary([])[0])
+
+
+def test_it_drops_in_where_the_supervisor_uses_an_lqr_tracker():
+    sup = Supervisor(MPCTracker(), (-1.0, -0.6, -1.0), (1.0, 0.6, 1.0), safe_command=0.0, model_timeout=10.0)
+    sup.on_target(1.0, 7, np.array([0.3, 0.0]), np.array([0.0]))
+    sup.on_jacobians(1.0, 7, A0, B0, A0 @ [0.3, 0.0])
+    a = sup.command(1.5, np.array([0.0, 0.0]))
+    assert sup.fallback == '' and 0.0 < a[0] <= 1.0 and sup.tracker.counts['solved'] == 1
+    sup.on_target(2.0, 8, np.array([0.3, 0.0]), np.array([0.0]))
+    sup.on_jacobians(2.0, 8, np.full((2, 2), np.nan), B0, np.zeros(2))
+    assert sup.command(2.5, np.array([0.0, 0.0]))[0] == 0.0 and sup.fallback == 'rejected_model'
 
 
 # --- settings ----------------------------------------------------------------------------------------
