@@ -4,8 +4,9 @@ BlimpHeave.realistic (noise on), three flights of 80 targets, one after another 
 last left the blimp, each given up to 40 periods (10 s); the model at each target is the plant's
 own linearisation there (the learner at its best). Per controller: targets reached, reached
 without passing |h| = 1.1 m (the wall) on the way, max |h|, periods past the wall, and the cost
-of ``command`` per period. The LQR tracker shadows every MPC period on the same state, so both
-are timed under the same load.
+of ``command`` per period: wall time (perf_counter, what the period sees) and this thread's CPU
+time (thread_time: the cost without the other processes on a shared machine). The LQR tracker
+shadows every MPC period on the same state, so both are timed under the same load.
 
 Run: .venv/bin/python bench/bench_control.py
 """
@@ -37,7 +38,8 @@ def targets(n, seed=0):
 
 
 def fly(tracker, shadow=None, seeds=SEEDS):
-    out = dict(reached=0, safe_reached=0, h_max=0.0, past_wall=0, periods=0, times=[], shadow_times=[])
+    out = dict(reached=0, safe_reached=0, h_max=0.0, past_wall=0, periods=0, times=[], cpu=[],
+               shadow_times=[], shadow_cpu=[])
     for seed in seeds:
         model = BlimpHeave.realistic()
         rng = np.random.default_rng(100 + seed)
@@ -50,13 +52,15 @@ def fly(tracker, shadow=None, seeds=SEEDS):
             inside = True
             for _ in range(PERIODS):
                 s = full[:2]
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 a, reached = tracker.command(s)
                 out['times'].append(time.perf_counter() - t0)
+                out['cpu'].append(time.thread_time() - c0)
                 if shadow is not None:
-                    t0 = time.perf_counter()
+                    t0, c0 = time.perf_counter(), time.thread_time()
                     shadow.command(s)
                     out['shadow_times'].append(time.perf_counter() - t0)
+                    out['shadow_cpu'].append(time.thread_time() - c0)
                 if reached:
                     out['reached'] += 1
                     out['safe_reached'] += inside
@@ -78,25 +82,28 @@ def main():
     n = N_TARGETS * len(SEEDS)
     print(f'closed loop, BlimpHeave.realistic, {len(SEEDS)} x {N_TARGETS} targets (up to {PERIODS} periods '
           f'each), the plant\'s linearisation at each target; wall |h| = {WALL} m')
-    print(f'{"controller":34s} reached   in-wall  max|h|  past wall   mean ms  p99 ms  max ms  '
-          f'iters  LQR mean/p99 ms  MPC/LQR mean, p99')
+    print(f'{"controller":28s} reached  in-wall  max|h|  past wall   iters   command ms: wall mean  p99   max'
+          f'   CPU mean  p99 | LQR CPU mean  p99 | MPC/LQR CPU mean  p99')
     for name, params in (('MPC arrival', MPCParams()),
                          ('MPC every_step', MPCParams(reference='every_step')),
                          ('MPC arrival, no warm start', MPCParams(warm_start=False))):
         tr = MPCTracker(params)
         r = fly(tr, shadow=LQRTracker(np.diag([10.0, 1.0]), np.eye(1), (0.05, 0.05)))
         mean, p99, worst = ms(r['times'])
-        lq_mean, lq_p99, _ = ms(r['shadow_times'])
+        c_mean, c_p99, _ = ms(r['cpu'])
+        lq_mean, lq_p99, _ = ms(r['shadow_cpu'])
         failures = {k: v for k, v in tr.counts.items() if k != 'solved'}
-        print(f'{name:34s} {r["reached"]:3d}/{n}  {r["safe_reached"]:3d}     {r["h_max"]:5.2f}  '
-              f'{r["past_wall"]:4d}/{r["periods"]:4d}  {mean:7.2f}  {p99:6.2f}  {worst:6.1f}  '
-              f'{np.mean(tr.iterations):5.0f}  {lq_mean:6.3f} / {lq_p99:5.3f}  '
-              f'{mean / lq_mean:5.0f}x, {p99 / lq_p99:3.0f}x'
-              f'  {failures or ""}')
+        print(f'{name:28s} {r["reached"]:3d}/{n}  {r["safe_reached"]:3d}     {r["h_max"]:5.2f}  '
+              f'{r["past_wall"]:4d}/{r["periods"]:4d}  {np.mean(tr.iterations):5.0f}  '
+              f'{mean:20.2f} {p99:5.2f} {worst:5.1f}  {c_mean:8.2f} {c_p99:5.2f} | '
+              f'{lq_mean:12.3f} {lq_p99:5.3f} | {c_mean / lq_mean:13.0f}x {c_p99 / lq_p99:3.0f}x  '
+              f'{failures or ""}')
     r = fly(LQRTracker(np.diag([10.0, 1.0]), np.eye(1), (0.05, 0.05)))
     mean, p99, worst = ms(r['times'])
-    print(f'{"LQRTracker (run-up)":34s} {r["reached"]:3d}/{n}  {r["safe_reached"]:3d}     '
-          f'{r["h_max"]:5.2f}  {r["past_wall"]:4d}/{r["periods"]:4d}  {mean:7.3f}  {p99:6.3f}  {worst:6.2f}')
+    c_mean, c_p99, _ = ms(r['cpu'])
+    print(f'{"LQRTracker (run-up)":28s} {r["reached"]:3d}/{n}  {r["safe_reached"]:3d}     {r["h_max"]:5.2f}  '
+          f'{r["past_wall"]:4d}/{r["periods"]:4d}      -  {mean:20.2f} {p99:5.2f} {worst:5.1f}  '
+          f'{c_mean:8.2f} {c_p99:5.2f}')
 
 
 if __name__ == '__main__':

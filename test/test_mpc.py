@@ -111,7 +111,7 @@ def test_from_fast_upward_near_the_top_it_brakes_at_once_with_full_authority():
     for s_star, a_star in (([0.5, 0.0], [-0.11]), ([0.95, 0.55], [0.75])):
         states, commands = fly(MPCTracker(), [0.9, 0.5], 0.5, s_star, a_star, 80)
         stop = int(np.argmax(states[:, 1] <= 0))                    # the first period at rest
-        np.testing.assert_allclose(commands[:stop + 1], -1.0, atol=1e-3)
+        np.testing.assert_allclose(commands[:stop + 1], -1.0, atol=5e-3)    # OSQP eps 1e-3
         assert states[:, 0].max() == pytest.approx(h_bound, abs=1e-3)
         assert np.all(np.abs(commands) <= 1.0)
         assert abs(states[-1, 0]) <= 1.0                              # back inside the box

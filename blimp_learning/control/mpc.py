@@ -25,7 +25,7 @@ q, l, u (Px and Ax on a new model or weights), warm-started, with the sparsity p
   horizon is waited for at the plan's best start), and is predicted again after a miss.
   ``'every_step'`` weighs s* at every step (W_N = Riccati), the LQR's cost. Measured
   (bench/bench_control.py, BlimpHeave.realistic on its own linearisation at 240 targets):
-  'arrival' reached 115, 'every_step' 45, LQRTracker 78, past |h| = 1.1 m in 2.6 %, 0.5 %
+  'arrival' reached 117, 'every_step' 45, LQRTracker 78, past |h| = 1.1 m in 2.8 %, 0.5 %
   and 15 % of the periods.
 
 Within ``tolerance`` of s* the tracker applies a* (LQRTracker's rule). A failed solve (status
@@ -71,8 +71,8 @@ class MPCParams:
     arrival_weight: float = 3.0
     max_iter: int = 4000
     time_limit: float = 0.05
-    eps_abs: float = 1e-4
-    eps_rel: float = 1e-4
+    eps_abs: float = 1e-3   # OSQP's default; 1e-4 reached no more targets at 3x the p99 iterations
+    eps_rel: float = 1e-3
     warm_start: bool = True
 
     def weights(self) -> np.ndarray:
