@@ -26,3 +26,17 @@
       recover_inset: 0.2         # m, the recovery hold lies this far inside the box
       hold_limit: 0.3            # |feed-forward| cap at the run-up and recovery holds (near hover)
       nominal_authority: 0.04    # hdot change per period at a = 1 (dt*k_T/m_eff): gain of the holds
+    controller: lqr           # lqr: the tracker above; mpc: the constrained MPC below (OSQP, blimp_learning/control/mpc.py)
+    mpc:                      # Q and R above are its stage weights; the terminal cost is their Riccati solution
+      horizon: 16                # steps (4 s at dt 0.25: the blimp needs 3 s to stop from 0.3 m/s upward)
+      R_delta: 0.5               # weight of the command's change per period
+      slack_weight: 1000.0       # per m (or m/s) and its square the plan leaves the box [x_lo, x_hi]
+      reference: arrival         # targets at speed: arrival (s* at the planned arrival) or every_step
+      min_speed: 0.1             # m/s; slower targets are regulated to (Riccati terminal cost)
+      arrival_scale: 1.5         # > 1 lengthens the predicted run-up to a target at speed
+      arrival_weight: 3.0        # cost of one tolerance of error at the planned arrival
+      max_iter: 4000             # OSQP: iterations per solve
+      time_limit: 0.05           # s per solve; then the last plan's next action, then safe_command
+      eps_abs: 0.001
+      eps_rel: 0.001
+      warm_start: true

@@ -211,7 +211,7 @@ def test_it_drops_in_where_the_supervisor_uses_an_lqr_tracker():
 # --- settings ----------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize('field,value', [
-    ('horizon', 1), ('Q', (1.0, 2.0, 3.0)), ('Q', (1.0, -1.0)), ('R', 0.0), ('R_delta', -1.0),
+    ('horizon', 1), ('R_delta', -1.0),
     ('slack_weight', float('nan')), ('reference', 'sometimes'), ('max_iter', 0), ('time_limit', 0.0),
     ('arrival_weight', float('inf')), ('eps_rel', -1.0),
 ])

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from blimp_learning.evaluation.flight import summarise_flight
 from blimp_learning.evaluation.plots import HEAVE_OUTPUTS, learning_curve
 from blimp_learning.share import config_dir
 
@@ -78,6 +79,7 @@ def run(args) -> int:
         print(f'blimp demo: {args.duration:.0f} simulated s, config {config_dir}, rule '
               f'{learner.config.rule}, bag {bag_dir or "(none)"}', file=sys.stderr)
         last_t, last_progress = sim.sim.t, time.monotonic()
+        heights, applied = [], []   # the flight's observed heights and applied commands
         while sim.sim.t < t_end + 3.0 and graph.ok():   # a little past the end
             graph.spin_once()
             if sim.failed:
@@ -85,6 +87,8 @@ def run(args) -> int:
                 return 1
             if sim.sim.t != last_t:
                 last_t, last_progress = sim.sim.t, time.monotonic()
+                heights.append(float(sim.sim.observed[0]))
+                applied.append(float(sim.sim.last_action[0]))
             elif time.monotonic() - last_progress > STALL_SECONDS:
                 print(f'blimp demo: simulated time stuck at {last_t:.2f} s for {STALL_SECONDS} wall s',
                       file=sys.stderr)
@@ -113,6 +117,10 @@ def run(args) -> int:
               f'{learner.learner.counts["abandoned"]}; transitions {learner.pairer.accepted}, '
               f'rejected {dict(learner.pairer.rejected)}; controller fallbacks '
               f'{ {k: v for k, v in ctrl.counts.items() if k.startswith("fallback")} }')
+        box = ctrl.config
+        print('flight: ' + summarise_flight(
+            heights, applied, box.x_lo[0], box.x_hi[0], sim.sim.contacts, core.counts['reached'],
+            core.counts['abandoned'], core.reach_times, getattr(ctrl.tracker, 'solve_times', ())).line())
         print('learning in flight time (RMSE / nominal model\'s, h, ḣ): '
               + '; '.join(f'{t:.0f} s {h:.2f}, {hd:.2f}' for t, h, hd in flight))
         if bag_dir is not None:

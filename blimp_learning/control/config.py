@@ -18,8 +18,10 @@ from blimp_learning.control.lqr import (
     validate_weights,
     weight_matrix,
 )
+from blimp_learning.control.mpc import MPCParams, MPCTracker
 
 N_STATES, N_ACTIONS = 2, 1
+CONTROLLERS = ('lqr', 'mpc')
 DT_MATCH = 1e-6   # relative: the Jacobians carry the learner's configured dt, a number like ours
 
 
@@ -41,6 +43,9 @@ class ControllerConfig:
     # is x_lo/x_hi's state part, dt the state period of the design acceleration.
     dt: float = 0.25
     runup: RunupParams = field(default_factory=RunupParams)
+    # 'lqr': LQRTracker with its run-up phases; 'mpc': the constrained MPC (control.mpc, mpc.<field>).
+    controller: str = 'lqr'
+    mpc: MPCParams = field(default_factory=MPCParams)
     # Wall s between looks at the publishers of the state and the learner's topics; 0: off.
     source_check_period: float = 1.0
 
@@ -48,8 +53,12 @@ class ControllerConfig:
         """The matrices (Q, R) of parameters Q and R; ValueError naming a wrong size."""
         return weight_matrix(self.Q, N_STATES, 'Q'), weight_matrix(self.R, N_ACTIONS, 'R')
 
-    def tracker(self) -> LQRTracker:
-        """The LQRTracker of these settings; ValueError naming a bad one."""
+    def tracker(self):
+        """The tracker of these settings (LQRTracker or MPCTracker); ValueError naming a bad one."""
+        if self.controller == 'mpc':
+            return MPCTracker(self.mpc, self.tolerance, Q=self.Q, R=self.R, dt=self.dt,
+                              box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES],
+                              safe_command=self.safe_command)
         return LQRTracker(*self.weights(), self.tolerance, runup=self.runup, dt=self.dt,
                           box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES])
 
@@ -84,12 +93,15 @@ class ControllerConfig:
             ('warn_period', lambda: self.warn_period >= 0, 'must be non-negative'),
             ('source_check_period', lambda: 0 <= self.source_check_period < np.inf,
              'must be finite and non-negative (0 = off)'),
+            ('controller', lambda: self.controller in CONTROLLERS,
+             f'must be one of {", ".join(CONTROLLERS)}'),
         ]
         for name, ok, why in checks:
             if not ok():
                 raise ValueError(f'parameter {name}: {why}')
         try:   # the tracking settings (all of them, run-up on or off): the core names the one at fault
-            replace(self, runup=replace(self.runup, enabled=True)).tracker()
+            replace(self, runup=replace(self.runup, enabled=True), controller='lqr').tracker()
         except ValueError as exc:
             raise ValueError(f'parameter {exc}') from exc
+        self.mpc.validate()
         return self

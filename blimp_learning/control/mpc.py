@@ -52,7 +52,6 @@ class MPCParams:
     """The MPC's settings: the controller's parameters ``mpc.<field>`` (module docstring).
 
     horizon : N steps, N·dt ≥ 3 s: the blimp needs 3 s to stop from 0.3 m/s upward, 4.5 s from 0.5.
-    Q : state weight, 2 values (diagonal) or 4 (row-major); R : action weight.
     R_delta : weight of (a_k − a_{k−1})². slack_weight : ρ, linear and quadratic, per slack.
     reference : 'arrival' or 'every_step', for targets at speed; min_speed : |ḣ*| [m/s] up to
         which a target is at rest. arrival_scale : > 1 lengthens the predicted run.
@@ -61,8 +60,6 @@ class MPCParams:
     """
 
     horizon: int = 16
-    Q: tuple = (10.0, 1.0)
-    R: float = 1.0
     R_delta: float = 0.5
     slack_weight: float = 1000.0
     reference: str = 'arrival'
@@ -75,11 +72,6 @@ class MPCParams:
     eps_rel: float = 1e-3
     warm_start: bool = True
 
-    def weights(self) -> np.ndarray:
-        """The (2, 2) Q; ValueError 'parameter mpc.Q: ...' for a wrong number of values."""
-        from blimp_learning.control.lqr import weight_matrix
-        return weight_matrix(self.Q, 2, 'mpc.Q')
-
     def validate(self) -> 'MPCParams':
         """Raise ValueError naming the first bad field (``parameter mpc.<field>: ...``); return self."""
         def positive(v):
@@ -88,12 +80,8 @@ class MPCParams:
         def non_negative(v):
             return isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
 
-        Q = self.weights()
-        psd = bool(np.all(np.isfinite(Q)) and np.allclose(Q, Q.T)) and np.linalg.eigvalsh(Q).min() >= -1e-12
         checks = [
             ('horizon', isinstance(self.horizon, int) and self.horizon >= 2, 'must be an integer >= 2'),
-            ('Q', psd, 'must be finite, symmetric positive semi-definite'),
-            ('R', positive(self.R), 'must be positive and finite'),
             ('R_delta', non_negative(self.R_delta), 'must be finite and non-negative'),
             ('slack_weight', positive(self.slack_weight), 'must be positive and finite'),
             ('reference', self.reference in REFERENCES, f'must be one of {list(REFERENCES)}'),
@@ -171,6 +159,7 @@ class MPCTracker:
     Parameters
     ----------
     params : MPCParams.
+    Q, R : the controller's state weight (2 values, diagonal, or 4, row-major) and action weight.
     tolerance : (2,) per-state distance |s − s*| under which s counts as reached.
     a_min, a_max : hard action limits.
     dt : state period [s]. box_lo, box_hi : (2,) soft state box [h, ḣ].
@@ -179,8 +168,11 @@ class MPCTracker:
     """
 
     def __init__(self, params: MPCParams = MPCParams(), tolerance=(0.05, 0.05), a_min: float = -1.0,
-                 a_max: float = 1.0, *, dt: float = 0.25, box_lo=(-1.0, -0.6), box_hi=(1.0, 0.6),
-                 safe_command: float = 0.0):
+                 a_max: float = 1.0, *, Q=(10.0, 1.0), R=(1.0,), dt: float = 0.25, box_lo=(-1.0, -0.6),
+                 box_hi=(1.0, 0.6), safe_command: float = 0.0):
+        from blimp_learning.control.lqr import validate_weights, weight_matrix
+        Qm, Rm = validate_weights(weight_matrix(Q, 2, 'Q'), weight_matrix(R, 1, 'R'), 2, 1)
+        self.Q, self.R = Qm, float(Rm[0, 0])
         self.tolerance = np.asarray(tolerance, dtype=float)
         self.box_lo, self.box_hi = np.asarray(box_lo, dtype=float), np.asarray(box_hi, dtype=float)
         checks = [
@@ -217,7 +209,7 @@ class MPCTracker:
                 k: getattr(params, k) for k in SOLVER_FIELDS}) == params:
             self._solver.update_settings(**params.solver_settings())
             return
-        self.Q, self.R, self.N = params.weights(), float(params.R), params.horizon
+        self.N = params.horizon
         N = self.N   # variables z = [s_1..s_N | a_0..a_{N−1} | e_1..e_N]
         self._iS, self._iU, self._iE = slice(0, 2 * N), slice(2 * N, 3 * N), slice(3 * N, 5 * N)
         self._P_pattern = _pattern(np.triu(self._hessian([np.ones((2, 2))] * N, 1.0)))

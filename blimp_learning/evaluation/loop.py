@@ -152,7 +152,7 @@ class ClosedLoop:
         c, box = self.learner.counts, self.controller
         return summarise_flight(self.record.h, self.record.commands, box.x_lo[0], box.x_hi[0],
                                 getattr(self.sim, 'contacts', 0), c['reached'], c['abandoned'],
-                                self.learner.reach_times, getattr(self.tracker, 'solve_seconds', ()))
+                                self.learner.reach_times, getattr(self.tracker, 'solve_times', ()))
 
     def run(self, duration: float) -> LoopRecord:
         """Step for ``duration`` sim seconds; return the record."""

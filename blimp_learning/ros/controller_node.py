@@ -164,6 +164,10 @@ class ControllerNode(Node):
         level = 'ERROR' if problem == 'dt_mismatch' else 'WARN' if problem else 'OK'
         values = {'model_seq': self.model_seq, 'fallback': problem or 'none', 'phase': self.tracker.phase,
                   **self.counts, **{f'phase_{k}': v for k, v in self.tracker.phase_counts.items()}}
+        if hasattr(self.tracker, 'solve_time_summary'):   # the MPC: its solves and their cost
+            mean, p99 = self.tracker.solve_time_summary()
+            values.update({f'mpc_{k}': v for k, v in self.tracker.counts.items()},
+                          solve_ms_mean=f'{1e3 * mean:.3f}', solve_ms_p99=f'{1e3 * p99:.3f}')
         self.diag_pub.publish(diagnostic_array(
             self, status('blimp_learning/controller', level, problem or 'tracking', values)))
 
