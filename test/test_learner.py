@@ -253,9 +253,10 @@ def test_guard_weight_keeps_noise_out_and_lets_a_real_residual_in():
 
 
 def cross_validated_guard(learner):
-    """The guard's weights and residual mix recomputed by brute force: each fold's GP residual
-    from a copy of the model conditioned (exact) or downdated (sparse) without that fold, then
-    per output the candidate residual (own, matched) whose weight removes more squared error."""
+    """The guard's weights, residual mix and held-out error ÷ nominal recomputed by brute force:
+    each fold's GP residual from a copy of the model conditioned (exact) or downdated (sparse)
+    without that fold, then per output the candidate residual (own, matched) whose weight removes
+    more squared error, and the squared error left of the nominal model's."""
     import copy
 
     from blimp_learning.online.guard import GUARD_FOLDS, GUARD_WINDOW, guard_weight, matched_residual
@@ -274,7 +275,7 @@ def cross_validated_guard(learner):
         delta[fold] = model.gp_mean(S[fold], A[fold])
     nominal = learner.model.mean(S, A)
     delta, r = delta - nominal, S1 - nominal
-    weights, mix = [], []
+    weights, mix, ratio = [], [], []
     for i in range(2):
         best = []
         for row in (np.eye(2)[i], matched_residual(learner.config.prior()[1])[i]):
@@ -284,7 +285,8 @@ def cross_validated_guard(learner):
         pick = best[1] if best[1][0] > best[0][0] else best[0]
         weights.append(pick[1])
         mix.append(pick[2])
-    return np.array(weights), np.array(mix)
+        ratio.append(np.sum((r[:, i] - pick[1] * (delta @ pick[2])) ** 2) / np.sum(r[:, i] ** 2))
+    return np.array(weights), np.array(mix), np.array(ratio)
 
 
 @pytest.mark.parametrize('exact_max', [300, 60])
@@ -293,10 +295,14 @@ def test_the_guard_weighs_each_output_by_the_posteriors_cross_validation(exact_m
     lp.run(60.0)
     learner = lp.learner
     assert learner.sparse == (len(learner.posterior) > exact_max)
-    weights, mix = cross_validated_guard(learner)
+    weights, mix, ratio = cross_validated_guard(learner)
     np.testing.assert_allclose(learner.model.gp_weight, weights, atol=1e-6)
     np.testing.assert_allclose(learner.model.gp_mix, mix, atol=1e-12)
     assert learner.model.gp_weight[1] > 0.3    # ḣ's residual is borne out within a minute
+    # the learned ÷ nominal error the learner reports: the same cross-validation's, below 1 for ḣ
+    np.testing.assert_allclose(learner.held_out_vs_nominal, ratio, rtol=1e-6)
+    assert lp.record.reports[-1].held_out_vs_nominal == tuple(learner.held_out_vs_nominal)
+    assert np.all(ratio <= 1.0) and ratio[1] < 0.99
 
 
 def test_h_learns_from_the_matched_residual():

@@ -63,20 +63,24 @@ def matched_residual(B0: np.ndarray) -> np.ndarray:
 
 
 def guard_weights(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray, B0: np.ndarray, z: float) -> tuple:
-    """(gp_weight (n,), gp_mix (n, n)) from the blocked cross-validation of ``model``'s posterior.
+    """(gp_weight (n,), gp_mix (n, n), held-out error ratio (n,)) from the blocked cross-validation.
 
     Rows S, A, S1 are the posterior's newest transitions (at most GUARD_WINDOW). Per output, of
     its own GP residual and the matched one (``matched_residual``), the one whose guard weight
-    removes more of the squared error on the held-out transitions.
+    removes more of the squared error on the held-out transitions. The ratio is the guarded
+    model's held-out squared error of s' over the nominal model's, 1 − removed / Σr² (at most 1:
+    the weight never adds error on its own evidence); against the observed s', so the sensor
+    noise both share keeps it above the noise-free ratio. NaN without the evidence.
     """
     n = S.shape[1]
     weight, mix = np.zeros(n), np.eye(n)
     if len(S) < GUARD_MIN:
-        return weight, mix
+        return weight, mix, np.full(n, np.nan)
     folds = np.array_split(np.arange(len(S)), GUARD_FOLDS)
     nominal = model.mean(S, A)
     delta, r = model.held_out_gp_mean(S, A, S1, folds) - nominal, S1 - nominal
     own, matched = np.eye(n), matched_residual(B0)
+    removed_share = np.full(n, np.nan)
     for i in range(n):
         removed = -np.inf
         for row in (own[i], matched[i]):   # own first: it wins a tie
@@ -85,4 +89,7 @@ def guard_weights(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray, B0: np.nd
             gain = error_removed(pairs, w)
             if gain > removed:
                 removed, weight[i], mix[i] = gain, w, row
-    return weight, mix
+        nominal_error = float(r[:, i] @ r[:, i])
+        if nominal_error > 0:
+            removed_share[i] = removed / nominal_error
+    return weight, mix, 1.0 - removed_share

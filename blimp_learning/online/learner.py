@@ -89,6 +89,7 @@ class OnlineLearner:
         self._full_fit_size = 0   # active-set size at the last fit with restarts (0: none yet)
         self._hold_pub: Optional[Publication] = None
         self._last_state = np.zeros(self.n_states)   # where the blimp is: the newest s'
+        self.held_out_vs_nominal = ()   # the guard's held-out squared error ÷ the nominal's, per output
 
     # --- data --------------------------------------------------------------------------------
 
@@ -158,6 +159,7 @@ class OnlineLearner:
             report.gp_weight = tuple(float(w) for w in self.model.gp_weight)
             report.gp_matched = tuple(bool(not np.array_equal(row, e)) for row, e in
                                       zip(self.model.gp_mix, np.eye(self.n_states), strict=True))
+            report.held_out_vs_nominal = tuple(float(e) for e in self.held_out_vs_nominal)
         if self.target is None and not self.converged:
             try:
                 self._next_target(t, report)
@@ -270,7 +272,7 @@ class OnlineLearner:
     def _apply_guard(self) -> None:
         if self.config.guard and self.guarded():
             S, A, S1 = self.rows(list(self.posterior)[-GUARD_WINDOW:])
-            self.model.gp_weight, self.model.gp_mix = guard_weights(
+            self.model.gp_weight, self.model.gp_mix, self.held_out_vs_nominal = guard_weights(
                 self.model, S, A, S1, self.config.prior()[1], self.config.guard_z)
 
     def _sync_posterior(self, rebuild: bool) -> None:

@@ -34,5 +34,6 @@ class CycleReport:
     sparse: bool = False        # through the sparse posterior
     gp_weight: tuple = ()       # per output: the share of the GP's residual used (the guard)
     gp_matched: tuple = ()      # per output: True when that residual is the matched one
+    held_out_vs_nominal: tuple = ()   # per output: the guard's held-out squared error ÷ the nominal model's
     change_statistic: float = float('nan')   # the change detector's larger CUSUM sum (block std devs)
     counts: Counter = field(default_factory=Counter)

@@ -263,6 +263,8 @@ class LearnerNode(Node):
             'posterior_size': report.n_posterior, 'sparse': report.sparse,
             'gp_weight': ' '.join(f'{w:.3f}' for w in report.gp_weight),
             'gp_residual': ' '.join('matched' if m else 'own' for m in report.gp_matched),
+            # the guard's cross-validated squared error of the published model ÷ the nominal's, h ḣ
+            'held_out_vs_nominal': ' '.join(f'{e:.3f}' for e in report.held_out_vs_nominal),
             'change_statistic': report.change_statistic,
             'state_period': self.pairer.measured_period,
             **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},
