@@ -24,6 +24,7 @@ STATE = '/blimp/state'
 COMMAND = '/blimp/motor_cmd'
 TARGET = '/blimp/learner/target'
 JACOBIANS = '/blimp/learner/jacobians'
+MODEL_MAP = '/blimp/learner/model_map'   # the model's uncertainty, an image (evaluation/model_map.py)
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 GLOBAL = (DIAGNOSTICS, CLOCK)
@@ -86,6 +87,7 @@ CONTRACT = {spec.name: spec for spec in [
     TopicSpec(COMMAND, 'std_msgs/msg/Float64MultiArray', make_qos(10)),
     TopicSpec(TARGET, 'std_msgs/msg/Float64MultiArray', make_qos(1, transient_local=True)),
     TopicSpec(JACOBIANS, 'std_msgs/msg/Float64MultiArray', make_qos(1, transient_local=True)),
+    TopicSpec(MODEL_MAP, 'sensor_msgs/msg/Image', make_qos(1)),
     TopicSpec(DIAGNOSTICS, 'diagnostic_msgs/msg/DiagnosticArray', make_qos(10)),
     # rclcpp's ClockQoS: best effort, depth 1.
     TopicSpec(CLOCK, 'rosgraph_msgs/msg/Clock', make_qos(1, reliable=False)),
@@ -122,6 +124,7 @@ COMMAND_LABEL = 'motor'
 TARGET_LABEL = 's*,a*'
 TARGET_OFFSET = 3     # [stamp.sec, stamp.nanosec, model_seq]
 JACOBIAN_OFFSET = 4   # [stamp.sec, stamp.nanosec, model_seq, dt]
+MODEL_MAP_ENCODING = 'rgb8'
 
 Dims = Sequence[Tuple[str, int, int]]   # MultiArrayDimension (label, size, stride), outermost first
 

@@ -7,6 +7,7 @@
       - blimp/motor_cmd
       - blimp/learner/target
       - blimp/learner/jacobians
+      - blimp/learner/model_map
       - /diagnostics
       - /clock
     chunk_size: 262144       # bytes; a chunk is committed to disk when it grows past this

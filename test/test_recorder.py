@@ -13,7 +13,7 @@ from entry_points import executable
 
 from blimp_learning.bag.reader import open_bag, read_run
 from blimp_learning.bag.writer import TYPESTORE, BagWriteError, BagWriter
-from blimp_learning.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
+from blimp_learning.contract import CLOCK, COMMAND, CONTRACT, DIAGNOSTICS, JACOBIANS, MODEL_MAP, STATE, TARGET
 from blimp_learning.ros import msgs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -63,6 +63,7 @@ def command_of(k):
 
 TARGET_MSG = msgs.target_to_msg(1.5, 7, [0.4, -0.1], [0.25])
 JACOBIAN_MSG = msgs.jacobians_to_msg(1.5, 7, 0.25, [[1.0, 0.25], [0.0, 0.97]], [[0.0], [0.05]], [0.41, -0.09])
+MODEL_MAP_MSG = msgs.image_to_msg(1.5, np.arange(16 * 28 * 3, dtype=np.uint8).reshape(16, 28, 3))
 
 
 def recorder_node(context, output_dir, **params):
@@ -95,7 +96,8 @@ def record_run(graph, output_dir, n_states=N_STATES):
     for k in range(n_states):
         t = (k + 1) * DT_NS
         for topic, msg in [(CLOCK, clock_msg(t)), (STATE, state_of(k)), (COMMAND, command_of(k))] + (
-                [(DIAGNOSTICS, diag_msg(k))] if k % 20 == 0 else []):
+                [(DIAGNOSTICS, diag_msg(k))] if k % 20 == 0 else []) + (
+                [(MODEL_MAP, MODEL_MAP_MSG)] if k % 100 == 0 else []):
             pubs[topic].publish(msg)
             spin_until_idle(graph.executor)
             sent.setdefault(topic, []).append((t, msg))
@@ -117,6 +119,9 @@ def assert_same(decoded, sent):
         assert list(decoded.data) == list(sent.data)
         assert decoded.layout.data_offset == sent.layout.data_offset
         assert [d.label for d in decoded.layout.dim] == [d.label for d in sent.layout.dim]
+    elif hasattr(sent, 'encoding'):
+        assert (decoded.height, decoded.width, decoded.encoding) == (sent.height, sent.width, sent.encoding)
+        assert bytes(decoded.data) == bytes(sent.data)
     elif hasattr(sent, 'clock'):
         assert (decoded.clock.sec, decoded.clock.nanosec) == (sent.clock.sec, sent.clock.nanosec)
     else:

@@ -50,7 +50,7 @@ def test_replay_delivers_the_recorded_sequence_with_its_clock(graph, recorded):
     assert CLOCK not in player.publishers
     n = player.play()
     expected = [(m.topic, m.data, m.timestamp) for m in recorded.messages(TOPICS)]
-    assert n == len(expected) == 100 * 2 + 5 + 2
+    assert n == len(expected) + 1 == 100 * 2 + 5 + 2 + 1   # the player also sends the one model map
     assert got == expected   # same messages, same order, and now() equals each bag timestamp
     assert player.last_time_ns == 100 * DT_NS
 

@@ -25,6 +25,8 @@ from blimp_learning.contract import (
     DIAGNOSTICS,
     JACOBIAN_OFFSET,
     JACOBIANS,
+    MODEL_MAP,
+    MODEL_MAP_ENCODING,
     STATE,
     TARGET,
     TARGET_OFFSET,
@@ -255,7 +257,7 @@ def decode_jacobians(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[Jacobians, int
                       data[:, 3], M[:, :, :n], M[:, :, n:-1], M[:, :, -1]), bad + int((~ok).sum()))
 
 
-# --- /diagnostics and /clock (few messages: rosbags' deserializer) ----------------------------
+# --- /diagnostics, /clock and the model map (few messages: rosbags' deserializer) -------------
 
 def decode_diagnostics(t_ns: np.ndarray, raw: List[bytes], hardware_id: Optional[str] = None) -> Diagnostics:
     """/diagnostics, one row per DiagnosticStatus (undecodable messages skipped).
@@ -286,3 +288,20 @@ def decode_clock(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[np.ndarray, int]:
         if m is not None:
             clock.append((t_ns[k] * 1e-9, m.clock.sec + m.clock.nanosec * 1e-9))
     return np.asarray(clock, float).reshape(-1, 2), len(raw) - len(clock)
+
+
+def decode_model_maps(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[np.ndarray, List[np.ndarray], int]:
+    """The model maps: bag times [s], rgb8 images (rows, cols, 3) uint8, and the number rejected.
+
+    An Image that does not decode, is not rgb8 or whose data does not fill height × step is rejected.
+    """
+    t, images = [], []
+    for k, data in enumerate(raw):
+        m = deserialize(data, CONTRACT[MODEL_MAP].msgtype)
+        if (m is None or m.encoding != MODEL_MAP_ENCODING or m.step < 3 * m.width
+                or len(m.data) != m.height * m.step):
+            continue
+        rows = np.asarray(m.data, dtype=np.uint8).reshape(m.height, m.step)
+        images.append(rows[:, :3 * m.width].reshape(m.height, m.width, 3))
+        t.append(t_ns[k] * 1e-9)
+    return np.asarray(t, float), images, len(raw) - len(images)

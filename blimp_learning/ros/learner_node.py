@@ -2,7 +2,8 @@
 
 Subscribes /blimp/state and /blimp/motor_cmd; every ``retrain_period`` (node clock: sim time
 with use_sim_time) runs ``learner.OnlineLearner.cycle`` and publishes /blimp/learner/target and
-/blimp/learner/jacobians (same model_seq, transient_local) and /diagnostics. On the robot the
+/blimp/learner/jacobians (same model_seq, transient_local), /diagnostics and, with ``model_map``,
+blimp/learner/model_map (the model's uncertainty as an image). On the robot the
 cycle runs on a worker thread so state callbacks keep flowing during a fit; with
 ``inline_cycle`` (lockstep runs, tests) it runs in the timer callback, which makes runs
 reproducible. The learner state (active set and params) is saved to ``model_path`` on shutdown
@@ -22,8 +23,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray
 
+from blimp_learning.evaluation.model_map import model_map
 from blimp_learning.online.config import RECONFIGURABLE, RENAMED, LearnerConfig
 from blimp_learning.online.learner import OnlineLearner
 from blimp_learning.online.reports import CycleReport, Publication
@@ -58,6 +61,8 @@ class LearnerNodeConfig(LearnerConfig):
     load_path: str = field(default='', metadata=READ_ONLY)            # read once, at start-up
     warn_period: float = 5.0
     source_check_period: float = field(default=1.0, metadata=READ_ONLY)   # the watch's timer [wall s]; 0: off
+    model_map: bool = True      # publish blimp/learner/model_map after each cycle (bench_model_map)
+    model_map_size: int = 128   # its pixels per side of the (h, ḣ) box
 
     def validate(self) -> 'LearnerNodeConfig':
         """Raise ValueError naming the first bad parameter; return self."""
@@ -73,6 +78,8 @@ class LearnerNodeConfig(LearnerConfig):
         for name in ('warn_period', 'source_check_period'):
             if not getattr(self, name) >= 0:
                 raise ValueError(f'parameter {name}: must be non-negative')
+        if not 16 <= self.model_map_size <= 1024:
+            raise ValueError('parameter model_map_size: must be in [16, 1024] pixels')
         return self
 
 
@@ -105,6 +112,8 @@ class LearnerNode(Node):
         self.last_report = CycleReport(t=0.0, active_set_size=len(self.learner.active))
         self.last_publication = None
         self.best_gain = float('nan')          # of the last selection
+        self.map_prior_std = float('nan')      # ḣ's prior std: the top of the model map's colour bar
+        self.viable = None   # a boolean grid over the (h, ḣ) box: the map hatches its False cells
         self.cycles = 0
         self._lock = threading.Lock()          # one cycle (or save) at a time
         self._pool = None if c.inline_cycle else ThreadPoolExecutor(max_workers=1)
@@ -112,6 +121,7 @@ class LearnerNode(Node):
         self._last_save = time.monotonic()
         self.target_pub = self.create_publisher(Float64MultiArray, 'blimp/learner/target', LATCHED_QOS)
         self.jac_pub = self.create_publisher(Float64MultiArray, 'blimp/learner/jacobians', LATCHED_QOS)
+        self.map_pub = self.create_publisher(Image, 'blimp/learner/model_map', 1)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         subs = [self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS),
                 self.create_subscription(Float64MultiArray, 'blimp/motor_cmd', self.on_command, STATE_QOS)]
@@ -246,7 +256,23 @@ class LearnerNode(Node):
                 f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
                 f'NLL {report.nll:.2f}, best gain {report.best_gain:.3f}'
                 + (f', {report.reason}' if report.reason else ''))
+        if self.config.model_map:
+            self._publish_model_map(now)
         self.diag_pub.publish(diagnostic_array(self, self._status(report)))
+
+    def _publish_model_map(self, now: float) -> None:
+        """The model's uncertainty over the box at the published target's action (``model_map``)."""
+        pub = self.last_publication
+        try:
+            with self._lock:
+                rgb, self.map_prior_std = model_map(
+                    self.learner, None if pub is None else pub.a_star, None if pub is None else pub.s_star,
+                    self.config.model_map_size, self.viable)
+        except Exception as exc:  # noqa: BLE001 -- a picture must not stop the learner
+            self.learner.counts['model_map_failed'] += 1
+            self.log.warn('model_map_failed', f'model map: {exc!r}')
+            return
+        self.map_pub.publish(msgs.image_to_msg(now, rgb))
 
     def _status(self, report: CycleReport, level: str = ''):
         if not level:
@@ -265,6 +291,7 @@ class LearnerNode(Node):
             'gp_residual': ' '.join('matched' if m else 'own' for m in report.gp_matched),
             # the guard's cross-validated squared error of the published model ÷ the nominal's, h ḣ
             'held_out_vs_nominal': ' '.join(f'{e:.3f}' for e in report.held_out_vs_nominal),
+            'model_map_prior_std': self.map_prior_std,
             'change_statistic': report.change_statistic,
             'state_period': self.pairer.measured_period,
             **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},

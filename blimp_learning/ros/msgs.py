@@ -10,6 +10,7 @@ from typing import Tuple
 import numpy as np
 from builtin_interfaces.msg import Time
 from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
 from blimp_learning import contract
@@ -91,3 +92,16 @@ def jacobians_from_msg(msg: Float64MultiArray, n_states: int = 2, n_actions: int
     """(t, model_seq, dt, A, B, f*) of a Jacobians message; ValueError if it breaks the contract."""
     return contract.jacobians_values(contract.dims_of(msg.layout), msg.layout.data_offset, msg.data,
                                      n_states, n_actions)
+
+
+# --- blimp/learner/model_map: sensor_msgs/Image ----------------------------------------------
+
+def image_to_msg(t: float, rgb: np.ndarray) -> Image:
+    """An rgb8 Image of an (rows, cols, 3) uint8 array (row 0 at the top), stamped t."""
+    msg = Image()
+    msg.header.stamp = sec_to_stamp(t)
+    msg.height, msg.width = int(rgb.shape[0]), int(rgb.shape[1])
+    msg.encoding = contract.MODEL_MAP_ENCODING
+    msg.step = 3 * msg.width
+    msg.data = np.ascontiguousarray(rgb, dtype=np.uint8).tobytes()
+    return msg

@@ -1,0 +1,216 @@
+"""The model map: where the learned model is still unsure, as an RGB image (README "Watching it learn").
+
+Over the (h, ḣ) box at the current target's action a*, the posterior standard deviation of the
+next ḣ the model predicts, divided by its prior standard deviation: 1 where nothing has been
+learned, towards 0 where the blimp has flown (the floor is set by how much of ḣ's prior variance
+the sensor noise is). The same function draws the learner's ``blimp/learner/model_map`` topic
+and the demo's PNG, with numpy alone (no matplotlib: its import costs more than a cycle).
+
+The image, ``size`` rows by ``size + BAR`` columns, rgb8:
+
+- the map: rows are h from the top of the box (row 0) to its bottom, columns ḣ from the box's
+  lowest (column 0) to its highest; colours from VIRIDIS, dark purple = 0, yellow = 1;
+- white dots: the active set's states; a red ring with a cross: the target (h*, ḣ*);
+- hatched (every other diagonal pair of pixels darkened): the cells outside a viable set, when
+  one is given (a boolean grid over the same box, rows and columns as the map's);
+- on the right, after a dark gap, the colour bar: 0 at the bottom, 1 at the top, white ticks at
+  0.25, 0.5 and 0.75.
+
+The standard deviation is evaluated on a GRID × GRID lattice of cell centres and interpolated
+bilinearly to the pixels: the length scales are at least 0.3 of each box side (``length_floor``),
+so a 24-cell lattice resolves the map, and its cost is what the bound of 5 ms per cycle allows
+(bench/bench_model_map.py).
+"""
+import zlib
+from pathlib import Path
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+
+GRID = 12          # cells per side at which the std is evaluated
+BAR = 12           # columns of the gap (4) and colour bar (8) right of the map
+GAP = 4
+OUTPUT = 1         # the model output mapped: the next ḣ
+BACKGROUND = np.array([24, 24, 24], dtype=np.uint8)
+POINT_COLOUR = np.array([255, 255, 255], dtype=np.uint8)
+TARGET_COLOUR = np.array([255, 32, 32], dtype=np.uint8)
+TICKS = (0.25, 0.5, 0.75)
+HATCH_SHADE = 0.35   # the brightness left to a hatched pixel outside the viable set
+
+# matplotlib's viridis at 17 evenly spaced values; linear between them it is within 6/255 of it.
+_VIRIDIS_ANCHORS = np.array([
+    [68, 1, 84], [72, 24, 106], [71, 45, 123], [66, 64, 134], [59, 82, 139], [51, 99, 141],
+    [44, 114, 142], [38, 130, 142], [33, 145, 140], [31, 160, 136], [40, 174, 128], [63, 188, 115],
+    [94, 201, 98], [132, 212, 75], [173, 220, 48], [216, 226, 25], [253, 231, 37]], dtype=float)
+#: The colour map: 256 rgb8 colours, entry k for the value k / 255.
+VIRIDIS = np.stack([np.interp(np.linspace(0, 1, 256), np.linspace(0, 1, len(_VIRIDIS_ANCHORS)),
+                              _VIRIDIS_ANCHORS[:, k]) for k in range(3)], axis=1).round().astype(np.uint8)
+
+
+def image_shape(size: int) -> Tuple[int, int, int]:
+    """(rows, columns, 3) of a model map of ``size`` pixels per side of the box."""
+    return size, size + BAR, 3
+
+
+def colour(values: np.ndarray) -> np.ndarray:
+    """rgb8 colours (..., 3) of values in [0, 1] (clipped; NaN is drawn as 1, nothing known)."""
+    k = np.rint(np.clip(np.asarray(values, dtype=float), 0.0, 1.0) * 255)
+    return VIRIDIS[np.where(np.isnan(k), 255, k).astype(np.intp)]
+
+
+def values_of(rgb: np.ndarray, tolerance: float = 8.0) -> np.ndarray:
+    """The map's values (rows, size) read back from a model map image: the inverse of ``colour``.
+
+    Each pixel is given the value of the nearest colour of VIRIDIS; a pixel farther than
+    ``tolerance`` (rgb8 units) from every one of them (a marker, a hatched cell) is NaN.
+    """
+    rows, cols, _ = rgb.shape
+    px = rgb[:, :cols - BAR].reshape(-1, 3).astype(float)
+    lut = VIRIDIS.astype(float)
+    d2 = (px ** 2).sum(1)[:, None] - 2 * px @ lut.T + (lut ** 2).sum(1)[None]
+    k = np.argmin(d2, axis=1)
+    v = k / 255.0
+    v[np.sqrt(np.maximum(d2[np.arange(k.size), k], 0.0)) > tolerance] = np.nan
+    return v.reshape(rows, cols - BAR)
+
+
+def pixel_of(lo, hi, size: int, h, hdot) -> Tuple[np.ndarray, np.ndarray]:
+    """(row, column) float pixel coordinates of states (h, ḣ) in a map of the box lo..hi ([h, ḣ, ...])."""
+    row = (hi[0] - np.asarray(h, dtype=float)) / (hi[0] - lo[0]) * size - 0.5
+    col = (np.asarray(hdot, dtype=float) - lo[1]) / (hi[1] - lo[1]) * size - 0.5
+    return row, col
+
+
+def grid_states(lo, hi, n: int = GRID) -> np.ndarray:
+    """The (n·n, 2) cell centres [h, ḣ] of the map's lattice, row-major: h from the top, ḣ from the left."""
+    h = hi[0] - (np.arange(n) + 0.5) / n * (hi[0] - lo[0])
+    hdot = lo[1] + (np.arange(n) + 0.5) / n * (hi[1] - lo[1])
+    H, HD = np.meshgrid(h, hdot, indexing='ij')
+    return np.column_stack([H.ravel(), HD.ravel()])
+
+
+def relative_std(gp, model_inputs, lo, hi, a_star, n: int = GRID,
+                 output: int = OUTPUT) -> Tuple[np.ndarray, float]:
+    """((n, n) posterior std ÷ prior std of ``output`` over the lattice at action a*, prior std).
+
+    ``gp`` is the fitted MOGP, ``model_inputs`` maps state-actions [s, a] to its inputs (the
+    learner's, which holds a_prev = a). The prior std is sqrt(v² + w²) of that output (§5: the
+    latent prior variance), in the output's units.
+    """
+    S = grid_states(lo, hi, n)
+    X = np.hstack([S, np.broadcast_to(np.ravel(a_star), (S.shape[0], np.size(a_star)))])
+    var = gp.predict(model_inputs(X))[1][:, output]
+    p = gp.params
+    prior = float(np.sqrt(p['v'][output] ** 2 + p['w'][output] ** 2))
+    return np.sqrt(var).reshape(n, n) / prior, prior
+
+
+def _upsample(grid: np.ndarray, size: int) -> np.ndarray:
+    """Bilinear interpolation of a (r, c) lattice of cell centres to (size, size) pixel centres."""
+    def axis(n):
+        p = np.clip((np.arange(size) + 0.5) / size * n - 0.5, 0, n - 1)
+        i0 = np.minimum(p.astype(np.intp), n - 1)
+        i1 = np.minimum(i0 + 1, n - 1)
+        return i0, i1, p - i0
+    r0, r1, fr = axis(grid.shape[0])
+    c0, c1, fc = axis(grid.shape[1])
+    rows = grid[r0] * (1 - fr)[:, None] + grid[r1] * fr[:, None]
+    return rows[:, c0] * (1 - fc)[None] + rows[:, c1] * fc[None]
+
+
+def _stamp(img: np.ndarray, rows, cols, offsets: np.ndarray, rgb: np.ndarray) -> None:
+    """Paint ``offsets`` (k, 2) around each (row, col) centre, rounded; pixels off the map are skipped."""
+    size = img.shape[0]
+    r = (np.rint(np.atleast_1d(rows)).astype(np.intp)[:, None] + offsets[None, :, 0]).ravel()
+    c = (np.rint(np.atleast_1d(cols)).astype(np.intp)[:, None] + offsets[None, :, 1]).ravel()
+    inside = (r >= 0) & (r < size) & (c >= 0) & (c < size)
+    img[r[inside], c[inside]] = rgb
+
+
+def _offsets(radius: float, inner: float = 0.0) -> np.ndarray:
+    """(k, 2) pixel offsets within ``radius`` of a centre, and beyond ``inner`` if it is positive."""
+    k = np.arange(-int(radius), int(radius) + 1)
+    dr, dc = np.meshgrid(k, k, indexing='ij')
+    d2 = dr ** 2 + dc ** 2
+    keep = (d2 <= radius ** 2) & ((d2 > inner ** 2) if inner > 0 else True)
+    return np.column_stack([dr[keep], dc[keep]])
+
+
+def _target_offsets(size: int) -> np.ndarray:
+    """The target's marker: a ring and a cross inside it."""
+    ring = max(3.0, size / 24)
+    k = np.arange(-int(ring) + 1, int(ring))
+    cross = np.vstack([np.column_stack([k, 0 * k]), np.column_stack([0 * k, k])])
+    return np.vstack([_offsets(ring, inner=ring - max(1.0, size / 90)), cross])
+
+
+def draw(values: np.ndarray, lo, hi, size: int = 128, points: Optional[np.ndarray] = None,
+         target: Optional[Sequence[float]] = None, viable: Optional[np.ndarray] = None) -> np.ndarray:
+    """The model map image (``image_shape(size)``, uint8) of a lattice of values in [0, 1].
+
+    ``values`` (r, c): rows h from the top of the box lo..hi ([h, ḣ, ...]), columns ḣ from its
+    lowest; ``points`` (k, >=2): states [h, ḣ, ...] drawn as dots (the active set); ``target``
+    [h*, ḣ*, ...]: the ring; ``viable`` (r', c') bool on the same box: False cells are hatched.
+    Points outside the box are not drawn.
+    """
+    if size < 16:
+        raise ValueError(f'size must be at least 16 pixels, got {size}')
+    img = np.empty(image_shape(size), dtype=np.uint8)
+    img[:] = BACKGROUND
+    view = img[:, :size]
+    view[:] = colour(_upsample(np.asarray(values, dtype=float), size))
+    if viable is not None:
+        viable = np.asarray(viable, dtype=bool)
+        cells = np.arange(size)
+        keep = viable[(cells * viable.shape[0]) // size][:, (cells * viable.shape[1]) // size]
+        stripes = (np.add.outer(np.arange(size), np.arange(size)) % 4) < 2
+        dark = ~keep & stripes
+        view[dark] = (view[dark] * HATCH_SHADE).astype(np.uint8)
+    if points is not None and len(points):
+        P = np.asarray(points, dtype=float)
+        _stamp(view, *pixel_of(lo, hi, size, P[:, 0], P[:, 1]), _offsets(max(1.0, size / 100)), POINT_COLOUR)
+    if target is not None:
+        _stamp(view, *pixel_of(lo, hi, size, target[0], target[1]), _target_offsets(size), TARGET_COLOUR)
+    img[:, size + GAP:] = colour(np.linspace(1.0, 0.0, size))[:, None]   # 1 in the top row, 0 in the bottom
+    for tick in TICKS:
+        img[int(round((1 - tick) * (size - 1))), size + 1:size + GAP] = POINT_COLOUR
+    return img
+
+
+def model_map(learner, a_star=None, s_star=None, size: int = 128,
+              viable: Optional[np.ndarray] = None) -> Tuple[np.ndarray, float]:
+    """(image, prior std of ḣ) of an ``OnlineLearner``'s model at the target x* = [s*, a*].
+
+    Without a fitted model the map is 1 everywhere (the prior) and the prior std NaN; without a
+    target's action it is the middle of the action box, and no ring is drawn.
+    """
+    lo, hi, n = learner.lo, learner.hi, learner.n_states
+    a = (lo[n:] + hi[n:]) / 2 if a_star is None else np.ravel(a_star)
+    if learner.fitted:
+        values, prior = relative_std(learner.model.gp, learner.model_inputs, lo, hi, a)
+    else:
+        values, prior = np.ones((GRID, GRID)), float('nan')
+    points = np.array([tr.s for tr in learner.active]) if learner.active else None
+    return draw(values, lo, hi, size, points, None if s_star is None else np.ravel(s_star), viable), prior
+
+
+def png_bytes(rgb: np.ndarray) -> bytes:
+    """A PNG file (8-bit RGB, no interlace) of an (rows, cols, 3) uint8 image."""
+    rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+    rows, cols, _ = rgb.shape
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (len(data).to_bytes(4, 'big') + kind + data
+                + zlib.crc32(kind + data).to_bytes(4, 'big'))
+
+    header = cols.to_bytes(4, 'big') + rows.to_bytes(4, 'big') + bytes([8, 2, 0, 0, 0])
+    scanlines = np.hstack([np.zeros((rows, 1), np.uint8), rgb.reshape(rows, cols * 3)])   # filter 0
+    return (b'\x89PNG\r\n\x1a\n' + chunk(b'IHDR', header)
+            + chunk(b'IDAT', zlib.compress(scanlines.tobytes(), 9)) + chunk(b'IEND', b''))
+
+
+def write_png(path, rgb: np.ndarray) -> Path:
+    """Write ``png_bytes(rgb)`` to ``path``."""
+    path = Path(path)
+    path.write_bytes(png_bytes(rgb))
+    return path
