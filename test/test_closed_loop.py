@@ -43,6 +43,12 @@ def test_closed_loop_learns_reaches_targets_and_is_reproducible(graph, tmp_path)
     assert all(n.sources.guard.counts['intrusions'] == 0 for n in (sim, learner, controller))
     log = nodes[-1].sources
     assert all(log.most[t] == 1 and len(log.nodes[t]) == 1 for t in LOOP_TOPICS), (log.most, log.nodes)
+    # The demo's bag holds what the shipped Foxglove layout shows, and the model map of each cycle.
+    from test_foxglove import layout_topics
+    from test_model_map import assert_the_demo_bag_maps_the_uncertainty_falling_where_it_flew as maps_fall
+    counts = {t: n for t, n in nodes[-1].writer.counts.items() if n}
+    assert layout_topics() <= set(counts), counts
+    maps_fall(tmp_path / 'bag', learner.config.model_map_size)
 
     graph.close()
     from conftest import Graph

@@ -1,5 +1,6 @@
 """The model map (evaluation/model_map.py): its picture, its numbers, and the learner node's topic."""
 import zlib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -150,3 +151,35 @@ def test_the_learner_node_publishes_its_model_map_after_each_cycle(graph, tmp_pa
     assert graph.spin_until(lambda: learner.cycles >= cycles + 3, 10)
     graph.spin_until(lambda: False, 0.2)
     assert len(images) == n
+
+
+def assert_the_demo_bag_maps_the_uncertainty_falling_where_it_flew(bag_dir, size: int) -> None:
+    """A `blimp demo` bag (test_closed_loop's): a model map per cycle, as rosbags decodes it, whose
+    ḣ std over the cells flown before the last frame drops from the first frame to the last, and
+    ends below the std over the cells not flown."""
+    from rosbags.highlevel import AnyReader
+
+    from blimp_learning.bag.reader import open_bag, read_run
+    from blimp_learning.bag.writer import TYPESTORE
+    from blimp_learning.contract import MODEL_MAP
+    frames, times = [], []
+    with AnyReader([Path(bag_dir)], default_typestore=TYPESTORE) as reader:
+        for conn, t, raw in reader.messages([c for c in reader.connections if c.topic == MODEL_MAP]):
+            msg = reader.deserialize(raw, conn.msgtype)
+            cols = size + mm.BAR
+            assert (msg.height, msg.width, msg.encoding, msg.step) == (size, cols, 'rgb8', 3 * cols)
+            frames.append(np.asarray(msg.data, np.uint8).reshape(mm.image_shape(size)))
+            times.append(t * 1e-9)
+    run = read_run(open_bag(bag_dir))
+    assert len(frames) >= 0.9 * run.states.t[-1] / 2.5         # one per retrain period
+    flown = run.states.s[run.states.t <= times[-1]]
+    row, col = (np.rint(p).astype(int) for p in mm.pixel_of(LO, HI, size, flown[:, 0], flown[:, 1]))
+    inside = (row >= 0) & (row < size) & (col >= 0) & (col < size)
+    visited = np.zeros((size, size), bool)
+    visited[row[inside], col[inside]] = True
+    values = [mm.values_of(f) for f in frames]
+    first_model = next(v for v in values if np.nanmax(v) < 1.0)   # the first frame of a fitted GP
+    assert np.nanmin(values[0]) == 1.0                             # before it: the prior everywhere
+    last = np.nanmean(values[-1][visited])
+    assert last < 0.8 * np.nanmean(first_model[visited]), (last, np.nanmean(first_model[visited]))
+    assert last < np.nanmean(values[-1][~visited])
