@@ -10,12 +10,12 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 
 venv: $(STAMP)
 
-$(STAMP): requirements.txt requirements-ros.txt requirements-dev.txt setup.py package.xml
+$(STAMP): requirements.txt requirements-ros.txt requirements-foxglove.txt requirements-dev.txt setup.py package.xml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -r requirements-dev.txt
 	$(BIN)/python -m pip install --quiet --no-deps -e .
-	$(BIN)/python -c "import rclpy, control, rosbags, mcap"
+	$(BIN)/python -c "import rclpy, control, rosbags, mcap, foxglove, websockets"
 	touch $(STAMP)
 
 demo: $(STAMP)

@@ -23,7 +23,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <!-- No rosdep key (none known; a missing key fails the whole `rosdep install`), so
        `pip install -r requirements.txt` installs them: control (python-control), mcap, rosbags,
-       threadpoolctl (Debian has python3-threadpoolctl, rosdep has no key for it that we know of). -->
+       threadpoolctl (Debian has python3-threadpoolctl, rosdep has no key for it that we know of).
+       Optional, imported only by the demo's live view (its foxglove option): foxglove-sdk (requirements-foxglove.txt, the
+       setup.py extra foxglove); a robot with apt ROS runs foxglove_bridge instead. -->
 
   <test_depend>domain_coordinator</test_depend>
   <test_depend>python3-pytest</test_depend>
@@ -32,7 +34,7 @@
   <test_depend>python3-sklearn</test_depend>
   <!-- Tests without a rosdep key, from `pip install -r requirements-dev.txt`: ruff (the linter
        test_foundation.py runs), mcap-ros2-support (a second MCAP reader), colcon-common-extensions
-       (test_colcon.py). -->
+       (test_colcon.py), websockets (test_foxglove.py's Foxglove WebSocket client). -->
 
   <export>
     <build_type>ament_python</build_type>

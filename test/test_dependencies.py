@@ -23,7 +23,10 @@ DEPENDENCY = {
     'sklearn': 'python3-sklearn',
     'control': 'pip:control', 'mcap': 'pip:mcap', 'rosbags': 'pip:rosbags',
     'threadpoolctl': 'pip:threadpoolctl', 'mcap_ros2': 'pip:mcap-ros2-support',
+    'websockets': 'pip:websockets',
 }
+#: Optional runtime imports: import name -> (setup.py extra, the requirements file pinning it, pip name).
+OPTIONAL = {'foxglove': ('foxglove', 'requirements-foxglove.txt', 'foxglove-sdk')}
 #: Used by the tests without an import: the pytest.ini timeout, the lint test, test_colcon.py.
 TEST_TOOLS = {'python3-pytest-timeout': 'timeout =', 'pip:ruff': "'ruff'",
               'pip:colcon-common-extensions': 'colcon'}
@@ -73,6 +76,7 @@ def check(imports: set, keys: set, requirements: str, also_used: set = frozenset
 
 def test_runtime_imports_are_exactly_the_exec_depends():
     imports = third_party_imports(ROOT / 'blimp_learning') | third_party_imports(ROOT / 'blimp_sim')
+    imports -= set(OPTIONAL)
     exec_depends = declared('exec_depends')
     check(imports, exec_depends, 'requirements.txt')
     unused = exec_depends - {DEPENDENCY[name] for name in imports}
@@ -81,7 +85,7 @@ def test_runtime_imports_are_exactly_the_exec_depends():
 
 def test_test_imports_are_declared_and_every_test_depend_is_used():
     imports = third_party_imports(ROOT / 'test')
-    runtime = {DEPENDENCY[name] for name in third_party_imports(ROOT / 'blimp_learning')}
+    runtime = {DEPENDENCY[name] for name in third_party_imports(ROOT / 'blimp_learning') - set(OPTIONAL)}
     test_depends = declared('test_depends')
     check(imports, test_depends | declared('exec_depends'), 'requirements-dev.txt', set(TEST_TOOLS))
     text = (ROOT / 'pytest.ini').read_text() + ''.join(p.read_text() for p in (ROOT / 'test').glob('*.py'))
@@ -90,3 +94,20 @@ def test_test_imports_are_declared_and_every_test_depend_is_used():
     used = {DEPENDENCY[name] for name in imports} | set(TEST_TOOLS)
     assert not test_depends - used, f'test_depend nothing uses: {sorted(test_depends - used)}'
     assert not test_depends & runtime, 'a runtime dependency is an exec_depend, not a test_depend'
+
+
+def test_optional_imports_are_an_extra_pinned_apart_and_never_imported_at_module_level():
+    """The package imports and runs without an optional dependency; make's venv and CI install it."""
+    imports = third_party_imports(ROOT / 'blimp_learning') | third_party_imports(ROOT / 'blimp_sim')
+    assert set(OPTIONAL) <= imports, 'an optional dependency nothing imports'
+    setup_py = (ROOT / 'setup.py').read_text()
+    comments = ' '.join(re.findall(r'<!--(.*?)-->', (ROOT / 'package.xml').read_text(), re.S))
+    for name, (extra, requirements, pip_name) in OPTIONAL.items():
+        assert pip_name in pinned(requirements) and pip_name in pinned('requirements-dev.txt')
+        assert re.search(rf"'{extra}': \[[^\]]*'{pip_name}'", setup_py), f'no extra {extra} in setup.py'
+        assert re.search(rf'\b{re.escape(pip_name)}\b', comments), 'say in package.xml why it is pip-only'
+        for path in (ROOT / 'blimp_learning').rglob('*.py'):
+            for node in ast.parse(path.read_text()).body:      # module level only
+                names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                         [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 else [])
+                assert all(n.split('.')[0] != name for n in names), f'{path.name}: {name} at module level'

@@ -2,8 +2,10 @@
 
 The graph of ``ros.graph.LockstepGraph``: a run is reproducible from its seed.
 Prints progress (active-set size, RMSE on a held-out simulated
-test set, best information gain) every few simulated seconds, then a summary, the bag's path
-and a PNG learning curve.
+test set, best information gain) every few simulated seconds, then a summary, the bag's path,
+a PNG learning curve and a PNG of the last model map (the learner's topic, drawn by the same
+function). With ``--foxglove`` the running loop is served to the Foxglove app
+(``ros.foxglove_live``), paced to real time unless ``--pace`` says otherwise.
 """
 import argparse
 import os
@@ -14,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from blimp_learning.evaluation.model_map import model_map, write_png
 from blimp_learning.evaluation.plots import HEAVE_OUTPUTS, learning_curve
 from blimp_learning.share import config_dir
 
@@ -32,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='bag directory (default bags/demo_<time>); the PNG goes beside it')
     parser.add_argument('--progress', type=float, default=20.0, help='simulated seconds between lines')
     parser.add_argument('--no-record', action='store_true', help='run without the recorder')
+    parser.add_argument('--foxglove', type=int, nargs='?', const=8765, default=None, metavar='PORT',
+                        help='serve the topics live to the Foxglove app on ws://127.0.0.1:PORT (default '
+                             '8765; 0: any free port) with foxglove-sdk (the optional extra)')
+    parser.add_argument('--pace', type=float, default=None,
+                        help='simulated s per wall s at most (default: full speed; 1 with --foxglove)')
     parser.add_argument('--visible', action='store_true',
                         help='let other processes on this host see the topics (default: in-process '
                              'only, so that two demos at once never hear each other)')
@@ -66,6 +74,16 @@ def run(args) -> int:
     with graph:
         for line in overridden:
             print(f'blimp demo: overriding {line} (lockstep sim-time run)', file=sys.stderr)
+        pace = args.pace if args.pace is not None else (1.0 if args.foxglove is not None else 0.0)
+        if args.foxglove is not None:
+            try:
+                from blimp_learning.ros.foxglove_live import attach
+                live = attach(graph, args.foxglove)
+            except (ImportError, RuntimeError) as exc:   # RuntimeError: the port is taken
+                print(f'blimp demo: --foxglove: {exc}', file=sys.stderr)
+                return 1
+            print(f'blimp demo: foxglove: ws://127.0.0.1:{live.port} (Foxglove app: Open connection, '
+                  f'layout {CONFIG / "foxglove" / "blimp_layout.json"})', file=sys.stderr)
         sim, learner, ctrl = graph.sim, graph.learner, graph.controller
         core = learner.learner
         ns = core.n_states
@@ -80,6 +98,8 @@ def run(args) -> int:
         last_t, last_progress = sim.sim.t, time.monotonic()
         while sim.sim.t < t_end + 3.0 and graph.ok():   # a little past the end
             graph.spin_once()
+            while pace > 0 and sim.sim.t - t0 > pace * (time.monotonic() - wall0):
+                time.sleep(0.01)
             if sim.failed:
                 print(f'blimp demo: sim.yaml: {sim.failure}', file=sys.stderr)
                 return 1
@@ -123,4 +143,9 @@ def run(args) -> int:
                 c = np.array(curve)
                 plot_curve(png, c[:, 0], c[:, 1], c[:, 2:], f'blimp demo, rule {learner.config.rule}')
                 print(f'learning curve: {png}')
+            png = bag_dir.parent / f'{bag_dir.name}_model_map.png'
+            pub = learner.last_publication
+            rgb, _ = model_map(core, None if pub is None else pub.a_star, None if pub is None else pub.s_star,
+                               learner.config.model_map_size)
+            print(f'model map: {write_png(png, rgb)}')
         return 0
