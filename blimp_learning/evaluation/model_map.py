@@ -17,9 +17,10 @@ The image, ``size`` rows by ``size + BAR`` columns, rgb8:
   0.25, 0.5 and 0.75.
 
 The standard deviation is evaluated on a GRID × GRID lattice of cell centres and interpolated
-bilinearly to the pixels: the length scales are at least 0.3 of each box side (``length_floor``),
-so a 24-cell lattice resolves the map, and its cost is what the bound of 5 ms per cycle allows
-(bench/bench_model_map.py).
+bilinearly to the pixels. The length scales are at least 0.3 of each box side (``length_floor``),
+so 8 cells (0.4 of the shortest length scale apart) draw the map of a 300 s flight as 12 and 24
+do, and the GP's prediction, O(P²) per point on the exact posterior, is most of the map's cost:
+at 12 cells 15 ms per cycle while the posterior is exact, at 8 cells 5 ms (bench/bench_model_map.py).
 """
 import zlib
 from pathlib import Path
@@ -27,7 +28,7 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-GRID = 12          # cells per side at which the std is evaluated
+GRID = 8           # cells per side at which the std is evaluated
 BAR = 12           # columns of the gap (4) and colour bar (8) right of the map
 GAP = 4
 OUTPUT = 1         # the model output mapped: the next ḣ
@@ -54,8 +55,8 @@ def image_shape(size: int) -> Tuple[int, int, int]:
 
 def colour(values: np.ndarray) -> np.ndarray:
     """rgb8 colours (..., 3) of values in [0, 1] (clipped; NaN is drawn as 1, nothing known)."""
-    k = np.rint(np.clip(np.asarray(values, dtype=float), 0.0, 1.0) * 255)
-    return VIRIDIS[np.where(np.isnan(k), 255, k).astype(np.intp)]
+    k = np.nan_to_num(np.clip(np.asarray(values, dtype=float), 0.0, 1.0), nan=1.0) * 255 + 0.5
+    return np.take(VIRIDIS, k.astype(np.intp), axis=0)
 
 
 def values_of(rgb: np.ndarray, tolerance: float = 8.0) -> np.ndarray:
@@ -81,15 +82,16 @@ def pixel_of(lo, hi, size: int, h, hdot) -> Tuple[np.ndarray, np.ndarray]:
     return row, col
 
 
-def grid_states(lo, hi, n: int = GRID) -> np.ndarray:
-    """The (n·n, 2) cell centres [h, ḣ] of the map's lattice, row-major: h from the top, ḣ from the left."""
+def grid_states(lo, hi, n: Optional[int] = None) -> np.ndarray:
+    """The (n·n, 2) cell centres [h, ḣ] of the lattice (n: GRID); rows h from the top, columns ḣ up."""
+    n = GRID if n is None else n
     h = hi[0] - (np.arange(n) + 0.5) / n * (hi[0] - lo[0])
     hdot = lo[1] + (np.arange(n) + 0.5) / n * (hi[1] - lo[1])
     H, HD = np.meshgrid(h, hdot, indexing='ij')
     return np.column_stack([H.ravel(), HD.ravel()])
 
 
-def relative_std(gp, model_inputs, lo, hi, a_star, n: int = GRID,
+def relative_std(gp, model_inputs, lo, hi, a_star, n: Optional[int] = None,
                  output: int = OUTPUT) -> Tuple[np.ndarray, float]:
     """((n, n) posterior std ÷ prior std of ``output`` over the lattice at action a*, prior std).
 
@@ -97,6 +99,7 @@ def relative_std(gp, model_inputs, lo, hi, a_star, n: int = GRID,
     learner's, which holds a_prev = a). The prior std is sqrt(v² + w²) of that output (§5: the
     latent prior variance), in the output's units.
     """
+    n = GRID if n is None else n
     S = grid_states(lo, hi, n)
     X = np.hstack([S, np.broadcast_to(np.ravel(a_star), (S.shape[0], np.size(a_star)))])
     var = gp.predict(model_inputs(X))[1][:, output]
@@ -105,17 +108,19 @@ def relative_std(gp, model_inputs, lo, hi, a_star, n: int = GRID,
     return np.sqrt(var).reshape(n, n) / prior, prior
 
 
+def _interpolation(n: int, size: int) -> np.ndarray:
+    """(size, n): linear interpolation from n cell centres to size pixel centres, clamped at the edges."""
+    p = np.clip((np.arange(size) + 0.5) / size * n - 0.5, 0, n - 1)
+    i0 = np.minimum(p.astype(np.intp), n - 1)
+    W = np.zeros((size, n))
+    np.add.at(W, (np.arange(size), i0), 1 - (p - i0))
+    np.add.at(W, (np.arange(size), np.minimum(i0 + 1, n - 1)), p - i0)
+    return W
+
+
 def _upsample(grid: np.ndarray, size: int) -> np.ndarray:
     """Bilinear interpolation of a (r, c) lattice of cell centres to (size, size) pixel centres."""
-    def axis(n):
-        p = np.clip((np.arange(size) + 0.5) / size * n - 0.5, 0, n - 1)
-        i0 = np.minimum(p.astype(np.intp), n - 1)
-        i1 = np.minimum(i0 + 1, n - 1)
-        return i0, i1, p - i0
-    r0, r1, fr = axis(grid.shape[0])
-    c0, c1, fc = axis(grid.shape[1])
-    rows = grid[r0] * (1 - fr)[:, None] + grid[r1] * fr[:, None]
-    return rows[:, c0] * (1 - fc)[None] + rows[:, c1] * fc[None]
+    return _interpolation(grid.shape[0], size) @ grid @ _interpolation(grid.shape[1], size).T
 
 
 def _stamp(img: np.ndarray, rows, cols, offsets: np.ndarray, rgb: np.ndarray) -> None:
@@ -156,7 +161,7 @@ def draw(values: np.ndarray, lo, hi, size: int = 128, points: Optional[np.ndarra
     if size < 16:
         raise ValueError(f'size must be at least 16 pixels, got {size}')
     img = np.empty(image_shape(size), dtype=np.uint8)
-    img[:] = BACKGROUND
+    img[:, size:size + GAP] = BACKGROUND
     view = img[:, :size]
     view[:] = colour(_upsample(np.asarray(values, dtype=float), size))
     if viable is not None:
