@@ -40,5 +40,5 @@
     save_period: 60.0            # s (wall)
     load_path: ''                # resume from a saved learner state
     source_check_period: 1.0     # wall s between looks at the state's and command's publishers; > 1: pair nothing; 0: off
-    model_map: true              # publish blimp/learner/model_map (rgb8) after each cycle: ḣ's posterior std over the (h, hdot) box at the target's action (README; ~1-10 ms, bench/bench_model_map.py)
+    model_map: true              # publish blimp/learner/model_map (rgb8) after each cycle: ḣ's posterior std over the (h, hdot) box at the target's action (README; 3-9 ms per cycle, bench/bench_model_map.py)
     model_map_size: 128          # its pixels per side of the box (the image is 128 x 140: the colour bar is 12 wide)

@@ -19,8 +19,9 @@ The image, ``size`` rows by ``size + BAR`` columns, rgb8:
 The standard deviation is evaluated on a GRID × GRID lattice of cell centres and interpolated
 bilinearly to the pixels. The length scales are at least 0.3 of each box side (``length_floor``),
 so 8 cells (0.4 of the shortest length scale apart) draw the map of a 300 s flight as 12 and 24
-do, and the GP's prediction, O(P²) per point on the exact posterior, is most of the map's cost:
-at 12 cells 15 ms per cycle while the posterior is exact, at 8 cells 5 ms (bench/bench_model_map.py).
+do, and the GP's prediction, O(P²) per point on the exact posterior, is most of the map's cost
+(bench/bench_model_map.py, on a loaded machine: 12 cells 15 ms per cycle while the posterior is
+exact, 8 cells 5-9 ms).
 """
 import zlib
 from pathlib import Path
