@@ -26,7 +26,8 @@ from blimp_learning.ros.sim_node import BlimpSimNode, parameter_overrides_from_y
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 PHYSICS = {'/blimp1': {'k_T': 0.3, 'L0': 0.02, 'seed': 1}, '/blimp2': {'k_T': 0.6, 'L0': -0.03, 'seed': 2}}
-CONTRACT_TOPICS = ('blimp/state', 'blimp/motor_cmd', 'blimp/learner/target', 'blimp/learner/jacobians')
+CONTRACT_TOPICS = ('blimp/state', 'blimp/motor_cmd', 'blimp/learner/target', 'blimp/learner/jacobians',
+                   'blimp/learner/model_map')
 #: The state's QoS with a history no backlog of a loaded machine fills: the probe must hear every state.
 PROBE_QOS = QoSProfile(history=STATE_QOS.history, depth=1000, reliability=STATE_QOS.reliability,
                        durability=STATE_QOS.durability)
@@ -108,7 +109,8 @@ def test_two_namespaces_run_two_loops_without_cross_talk(graph, tmp_path):
 
     bag = open_bag(tmp_path / 'bag2')
     assert {'/blimp2/blimp/state', '/blimp2/blimp/motor_cmd', '/blimp2/blimp/learner/target',
-            '/blimp2/blimp/learner/jacobians', '/diagnostics', '/clock'} == set(bag.topics)
+            '/blimp2/blimp/learner/jacobians', '/blimp2/blimp/learner/model_map', '/diagnostics',
+            '/clock'} == set(bag.topics)
     recorded = {tuple(msgs.state_from_msg(m)[1]) for m in _decoded(bag, '/blimp2/blimp/state')}
     assert recorded and recorded <= states['/blimp2']
 
