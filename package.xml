@@ -13,6 +13,7 @@
   <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>nav_msgs</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
@@ -23,7 +24,9 @@
   <!-- No rosdep key (none known; a missing key fails the whole `rosdep install`), so
        `pip install -r requirements.txt` installs them: control (python-control), mcap, rosbags,
        threadpoolctl (Debian has python3-threadpoolctl, rosdep has no key for it that we know of),
-       osqp (the MPC's QP solver). -->
+       osqp (the MPC's QP solver).
+       Optional, imported only by the demo's live view (its foxglove option): foxglove-sdk (requirements-foxglove.txt, the
+       setup.py extra foxglove); a robot with apt ROS runs foxglove_bridge instead. -->
 
   <test_depend>domain_coordinator</test_depend>
   <test_depend>python3-pytest</test_depend>
@@ -32,7 +35,7 @@
   <test_depend>python3-sklearn</test_depend>
   <!-- Tests without a rosdep key, from `pip install -r requirements-dev.txt`: ruff (the linter
        test_foundation.py runs), mcap-ros2-support (a second MCAP reader), colcon-common-extensions
-       (test_colcon.py). -->
+       (test_colcon.py), websockets (test_foxglove.py's Foxglove WebSocket client). -->
 
   <export>
     <build_type>ament_python</build_type>
