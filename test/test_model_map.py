@@ -105,13 +105,16 @@ def test_an_unfitted_learner_maps_the_prior_and_a_fitted_one_its_model():
     from blimp_learning.online.config import LearnerConfig
     from blimp_learning.online.learner import OnlineLearner
     learner = OnlineLearner(LearnerConfig())
-    img, prior = mm.model_map(learner, size=32)
+    everywhere = np.ones((8, 8), dtype=bool)   # no hatching: the colours read back as values
+    img, prior = mm.model_map(learner, size=32, viable=everywhere)
     assert np.isnan(prior) and np.all(mm.values_of(img) == 1.0)
     learner.model, learner.fitted = fitted_model(), True
     img, prior = mm.model_map(learner, [0.0], [0.5, 0.2], size=32)
     expected = mm.draw(mm.relative_std(learner.model.gp, learner.model_inputs, LO, HI, [0.0])[0],
-                       LO, HI, 32, target=[0.5, 0.2])
+                       LO, HI, 32, target=[0.5, 0.2], viable=mm.viable_grid(learner, [0.0]))
     np.testing.assert_array_equal(img, expected)
+    grid = mm.viable_grid(learner, [0.0])   # fast toward a wall next to it: never viable
+    assert not grid[0, -1] and not grid[-1, 0]
 
 
 def test_the_learner_node_publishes_its_model_map_after_each_cycle(graph, tmp_path):
