@@ -33,7 +33,6 @@ from collections import Counter
 from dataclasses import dataclass
 from typing import Optional, Tuple
 
-import control
 import numpy as np
 
 # The run-up settings' parameter names before they moved under ``runup.``: old -> new. rclpy
@@ -50,6 +49,17 @@ RENAMED = {
     'hold_limit': 'runup.hold_limit',
     'nominal_authority': 'runup.nominal_authority',
 }
+
+
+def python_control():
+    """The python-control package, imported at its first use.
+
+    Its package import pulls in matplotlib.pyplot, scipy.signal and scipy.stats (4 s of a 4.5 s
+    controller start here, ``python -X importtime``), which the controller's first (safe)
+    command must not wait for.
+    """
+    import control
+    return control
 
 
 # The controller node's defaults for the parameters Q, R (diagonals) and tolerance.
@@ -225,14 +235,25 @@ class LQRTracker:
                 if not ok:
                     raise ValueError(f'{name}: {why}')
             self.dt = float(dt)
-            # The holds (run-up point, recovery) use the gain of the nominal kinematics, not the
-            # target's: far from x* a learned linearisation can even have the wrong sign.
-            A_k = np.array([[1.0, self.dt], [0.0, 1.0]])
-            B_k = np.array([[0.0], [float(runup.nominal_authority)]]) @ np.ones((1, self.R.shape[0]))
-            self.K_hold = np.asarray(control.dlqr(A_k, B_k, self.Q, self.R)[0], dtype=float)
+        self._K_hold: Optional[np.ndarray] = None
         self.law: Optional[TrackingLaw] = None
         self.phase = 'direct'
         self.phase_counts: Counter = Counter()   # commands per phase (diagnostics)
+
+    @property
+    def K_hold(self) -> np.ndarray:
+        """The gain of the holds (run-up point, recovery), computed at its first use.
+
+        The holds use the gain of the nominal kinematics, not the target's: far from x* a
+        learned linearisation can even have the wrong sign.
+        """
+        if not self.runup:
+            raise AttributeError('K_hold: no holds without the run-up')
+        if self._K_hold is None:
+            A_k = np.array([[1.0, self.dt], [0.0, 1.0]])
+            B_k = np.array([[0.0], [float(self.params.nominal_authority)]]) @ np.ones((1, self.R.shape[0]))
+            self._K_hold = np.asarray(python_control().dlqr(A_k, B_k, self.Q, self.R)[0], dtype=float)
+        return self._K_hold
 
     def compute_law(self, A, B, f, s_star, a_star) -> TrackingLaw:
         """Gains for the model s' ≈ f + A (s − s*) + B (a − a*); ModelRejected if unusable."""
@@ -245,6 +266,7 @@ class LQRTracker:
             raise ModelRejected('model shapes do not match Q and R')
         if not all(np.all(np.isfinite(v)) for v in (A, B, f, s_star, a_star)):
             raise ModelRejected('model has non-finite values')
+        control = python_control()
         if np.linalg.matrix_rank(control.ctrb(A, B)) < n:
             raise ModelRejected('(A, B) is not controllable')
         try:

@@ -10,7 +10,11 @@ outside the box is steered back (``runup`` and the parameters after it; the law 
 ``control.lqr``'s); the phase is on /diagnostics. With more than one publisher on the state or
 the learner's topics (``source_watch``, every ``source_check_period``) it publishes the safe
 command until one remains.
+
+Started as a process (``main``), the node imports python-control on a thread once its first
+command is out, so that neither the first command nor the first model's law waits for it.
 """
+import threading
 from collections import Counter
 
 import numpy as np
@@ -21,7 +25,7 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning.control.config import N_ACTIONS, N_STATES, ControllerConfig
-from blimp_learning.control.lqr import RENAMED
+from blimp_learning.control.lqr import RENAMED, python_control
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.ros import msgs
 from blimp_learning.ros.parameters import (
@@ -39,8 +43,9 @@ from blimp_learning.ros.source_watch import SourceWatch
 class ControllerNode(Node):
     """Tracks the learner's target with LQR; falls back to the safe command."""
 
-    def __init__(self, **kwargs):
+    def __init__(self, preload_control: bool = False, **kwargs):
         super().__init__('blimp_controller_node', **kwargs)
+        self._preload = preload_control
         self.config = declare_config(self, ControllerConfig, on_change=self._apply,
                                      read_only=('diagnostics_period', 'source_check_period'),
                                      renamed=RENAMED)
@@ -141,6 +146,9 @@ class ControllerNode(Node):
         a = self.command_for(s)
         self.cmd_pub.publish(msgs.command_to_msg(a))
         self.counts['commands'] += 1
+        if self._preload:
+            self._preload = False
+            threading.Thread(target=python_control, name='import-control', daemon=True).start()
 
     def command_for(self, s: np.ndarray) -> np.ndarray:
         """The action for state s under the current model, or the safe command with its reason."""
@@ -170,7 +178,7 @@ class ControllerNode(Node):
 
 def main(args=None) -> int:
     """Entry point: blimp_controller_node --ros-args --params-file config/controller.yaml."""
-    return run(ControllerNode, args, prog='blimp_controller_node')
+    return run(lambda: ControllerNode(preload_control=True), args, prog='blimp_controller_node')
 
 
 if __name__ == '__main__':
