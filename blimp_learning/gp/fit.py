@@ -7,7 +7,6 @@ settings (``restarts``, ``seed``, ``max_iter``, floors) it uses; params are in i
 """
 import numpy as np
 from scipy.linalg import LinAlgError
-from scipy.optimize import minimize
 
 from .likelihood import Layout, MarginalLikelihood
 
@@ -104,6 +103,9 @@ def run_starts(model, ml: MarginalLikelihood, starts: list, bounds: list, max_it
         return -f, -g
 
     max_iter = model.max_iter if max_iter is None else max_iter
+    # Here, not at the top: scipy.optimize is 0.15 s of the learner node's start-up, whose first
+    # targets need no fit.
+    from scipy.optimize import minimize
 
     def run(theta0, iters):
         try:

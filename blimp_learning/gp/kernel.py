@@ -13,9 +13,18 @@ Functions here compute the noise-free part; the noise is added where the model k
 pairs are the same observation.
 """
 import numpy as np
-from scipy.spatial.distance import cdist
 
 PARAM_KEYS = ('v', 'L', 'w', 'M', 'noise')
+
+
+def sq_dist(Xa: np.ndarray, Xb: np.ndarray) -> np.ndarray:
+    """Squared Euclidean distances (n_a, n_b) by scipy's ``cdist``, imported at the first call.
+
+    scipy.spatial is 0.2 s of the learner node's start-up (``python -X importtime``), whose
+    first targets need no GP.
+    """
+    from scipy.spatial.distance import cdist
+    return cdist(Xa, Xb, 'sqeuclidean')
 
 
 def check_params(params, m: int, D: int) -> dict:
@@ -57,10 +66,10 @@ def cov_block(p: dict, i: int, j: int, Xa: np.ndarray, Xb: np.ndarray) -> np.nda
     if p['v'][i] != 0.0 and p['v'][j] != 0.0:
         S, pref = shared_scale(p['L'][i], p['L'][j])
         r = np.sqrt(S)
-        K += p['v'][i] * p['v'][j] * pref * np.exp(-cdist(Xa / r, Xb / r, 'sqeuclidean'))
+        K += p['v'][i] * p['v'][j] * pref * np.exp(-sq_dist(Xa / r, Xb / r))
     if i == j and p['w'][i] != 0.0:
         Mi = p['M'][i]
-        K += p['w'][i] ** 2 * np.exp(-0.5 * cdist(Xa / Mi, Xb / Mi, 'sqeuclidean'))
+        K += p['w'][i] ** 2 * np.exp(-0.5 * sq_dist(Xa / Mi, Xb / Mi))
     return K
 
 
@@ -171,11 +180,11 @@ def mean_gradient(p: dict, i: int, Z: np.ndarray, X: np.ndarray, t: np.ndarray,
         if p['v'][i] != 0.0 and p['v'][b] != 0.0:
             S, pref = shared_scale(p['L'][i], p['L'][b])
             r = np.sqrt(S)
-            C = p['v'][i] * p['v'][b] * pref * np.exp(-cdist(Z / r, Xb / r, 'sqeuclidean'))
+            C = p['v'][i] * p['v'][b] * pref * np.exp(-sq_dist(Z / r, Xb / r))
             terms.append((C, 2.0 / S))
         if b == i and p['w'][i] != 0.0:
             Mi = p['M'][i]
-            C = p['w'][i] ** 2 * np.exp(-0.5 * cdist(Z / Mi, Xb / Mi, 'sqeuclidean'))
+            C = p['w'][i] ** 2 * np.exp(-0.5 * sq_dist(Z / Mi, Xb / Mi))
             terms.append((C, 1.0 / Mi ** 2))
         if terms:
             diff = Z[:, None, :] - Xb[None, :, :]
