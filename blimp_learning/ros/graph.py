@@ -1,10 +1,19 @@
 """The demo's graph: sim, learner, controller (and recorder) in one process, lockstep on sim time.
 
-All four real nodes on one SingleThreadedExecutor, the sim in lockstep publishing /clock as
-fast as the loop answers, the others on sim time with the learner's cycle inline: a run is
-reproducible from its seed. `blimp demo` and `blimp experiment online` fly through it.
+All four real nodes on one executor, the sim in lockstep publishing /clock as fast as the loop
+answers, the others on sim time with the learner's cycle inline: a run is reproducible from its
+seed. `blimp demo` and `blimp experiment online` fly through it.
+
+The executor is rclpy's EventsExecutor (``rclpy.experimental``), where these wheels have it: it
+hands each event to its callback in the order it came, so a lockstep run publishes the same
+targets, bit for bit, as on the SingleThreadedExecutor, whose wait set rebuilt over every
+entity of the four nodes at each spin cost more than the sim's physics (a 300 s flight: 16.5 vs
+19.4 s here; the MultiThreadedExecutor: 1.5x slower still and not reproducible, 19 cycles in 60 s
+instead of 25; bench/bench_demo.py).
 """
 from pathlib import Path
+
+EXECUTORS = ('events', 'single')   # LockstepGraph's choices; the first is the default
 
 
 def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overridden: list = None):
@@ -45,6 +54,19 @@ def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overri
     return nodes
 
 
+def make_executor(context, kind: str = EXECUTORS[0]):
+    """The EventsExecutor (``kind`` 'events', where rclpy has it) or a SingleThreadedExecutor."""
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:   # rclpy before the EventsExecutor: the same order, slower
+            pass
+        else:
+            return EventsExecutor(context=context)
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor(context=context)
+
+
 class LockstepGraph:
     """The graph of ``build_graph`` in its own Context and executor; ``close()`` tears it down.
 
@@ -53,14 +75,20 @@ class LockstepGraph:
     the context already shut down.
     """
 
-    def __init__(self, config_dir: Path, bag_dir, seed: int, rule=None, overridden: list = None):
+    def __init__(self, config_dir: Path, bag_dir, seed: int, rule=None, overridden: list = None,
+                 executor: str = EXECUTORS[0]):
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import SingleThreadedExecutor
 
+        from blimp_learning.control.lqr import python_control
+
+        if executor not in EXECUTORS:
+            raise ValueError(f'executor: one of {EXECUTORS}, got {executor!r}')
+        # The controller's first law needs it: imported before the flight, not inside it.
+        python_control()
         self.context = Context()
         rclpy.init(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(self.context, executor)
         self.nodes = []
         try:
             self.nodes = build_graph(self.context, config_dir, bag_dir, seed, rule, overridden)
