@@ -74,11 +74,15 @@ class TransitionPairer:
         self._a: Optional[np.ndarray] = None  # the command currently held
         self._a_prev: Optional[np.ndarray] = None   # the command of the last clean period, if any
         self._periods: deque = deque(maxlen=PERIOD_WINDOW)   # recent positive periods [s]
+        self._median: Optional[float] = float('nan')          # theirs; None: not taken since the last
 
     @property
     def measured_period(self) -> float:
         """Median of the recent state periods [s] (NaN before any)."""
-        return float(np.median(self._periods)) if self._periods else float('nan')
+        # Taken once per new period: a node asks for it (period_error) several times per state.
+        if self._median is None:
+            self._median = float(np.median(self._periods))
+        return self._median
 
     @property
     def period_error(self) -> str:
@@ -126,6 +130,7 @@ class TransitionPairer:
         if abs(period - self.dt) <= self.dt_tolerance * self.dt and self._a is not None:
             self._a_prev = self._a.copy()
         self._periods.append(period)
+        self._median = None
         if self.period_error:
             self.rejected['stream_period'] += 1
             return None

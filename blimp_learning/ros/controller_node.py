@@ -66,7 +66,7 @@ class ControllerNode(Node):
                                     'blimp_learning/controller/sources', self.config.source_check_period,
                                     self._on_sources, self.diag_pub)
                         if self.config.source_check_period > 0 else None)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = steady = Clock(clock_type=ClockType.STEADY_TIME)   # one, not one per state
         self.create_timer(0.1, self.watch_state, clock=steady)
         self.create_timer(self.config.diagnostics_period, self.publish_diagnostics, clock=steady)
 
@@ -142,7 +142,7 @@ class ControllerNode(Node):
         except ValueError as exc:
             self.supervisor.reject('state', exc)
             return
-        self._last_state_wall, self._stalled = Clock(clock_type=ClockType.STEADY_TIME).now(), False
+        self._last_state_wall, self._stalled = self._steady.now(), False
         a = self.command_for(s)
         self.cmd_pub.publish(msgs.command_to_msg(a))
         self.counts['commands'] += 1
@@ -159,7 +159,7 @@ class ControllerNode(Node):
         """Once the state stream stalls, command the safe action (and say so)."""
         if self._last_state_wall is None or self._stalled:
             return
-        age = (Clock(clock_type=ClockType.STEADY_TIME).now() - self._last_state_wall).nanoseconds * 1e-9
+        age = (self._steady.now() - self._last_state_wall).nanoseconds * 1e-9
         if age > self.config.state_timeout:
             self._stalled = True
             self.counts['state_stalls'] += 1
