@@ -142,13 +142,25 @@ class TrainCovariance:
         K = np.zeros((len(self.terms), n, self.P))
         buf = np.empty((n, self.P))
         for Ki, terms in zip(K, self.terms, strict=True):
-            for j, A in enumerate(terms):
-                E = Ki if j == 0 else buf   # the first term is written in place, the rest added
-                np.matmul(F, A, out=E)
-                np.exp(np.maximum(E, EXP_FLOOR, out=E), out=E)
-                if j:
-                    Ki += E
+            self._fill(Ki, terms, F, buf)
         return K
+
+    def output(self, i: int, Z: np.ndarray) -> np.ndarray:
+        """(n, P): k_i(z, x_p) for output i alone, the same numbers as ``self(Z)[i]``."""
+        n = Z.shape[0]
+        F = np.hstack([Z * Z, Z, np.ones((n, 1))])
+        Ki = np.zeros((n, self.P))
+        self._fill(Ki, self.terms[i], F, np.empty((n, self.P)))
+        return Ki
+
+    @staticmethod
+    def _fill(Ki: np.ndarray, terms: list, F: np.ndarray, buf: np.ndarray) -> None:
+        for j, A in enumerate(terms):
+            E = Ki if j == 0 else buf   # the first term is written in place, the rest added
+            np.matmul(F, A, out=E)
+            np.exp(np.maximum(E, EXP_FLOOR, out=E), out=E)
+            if j:
+                Ki += E
 
 
 def prior_cov(p: dict) -> np.ndarray:

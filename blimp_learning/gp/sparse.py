@@ -76,7 +76,7 @@ class SparsePosterior:
         for i in range(self.m):
             rows = np.flatnonzero(t == i)
             if rows.size:
-                K[rows] = self.k_u(X[rows])[i]
+                K[rows] = self.k_u.output(i, X[rows])   # not every output's, to keep one
         return K
 
     def _fold(self, X, t, y, sign: float) -> None:
