@@ -22,7 +22,9 @@
   <exec_depend>python3-yaml</exec_depend>
   <!-- No rosdep key (none known; a missing key fails the whole `rosdep install`), so
        `pip install -r requirements.txt` installs them: control (python-control), mcap, rosbags,
-       threadpoolctl (Debian has python3-threadpoolctl, rosdep has no key for it that we know of). -->
+       threadpoolctl (Debian has python3-threadpoolctl, rosdep has no key for it that we know of).
+       Optional, the pip extra "cluster" (requirements-cluster.txt): dask and distributed, for
+       the experiments' Dask backend only. -->
 
   <test_depend>domain_coordinator</test_depend>
   <test_depend>python3-pytest</test_depend>

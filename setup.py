@@ -29,7 +29,8 @@ setup(
     # the pure-Python pins live in requirements.txt.
     install_requires=['setuptools', 'numpy', 'scipy', 'control', 'matplotlib',
                       'mcap', 'mcap-ros2-support', 'rosbags', 'PyYAML', 'threadpoolctl'],
-    extras_require={'test': ['pytest']},
+    # cluster: `blimp experiment ... --backend dask` (pinned in requirements-cluster.txt).
+    extras_require={'test': ['pytest'], 'cluster': ['dask', 'distributed']},
     zip_safe=True,
     maintainer='blimp_learning developers',
     maintainer_email='dev@blimp-learning.invalid',

@@ -5,9 +5,12 @@ buffer sizes against their caps, every counter of rejections and fallbacks, and,
 published model's error on the blimp's dynamics of that moment (its current lift) beside the
 nominal model's, averaged per 10-minute window. ``--compare`` runs the same flight again with no
 forgetting (the posterior's window = the whole buffer). Fails (exit 1) if a node raised, a command
-left [-1, 1] or the buffer passed its cap.
+left [-1, 1] or the buffer passed its cap. ``--seeds N`` flies seeds --seed … --seed + N − 1,
+``--jobs J`` J of those flights at once (a process pool, each flight in a fresh process and on
+its own ROS domain; each flight's report is printed whole, in order, its peak RSS its own).
 
 Run: .venv/bin/python bench/bench_soak.py [--hours 2] [--leak -1.5e-5] [--compare] [--record DIR]
+     [--seed 0] [--seeds 1] [--jobs 1]
 """
 import argparse
 import os
@@ -105,7 +108,9 @@ def soak(cfg: Path, hours: float, record, seed: int) -> dict:
             node.destroy_node()
         context.try_shutdown()
     memory.append((sim.sim.t, rss_mib()))
-    return dict(t=sim.sim.t, wall=wall, memory=memory, cycles=np.array(cycle_wall), errors=np.array(errors),
+    return dict(t=sim.sim.t, wall=wall, memory=memory,
+                peak=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,   # of this process
+                cycles=np.array(cycle_wall), errors=np.array(errors),
                 counts=dict(core.counts), rejected=dict(learner.pairer.rejected),
                 controller=dict(controller.counts), commands=np.array(commands), buffer=len(core.buffer),
                 cap=core.config.buffer_size)
@@ -113,7 +118,7 @@ def soak(cfg: Path, hours: float, record, seed: int) -> dict:
 
 def report(r: dict, label: str) -> list:
     """Print one run's figures; the problems found."""
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = r['peak']
     n, c = r['cycles'].T
     mem = r['memory']
     print(f'\n== {label}: {r["t"]:.0f} simulated s in {r["wall"]:.0f} wall s '
@@ -163,25 +168,40 @@ def main() -> int:
     parser.add_argument('--leak', type=float, default=None,
                         help='lift drift L0_rate [N/s] (default: config/sim.yaml)')
     parser.add_argument('--compare', action='store_true', help='also fly without forgetting')
-    parser.add_argument('--record', default=None, help='bag directory (default: no recorder)')
-    parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--record', default=None,
+                        help='bag directory (default: no recorder; with --seeds > 1, DIR/seed_S)')
+    parser.add_argument('--seed', type=int, default=0, help='the first seed')
+    parser.add_argument('--seeds', type=int, default=1, help='seeds --seed ... --seed + N - 1')
+    parser.add_argument('--jobs', type=int, default=1, help='flights at once (process pool)')
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+    from blimp_learning.apps.experiments.parallel import run_flights
     from blimp_learning.share import config_dir as _config_dir
     CONFIG = _config_dir()
     sim = {} if args.leak is None else {'L0_rate': args.leak}
     bad = []
     with tempfile.TemporaryDirectory() as tmp:
-        runs = [('with forgetting (config/learner.yaml)', {}, args.record)]
+        variants = [('with forgetting (config/learner.yaml)', {}, True)]
         if args.compare:
             buffer = yaml.safe_load((Path(CONFIG) / 'learner.yaml').read_text())
             cap = next(iter(buffer.values()))['ros__parameters']['buffer_size']
-            runs.append(('without forgetting (window = buffer)', {'window': cap}, None))
-        for k, (label, learner, record) in enumerate(runs):
-            out = Path(tmp) / str(k)
-            out.mkdir()
-            r = soak(config_dir(Path(CONFIG), out, sim, learner), args.hours, record, args.seed)
-            bad += [f'{label}: {b}' for b in report(r, label)]
+            variants.append(('without forgetting (window = buffer)', {'window': cap}, False))
+        flights, tasks = [], []
+        for seed in range(args.seed, args.seed + args.seeds):
+            for k, (label, learner, recorded) in enumerate(variants):
+                out = Path(tmp) / f'{seed}_{k}'
+                out.mkdir()
+                record = args.record and recorded and (
+                    args.record if args.seeds == 1 else str(Path(args.record) / f'seed_{seed}'))
+                flights.append((seed, label))
+                tasks.append((config_dir(Path(CONFIG), out, sim, learner), args.hours, record, seed))
+        done = run_flights(soak, tasks, args.jobs, capture=args.jobs > 1, fresh_process=args.jobs > 1,
+                           label=lambda i, r: f'seed {flights[i][0]} {flights[i][1]}: {r["t"]:.0f} s flown')
+        for (seed, label), (r, _, printed) in zip(flights, done, strict=True):
+            if args.seeds > 1:
+                print(f'\n## seed {seed}')
+            print(printed, end='')
+            bad += [f'seed {seed} {label}: {b}' for b in report(r, label)]
     print('FAIL: ' + '; '.join(bad) if bad else '\nOK: bounded, finite, nothing raised')
     return 1 if bad else 0
 

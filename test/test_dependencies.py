@@ -24,6 +24,9 @@ DEPENDENCY = {
     'control': 'pip:control', 'mcap': 'pip:mcap', 'rosbags': 'pip:rosbags',
     'threadpoolctl': 'pip:threadpoolctl', 'mcap_ros2': 'pip:mcap-ros2-support',
 }
+#: Optional runtime imports (a setup.py extra; imported only where that feature is used):
+#: import name -> (extra, requirement, the requirements file that pins it).
+OPTIONAL = {'dask': ('cluster', 'distributed', 'requirements-cluster.txt')}
 #: Used by the tests without an import: the pytest.ini timeout, the lint test, test_colcon.py.
 TEST_TOOLS = {'python3-pytest-timeout': 'timeout =', 'pip:ruff': "'ruff'",
               'pip:colcon-common-extensions': 'colcon'}
@@ -73,15 +76,31 @@ def check(imports: set, keys: set, requirements: str, also_used: set = frozenset
 
 def test_runtime_imports_are_exactly_the_exec_depends():
     imports = third_party_imports(ROOT / 'blimp_learning') | third_party_imports(ROOT / 'blimp_sim')
+    imports -= set(OPTIONAL)
     exec_depends = declared('exec_depends')
     check(imports, exec_depends, 'requirements.txt')
     unused = exec_depends - {DEPENDENCY[name] for name in imports}
     assert not unused, f'declared in package.xml, imported nowhere: {sorted(unused)}'
 
 
+def test_optional_imports_are_an_extra_pinned_in_their_requirements_file():
+    imports = third_party_imports(ROOT / 'blimp_learning') & set(OPTIONAL)
+    assert imports == set(OPTIONAL), f'optional dependencies nothing imports: {set(OPTIONAL) - imports}'
+    setup = ast.parse((ROOT / 'setup.py').read_text())
+    extras = next(ast.literal_eval(k.value) for n in ast.walk(setup) if isinstance(n, ast.Call)
+                  for k in n.keywords if k.arg == 'extras_require')
+    comments = ' '.join(re.findall(r'<!--(.*?)-->', (ROOT / 'package.xml').read_text(), re.S))
+    for name, (extra, requirement, requirements) in OPTIONAL.items():
+        assert requirement in extras.get(extra, ()), f'{requirement} missing from extras_require[{extra!r}]'
+        assert {name, requirement} <= pinned(requirements), f'{name}, {requirement}: no pin in {requirements}'
+        assert re.search(rf'\b{name}\b', comments), f'package.xml: say why {name} is pip-only'
+    assert 'requirements-cluster.txt' in (ROOT / 'requirements-dev.txt').read_text(), \
+        'the tests run the optional backends: requirements-dev.txt includes their pins'
+
+
 def test_test_imports_are_declared_and_every_test_depend_is_used():
-    imports = third_party_imports(ROOT / 'test')
-    runtime = {DEPENDENCY[name] for name in third_party_imports(ROOT / 'blimp_learning')}
+    imports = third_party_imports(ROOT / 'test') - set(OPTIONAL)
+    runtime = {DEPENDENCY[name] for name in third_party_imports(ROOT / 'blimp_learning') - set(OPTIONAL)}
     test_depends = declared('test_depends')
     check(imports, test_depends | declared('exec_depends'), 'requirements-dev.txt', set(TEST_TOOLS))
     text = (ROOT / 'pytest.ini').read_text() + ''.join(p.read_text() for p in (ROOT / 'test').glob('*.py'))

@@ -13,17 +13,17 @@ lift's current value), beside
 
 Output: runs.csv (a row per seed, rule and checkpoint), learning_curve.png (learned / nominal
 error against flight time) and summary.md (the ratios, and paired Wilcoxon tests of each rule
-against random targets).
+against random targets). ``--jobs N`` flies N at once (``parallel``: a process pool, or a Dask
+cluster with ``--backend dask``), each flight on its own ROS domain; runs.csv is the same.
 """
 import argparse
 import csv
 import os
-import sys
-import time
 from pathlib import Path
 
 import numpy as np
 
+from blimp_learning.apps.experiments import parallel
 from blimp_learning.evaluation.loop import held_out_set, nominal_rmse, rmse
 from blimp_learning.evaluation.plots import learning_curve
 from blimp_learning.online.guard import unguarded
@@ -48,6 +48,7 @@ def score(learner, test) -> tuple:
 
 def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: int = 500) -> list:
     """One closed-loop run: a row (COLUMNS without seed and rule) per checkpoint ≤ duration."""
+    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'   # in-process only: no crosstalk
     from blimp_learning.ros.graph import LockstepGraph
 
     with LockstepGraph(config_dir, None, seed, rule) as graph:
@@ -149,25 +150,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--quick', action='store_true', help='2 seeds, 60 s: a smoke run')
     parser.add_argument('--config-dir', default=str(config_dir()))
     parser.add_argument('--out', default='results/online')
+    parallel.add_arguments(parser)
+
+
+def _progress(task: tuple, got: list) -> str:
+    s, r = task[:2]
+    last = got[-1]   # the last checkpoint's row
+    return (f'seed {s} {r:8s}: at {last[0]:.0f} s {last[1]} points, {last[2]} transitions; '
+            f'learned / nominal h {last[3] / last[9]:.2f}, ḣ {last[4] / last[10]:.2f}')
 
 
 def run(args) -> int:
     """Run every (seed, rule), write runs.csv, learning_curve.png and summary.md under --out."""
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'   # in-process only: no crosstalk
     seeds = list(range(args.first_seed, args.first_seed + (2 if args.quick else args.seeds)))
     duration = 60.0 if args.quick else args.duration
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for s in seeds:
-        for r in args.rules:
-            t0 = time.monotonic()
-            got = run_once(s, r, duration, Path(args.config_dir))
-            rows += [(s, r, *row) for row in got]
-            last = got[-1]
-            print(f'seed {s} {r:8s}: at {last[0]:.0f} s {last[1]} points, {last[2]} transitions; '
-                  f'learned / nominal h {last[3] / last[9]:.2f}, ḣ {last[4] / last[10]:.2f} '
-                  f'({time.monotonic() - t0:.0f} s wall)', file=sys.stderr)
+    tasks = [(s, r, duration, Path(args.config_dir)) for s in seeds for r in args.rules]
+    flown = parallel.run_flights(run_once, tasks, args.jobs, args.backend, args.scheduler,
+                                 label=lambda i, got: _progress(tasks[i], got))
+    rows = [(task[0], task[1], *row) for task, (got, _, _) in zip(tasks, flown, strict=True) for row in got]
     with open(out / 'runs.csv', 'w', newline='') as f:
         w = csv.writer(f)
         w.writerow(COLUMNS)

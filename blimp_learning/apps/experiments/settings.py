@@ -10,17 +10,17 @@ the nominal model's error. Writes runs.csv and summary.md (mean and max over see
 ``--lift-step T:L0`` sets the blimp's net lift to L0 [N] at flight time T (a sudden change, e.g. a
 dropped ballast or a gust-loaded envelope) and scores the model also 10, 30, 60, 120 and 300 s
 after it; the summary then gives the change detector's alarms per hour of flight before the step
-and its delay after it.
+and its delay after it. ``--jobs N`` flies N at once (``parallel``); runs.csv is the same.
 """
 import argparse
 import csv
-import sys
 from pathlib import Path
 from typing import Optional
 
 import numpy as np
 import yaml
 
+from blimp_learning.apps.experiments import parallel
 from blimp_learning.bag.settings import controller_settings, load_settings, with_changes
 from blimp_learning.evaluation.loop import ClosedLoop, flight_checkpoints, held_out_set, nominal_rmse, rmse
 from blimp_learning.online.config import LearnerConfig
@@ -133,6 +133,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--lift-step', type=parse_lift_step, default=None, metavar='T:L0',
                         help='set the net lift to L0 [N] at flight time T [s]')
     parser.add_argument('--out', default='results/settings')
+    parallel.add_arguments(parser)
 
 
 def run(args) -> int:
@@ -141,13 +142,16 @@ def run(args) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows, detected = [], {}
-    for blimp in args.blimps:
-        for name, changes in variants:
-            for seed in range(args.seeds):
-                flown, alarms = fly(seed, BLIMPS[blimp], args.duration, changes, args.lift_step)
-                rows += [(blimp, name, seed, *r) for r in flown]
-                detected.setdefault((blimp, name), []).append(alarms)
-            print(f'{blimp} {name}: done', file=sys.stderr)
+    flights = [(blimp, name, changes, seed) for blimp in args.blimps for name, changes in variants
+               for seed in range(args.seeds)]
+    tasks = [(seed, BLIMPS[blimp], args.duration, changes, args.lift_step)
+             for blimp, _, changes, seed in flights]
+    labels = [f'{blimp} {name} seed {seed}' for blimp, name, _, seed in flights]
+    flown = parallel.run_flights(fly, tasks, args.jobs, args.backend, args.scheduler,
+                                 label=lambda i, result: labels[i])
+    for (blimp, name, _, seed), ((got, alarms), _, _) in zip(flights, flown, strict=True):
+        rows += [(blimp, name, seed, *r) for r in got]
+        detected.setdefault((blimp, name), []).append(alarms)
     with open(out / 'runs.csv', 'w', newline='') as f:
         w = csv.writer(f)
         w.writerow(['blimp', 'variant', 'seed', 't', 'h_ratio', 'hdot_ratio'])
