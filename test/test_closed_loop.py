@@ -54,3 +54,27 @@ def test_closed_loop_learns_reaches_targets_and_is_reproducible(graph, tmp_path)
         np.testing.assert_array_equal(commands2[:len(commands)], commands[:len(commands2)])
     finally:
         graph2.close()
+
+
+def _publications(executor: str, seconds: float) -> list:
+    """The learner's publications (stamp, target, Jacobians) of a lockstep flight on ``executor``."""
+    from blimp_learning.ros.graph import LockstepGraph
+    with LockstepGraph(CONFIG, None, 5, executor=executor) as g:
+        sent = []
+        publish = g.learner._publish
+
+        def keep(pub, report):
+            if pub is not None:
+                sent.append((g.learner.get_clock().now().nanoseconds, pub.model_seq, *pub.s_star, *pub.a_star,
+                             *np.ravel(pub.A), *np.ravel(pub.B), *pub.f))
+            return publish(pub, report)
+        g.learner._publish = keep
+        while g.sim.sim.t < seconds + 1.0:
+            g.spin_once()
+        return sent
+
+
+def test_the_events_executor_flies_the_lockstep_graph_as_the_single_threaded_one_does():
+    events, single = _publications('events', 40.0), _publications('single', 40.0)
+    assert len(events) >= 15
+    assert np.array_equal(np.array(events), np.array(single))   # bit for bit: the demo's figures stay
