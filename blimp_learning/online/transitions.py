@@ -15,6 +15,7 @@ labelled 0.25 s.
 """
 from collections import Counter, deque
 from dataclasses import dataclass
+from functools import cached_property
 from typing import List, Optional
 
 import numpy as np
@@ -34,9 +35,9 @@ class Transition:
     s_next: np.ndarray
     a_prev: Optional[np.ndarray] = None
 
-    @property
+    @cached_property
     def x(self) -> np.ndarray:
-        """The state-action input [s, a]."""
+        """The state-action input [s, a] (made once: the active set's distances ask for it often)."""
         return np.concatenate([self.s, self.a])
 
 
