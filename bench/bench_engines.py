@@ -5,7 +5,7 @@ paper, random) of DURATION s each, shut down; each engine's wall times and the f
 rows (equal to the serial run's). Neither engine is a dependency: install the one measured
 beside the venv (pip install --target DIR dask distributed | ray) and put DIR on PYTHONPATH.
 Results: docs/results/bench/cluster_engines.txt.
-Run: .venv/bin/python bench/bench_engines.py dask|ray|pool [DURATION]
+Run: .venv/bin/python bench/bench_engines.py [dask|ray|pool] [DURATION]   (default: pool, 30)
 """
 import os
 import sys
@@ -50,4 +50,4 @@ def main(engine: str, duration: float) -> None:
 
 
 if __name__ == '__main__':   # spawned workers import this file again
-    main(sys.argv[1], float(sys.argv[2]) if len(sys.argv) > 2 else 30.0)
+    main(sys.argv[1] if len(sys.argv) > 1 else 'pool', float(sys.argv[2]) if len(sys.argv) > 2 else 30.0)
