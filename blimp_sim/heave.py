@@ -114,6 +114,8 @@ class BlimpHeave(DiscreteModel):
 
     def derivative(self, state, action) -> np.ndarray:
         """[ḣ, ḧ] (and Ṫ with lag) of the heave ODE."""
+        if state.ndim == 1 and np.ndim(action) == 1:
+            return self._derivative_one(state, action)
         v = state[..., 1]
         T_cmd = self.thrust(action[..., 0])
         T = state[..., 2] if self.lag else T_cmd
@@ -121,6 +123,20 @@ class BlimpHeave(DiscreteModel):
         if self.lag:
             return np.stack([v, acc, (T_cmd - T) / self.tau_m], axis=-1)
         return np.stack([v, acc], axis=-1)
+
+    def _derivative_one(self, state, action) -> np.ndarray:
+        """``derivative`` of one state in Python floats.
+
+        The same operations in the same order (the same numbers, test_dynamics), without numpy's
+        per-call overhead on 3 entries, which made the sim's RK4 a quarter of a closed-loop
+        flight (40 calls per step).
+        """
+        v = float(state[1])
+        a = min(max(float(action[0]), -1.0), 1.0)
+        T_cmd = self.k_T * (a if a >= 0 else self.reverse_thrust_ratio * a)
+        T = float(state[2]) if self.lag else T_cmd
+        acc = (self.L0 + T - self.c1 * v - self.c2 * abs(v) * v) / self.m_eff
+        return np.array([v, acc, (T_cmd - T) / self.tau_m] if self.lag else [v, acc])
 
     def full_state(self, s, a=None) -> np.ndarray:
         """Internal state for s = [h, ḣ]: with lag, T set to its steady value for a (0 if None)."""

@@ -278,3 +278,17 @@ def test_make_model_from_yaml_style_dict():
     m = make_model({'preset': 'paper', 'k_T': 8.0})
     assert isinstance(m, BlimpHeave) and m.k_T == 8.0 and m.dt == 0.2
     assert BlimpHeave(**m.params).params == m.params
+
+
+@pytest.mark.parametrize('preset', ['realistic', 'paper'])
+def test_one_states_derivative_is_the_batchs_bit_for_bit(preset):
+    # The sim steps one state at a time through a float path (BlimpHeave._derivative_one).
+    model = getattr(BlimpHeave, preset)()
+    rng = np.random.default_rng(3)
+    S = model.full_state(rng.uniform(-1.5, 1.5, (200, 2)), rng.uniform(-2.0, 2.0, (200, 1)))
+    A = np.vstack([rng.uniform(-2.0, 2.0, (197, 1)), [[0.0], [-0.0], [1.0]]])
+    batch = model.derivative(S, A)
+    for s, a, d in zip(S, A, batch, strict=True):
+        assert np.array_equal(model.derivative(s, a), d)
+    one, rows = model.step(S[0], A[0], noise_free=True), model.step(S[:1], A[:1], noise_free=True)
+    assert np.array_equal(one, rows[0])
