@@ -81,6 +81,15 @@ def random_start(model, rng, D: int, outputs=None) -> dict:
             'w': logu(*RANDOM_AMPLITUDE, k) * uy, 'M': logu(*RANDOM_LENGTH, (k, D)) * ux,
             'noise': logu(floor, np.maximum(0.3 * uy, 3.0 * floor), k)}
 
+def minimize(*args, **kwargs):
+    """scipy.optimize.minimize, imported at the first fit.
+
+    scipy.optimize is 0.15 s of the learner node's start-up, whose first targets need no fit.
+    """
+    from scipy.optimize import minimize as scipy_minimize
+    return scipy_minimize(*args, **kwargs)
+
+
 def run_starts(model, ml: MarginalLikelihood, starts: list, bounds: list, max_iter: int = None,
                 ftol: float = LBFGS_FTOL, screen: int = None, keep: int = 1):
     """Maximise ml from each start θ; returns (best θ, best value) or (None, -inf).
@@ -103,9 +112,6 @@ def run_starts(model, ml: MarginalLikelihood, starts: list, bounds: list, max_it
         return -f, -g
 
     max_iter = model.max_iter if max_iter is None else max_iter
-    # Here, not at the top: scipy.optimize is 0.15 s of the learner node's start-up, whose first
-    # targets need no fit.
-    from scipy.optimize import minimize
 
     def run(theta0, iters):
         try:
