@@ -30,7 +30,8 @@ WALL = re.compile(r'in ([\d.]+) wall s \(([\d.]+)x real time\), config \S+;')
 
 
 def environment(tree: Path) -> dict:
-    return dict(os.environ, PYTHONPATH=str(tree))
+    path = os.pathsep.join(filter(None, [str(tree), os.environ.get('PYTHONPATH')]))   # the tree first
+    return dict(os.environ, PYTHONPATH=path)
 
 
 def demo(tree: Path, duration: float, seed: int) -> dict:

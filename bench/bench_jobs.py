@@ -20,7 +20,8 @@ def experiment(jobs: int, seeds: int, duration: float, out: Path, backend: str) 
     cmd = [sys.executable, '-m', 'blimp_learning.apps.cli', 'experiment', 'online', '--seeds', str(seeds),
            '--duration', str(duration), '--jobs', str(jobs), '--backend', backend, '--out', str(out)]
     t0 = time.perf_counter()
-    subprocess.run(cmd, cwd=ROOT, env=dict(os.environ, PYTHONPATH=str(ROOT)), check=True,
+    path = os.pathsep.join(filter(None, [str(ROOT), os.environ.get('PYTHONPATH')]))   # this checkout first
+    subprocess.run(cmd, cwd=ROOT, env=dict(os.environ, PYTHONPATH=path), check=True,
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     return time.perf_counter() - t0
 
