@@ -26,7 +26,9 @@
        threadpoolctl (Debian has python3-threadpoolctl, rosdep has no key for it that we know of),
        osqp (the MPC's QP solver).
        Optional, imported only by the demo's live view (its foxglove option): foxglove-sdk (requirements-foxglove.txt, the
-       setup.py extra foxglove); a robot with apt ROS runs foxglove_bridge instead. -->
+       setup.py extra foxglove); a robot with apt ROS runs foxglove_bridge instead.
+       Optional, the pip extra "cluster" (requirements-cluster.txt): dask and distributed, for
+       the experiments' Dask backend only. -->
 
   <test_depend>domain_coordinator</test_depend>
   <test_depend>python3-pytest</test_depend>

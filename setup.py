@@ -29,8 +29,9 @@ setup(
     # the pure-Python pins live in requirements.txt.
     install_requires=['setuptools', 'numpy', 'scipy', 'control', 'matplotlib',
                       'mcap', 'mcap-ros2-support', 'rosbags', 'PyYAML', 'threadpoolctl'],
-    # foxglove: `blimp demo --foxglove` (pinned in requirements-foxglove.txt)
-    extras_require={'test': ['pytest'], 'foxglove': ['foxglove-sdk']},
+    # foxglove: `blimp demo --foxglove` (requirements-foxglove.txt); cluster: `blimp experiment ... --backend
+    # dask` (requirements-cluster.txt).
+    extras_require={'test': ['pytest'], 'foxglove': ['foxglove-sdk'], 'cluster': ['dask', 'distributed']},
     zip_safe=True,
     maintainer='blimp_learning developers',
     maintainer_email='dev@blimp-learning.invalid',

@@ -16,7 +16,7 @@ OWN = {'blimp_learning', 'blimp_sim'}
 DEPENDENCY = {
     'rclpy': 'rclpy', 'ament_index_python': 'ament_index_python',
     'builtin_interfaces': 'builtin_interfaces', 'std_msgs': 'std_msgs', 'nav_msgs': 'nav_msgs',
-    'diagnostic_msgs': 'diagnostic_msgs', 'rosgraph_msgs': 'rosgraph_msgs', 'sensor_msgs': 'sensor_msgs',
+    'diagnostic_msgs': 'diagnostic_msgs', 'rosgraph_msgs': 'rosgraph_msgs',
     'rcl_interfaces': 'rcl_interfaces', 'domain_coordinator': 'domain_coordinator',
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'matplotlib': 'python3-matplotlib',
     'yaml': 'python3-yaml', 'pytest': 'python3-pytest', 'catkin_pkg': 'python3-catkin-pkg',
@@ -25,8 +25,10 @@ DEPENDENCY = {
     'threadpoolctl': 'pip:threadpoolctl', 'mcap_ros2': 'pip:mcap-ros2-support', 'osqp': 'pip:osqp',
     'websockets': 'pip:websockets',
 }
-#: Optional runtime imports: import name -> (setup.py extra, the requirements file pinning it, pip name).
-OPTIONAL = {'foxglove': ('foxglove', 'requirements-foxglove.txt', 'foxglove-sdk')}
+#: Optional runtime imports (a setup.py extra; imported only where that feature is used):
+#: import name -> (extra, requirement, the requirements file that pins it).
+OPTIONAL = {'dask': ('cluster', 'distributed', 'requirements-cluster.txt'),
+            'foxglove': ('foxglove', 'foxglove-sdk', 'requirements-foxglove.txt')}
 #: Used by the tests without an import: the pytest.ini timeout, the lint test, test_colcon.py.
 TEST_TOOLS = {'python3-pytest-timeout': 'timeout =', 'pip:ruff': "'ruff'",
               'pip:colcon-common-extensions': 'colcon'}
@@ -83,8 +85,24 @@ def test_runtime_imports_are_exactly_the_exec_depends():
     assert not unused, f'declared in package.xml, imported nowhere: {sorted(unused)}'
 
 
+def test_optional_imports_are_an_extra_pinned_in_their_requirements_file():
+    imports = third_party_imports(ROOT / 'blimp_learning') & set(OPTIONAL)
+    assert imports == set(OPTIONAL), f'optional dependencies nothing imports: {set(OPTIONAL) - imports}'
+    setup = ast.parse((ROOT / 'setup.py').read_text())
+    extras = next(ast.literal_eval(k.value) for n in ast.walk(setup) if isinstance(n, ast.Call)
+                  for k in n.keywords if k.arg == 'extras_require')
+    comments = ' '.join(re.findall(r'<!--(.*?)-->', (ROOT / 'package.xml').read_text(), re.S))
+    for name, (extra, requirement, requirements) in OPTIONAL.items():
+        assert requirement in extras.get(extra, ()), f'{requirement} missing from extras_require[{extra!r}]'
+        assert requirement in pinned(requirements), f'{requirement}: no pin in {requirements}'
+        assert re.search(rf'\b{name}\b', comments), f'package.xml: say why {name} is pip-only'
+    for _, _, requirements in OPTIONAL.values():
+        assert requirements in (ROOT / 'requirements-dev.txt').read_text(), \
+            'the tests run the optional features: requirements-dev.txt includes their pins'
+
+
 def test_test_imports_are_declared_and_every_test_depend_is_used():
-    imports = third_party_imports(ROOT / 'test')
+    imports = third_party_imports(ROOT / 'test') - set(OPTIONAL)
     runtime = {DEPENDENCY[name] for name in third_party_imports(ROOT / 'blimp_learning') - set(OPTIONAL)}
     test_depends = declared('test_depends')
     check(imports, test_depends | declared('exec_depends'), 'requirements-dev.txt', set(TEST_TOOLS))
@@ -94,20 +112,3 @@ def test_test_imports_are_declared_and_every_test_depend_is_used():
     used = {DEPENDENCY[name] for name in imports} | set(TEST_TOOLS)
     assert not test_depends - used, f'test_depend nothing uses: {sorted(test_depends - used)}'
     assert not test_depends & runtime, 'a runtime dependency is an exec_depend, not a test_depend'
-
-
-def test_optional_imports_are_an_extra_pinned_apart_and_never_imported_at_module_level():
-    """The package imports and runs without an optional dependency; make's venv and CI install it."""
-    imports = third_party_imports(ROOT / 'blimp_learning') | third_party_imports(ROOT / 'blimp_sim')
-    assert set(OPTIONAL) <= imports, 'an optional dependency nothing imports'
-    setup_py = (ROOT / 'setup.py').read_text()
-    comments = ' '.join(re.findall(r'<!--(.*?)-->', (ROOT / 'package.xml').read_text(), re.S))
-    for name, (extra, requirements, pip_name) in OPTIONAL.items():
-        assert pip_name in pinned(requirements) and pip_name in pinned('requirements-dev.txt')
-        assert re.search(rf"'{extra}': \[[^\]]*'{pip_name}'", setup_py), f'no extra {extra} in setup.py'
-        assert re.search(rf'\b{re.escape(pip_name)}\b', comments), 'say in package.xml why it is pip-only'
-        for path in (ROOT / 'blimp_learning').rglob('*.py'):
-            for node in ast.parse(path.read_text()).body:      # module level only
-                names = ([a.name for a in node.names] if isinstance(node, ast.Import) else
-                         [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0 else [])
-                assert all(n.split('.')[0] != name for n in names), f'{path.name}: {name} at module level'

@@ -7,7 +7,6 @@ settings (``restarts``, ``seed``, ``max_iter``, floors) it uses; params are in i
 """
 import numpy as np
 from scipy.linalg import LinAlgError
-from scipy.optimize import minimize
 
 from .likelihood import Layout, MarginalLikelihood
 
@@ -81,6 +80,15 @@ def random_start(model, rng, D: int, outputs=None) -> dict:
     return {'v': logu(*RANDOM_AMPLITUDE, k) * uy, 'L': logu(*RANDOM_LENGTH, (k, D)) * ux,
             'w': logu(*RANDOM_AMPLITUDE, k) * uy, 'M': logu(*RANDOM_LENGTH, (k, D)) * ux,
             'noise': logu(floor, np.maximum(0.3 * uy, 3.0 * floor), k)}
+
+def minimize(*args, **kwargs):
+    """scipy.optimize.minimize, imported at the first fit.
+
+    scipy.optimize is 0.15 s of the learner node's start-up, whose first targets need no fit.
+    """
+    from scipy.optimize import minimize as scipy_minimize
+    return scipy_minimize(*args, **kwargs)
+
 
 def run_starts(model, ml: MarginalLikelihood, starts: list, bounds: list, max_iter: int = None,
                 ftol: float = LBFGS_FTOL, screen: int = None, keep: int = 1):

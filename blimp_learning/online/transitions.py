@@ -15,6 +15,7 @@ labelled 0.25 s.
 """
 from collections import Counter, deque
 from dataclasses import dataclass
+from functools import cached_property
 from typing import List, Optional
 
 import numpy as np
@@ -35,9 +36,9 @@ class Transition:
     s_next: np.ndarray
     a_prev: Optional[np.ndarray] = None
 
-    @property
+    @cached_property
     def x(self) -> np.ndarray:
-        """The state-action input [s, a]."""
+        """The state-action input [s, a] (made once: the active set's distances ask for it often)."""
         return np.concatenate([self.s, self.a])
 
 
@@ -77,11 +78,15 @@ class TransitionPairer:
         self._a_prev: Optional[np.ndarray] = None   # the command of the last clean period, if any
         self._periods: deque = deque(maxlen=PERIOD_WINDOW)   # recent positive periods [s]
         self._contacts: deque = deque(maxlen=PERIOD_WINDOW)  # stamps of states that ended a contact
+        self._median: Optional[float] = float('nan')          # theirs; None: not taken since the last
 
     @property
     def measured_period(self) -> float:
         """Median of the recent state periods [s] (NaN before any)."""
-        return float(np.median(self._periods)) if self._periods else float('nan')
+        # Taken once per new period: a node asks for it (period_error) several times per state.
+        if self._median is None:
+            self._median = float(np.median(self._periods))
+        return self._median
 
     @property
     def period_error(self) -> str:
@@ -139,6 +144,7 @@ class TransitionPairer:
         if abs(period - self.dt) <= self.dt_tolerance * self.dt and self._a is not None:
             self._a_prev = self._a.copy()
         self._periods.append(period)
+        self._median = None
         if self.period_error:
             self.rejected['stream_period'] += 1
             return None
