@@ -12,25 +12,33 @@ def box_scaled(X: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
     return (np.asarray(X, dtype=float) - lo) / (hi - lo)
 
 
-def admit(active: list, tr, max_active: int, lo: np.ndarray, hi: np.ndarray) -> bool:
+def is_member(active: list, tr) -> bool:
+    """Whether the transition ``tr`` itself (not an equal one) is in ``active``."""
+    return any(tr is a for a in active)
+
+
+def admit(active: list, tr, max_active: int, lo: np.ndarray, hi: np.ndarray) -> str:
     """Add tr to ``active`` (in place); at max_active drop the older member of the closest pair.
 
-    True if a member was replaced.
+    'added', 'replaced' (a member made room) or 'member' (tr is one already: nothing changes;
+    the closest transition to a target may have been admitted for coverage before).
     """
+    if is_member(active, tr):
+        return 'member'
     active.append(tr)
     if len(active) <= max_active:
-        return False
+        return 'added'
     X = box_scaled([a.x for a in active], lo, hi)
     D = np.linalg.norm(X[:, None] - X[None], axis=2)
     D[np.diag_indices_from(D)] = np.inf
     i, j = np.unravel_index(int(np.argmin(D)), D.shape)
     del active[i if active[i].t <= active[j].t else j]
-    return True
+    return 'replaced'
 
 
 def farthest_new(candidates, active: list, lo: np.ndarray, hi: np.ndarray) -> Optional[object]:
     """Of ``candidates`` not in ``active``, the one farthest from it (the newest if it is empty)."""
-    fresh = [tr for tr in candidates if not any(tr is a for a in active)]
+    fresh = [tr for tr in candidates if not is_member(active, tr)]
     if not fresh:
         return None
     if not active:

@@ -41,6 +41,15 @@ WARMUP_BLOCKS = 30
 HOLDOFF_BLOCKS = 6    # blocks after an alarm before the next test (30 s at 4 Hz)
 
 
+def standardised_errors(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray) -> np.ndarray:
+    """Z (N, n) of transitions S, A → S1 under ``model``'s GP: the one-step errors in its std devs.
+
+    The GP's own prediction, not the guard's shrunken mean nominal + w·δ: the GP's variance
+    describes its error, not that of a mean whose bias (1 − w)·δ varies over the box.
+    """
+    return (S1 - model.gp_mean(S, A)) / np.sqrt(model.predict(S, A)[1] + model.gp.noise_var)
+
+
 def cusum_arl(shift: float, threshold: float, reference: float = REFERENCE) -> float:
     """Siegmund's approximation of a one-sided CUSUM's average run length, in samples.
 

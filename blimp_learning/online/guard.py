@@ -23,6 +23,9 @@ import numpy as np
 GUARD_WINDOW = 400
 GUARD_FOLDS = 4
 GUARD_MIN = 30
+#: The held-out check (``cross_validate``) from two transitions per block on: a model 7x worse
+#: than the nominal one shows long before the guard's evidence suffices.
+CHECK_MIN = 2 * GUARD_FOLDS
 
 
 def guard_weight(pairs, z: float = 1.0) -> float:
@@ -62,20 +65,31 @@ def matched_residual(B0: np.ndarray) -> np.ndarray:
     return B0 @ np.linalg.pinv(B0)
 
 
-def guard_weights(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray, B0: np.ndarray, z: float) -> tuple:
+def held_out(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray) -> np.ndarray:
+    """The GP's mean (N, n) at each of the posterior's transitions S, A → S1 without its block.
+
+    GUARD_FOLDS blocks of consecutive transitions (``DynamicsModel.held_out_gp_mean``); each
+    output with its own full residual.
+    """
+    return model.held_out_gp_mean(S, A, S1, np.array_split(np.arange(len(S)), GUARD_FOLDS))
+
+
+def guard_weights(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray, B0: np.ndarray, z: float,
+                  gp_held_out: np.ndarray = None) -> tuple:
     """(gp_weight (n,), gp_mix (n, n)) from the blocked cross-validation of ``model``'s posterior.
 
     Rows S, A, S1 are the posterior's newest transitions (at most GUARD_WINDOW). Per output, of
     its own GP residual and the matched one (``matched_residual``), the one whose guard weight
-    removes more of the squared error on the held-out transitions.
+    removes more of the squared error on the held-out transitions. ``gp_held_out``: ``held_out``
+    of these rows, if already computed.
     """
     n = S.shape[1]
     weight, mix = np.zeros(n), np.eye(n)
     if len(S) < GUARD_MIN:
         return weight, mix
-    folds = np.array_split(np.arange(len(S)), GUARD_FOLDS)
     nominal = model.mean(S, A)
-    delta, r = model.held_out_gp_mean(S, A, S1, folds) - nominal, S1 - nominal
+    gp = held_out(model, S, A, S1) if gp_held_out is None else gp_held_out
+    delta, r = gp - nominal, S1 - nominal
     own, matched = np.eye(n), matched_residual(B0)
     for i in range(n):
         removed = -np.inf
@@ -86,3 +100,30 @@ def guard_weights(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray, B0: np.nd
             if gain > removed:
                 removed, weight[i], mix[i] = gain, w, row
     return weight, mix
+
+
+def held_out_rmse(gp_held_out: np.ndarray, nominal: np.ndarray, S1: np.ndarray, weight: np.ndarray,
+                  mix: np.ndarray) -> tuple:
+    """(published model's, nominal model's) RMSE (n,) each on the held-out transitions → S1.
+
+    ``gp_held_out``: ``held_out``; ``nominal``: the nominal model's prediction A0 s + B0 a. The
+    published mean is the nominal one plus the GP's residual mixed by ``mix`` and scaled by
+    ``weight`` (the guard's; ones and the identity for the full GP, whatever its mean function).
+    """
+    published = nominal + ((gp_held_out - nominal) @ mix.T) * weight
+    return (np.sqrt(np.mean((S1 - published) ** 2, axis=0)), np.sqrt(np.mean((S1 - nominal) ** 2, axis=0)))
+
+
+def cross_validate(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray, nominal: np.ndarray,
+                   B0: np.ndarray = None, z: float = None) -> tuple:
+    """(gp_weight, gp_mix, held-out RMSE) from one blocked cross-validation of the rows S, A → S1.
+
+    The guard's weights (``guard_weights``) when ``B0`` and ``z`` are given, else ``model``'s
+    own; the held-out RMSE (``held_out_rmse``: published, nominal; ``nominal`` the nominal
+    model's prediction of the rows), None below CHECK_MIN rows.
+    """
+    gp = held_out(model, S, A, S1) if len(S) >= CHECK_MIN else None
+    weight, mix = model.gp_weight, model.gp_mix
+    if B0 is not None:
+        weight, mix = guard_weights(model, S, A, S1, B0, z, gp)
+    return weight, mix, None if gp is None else held_out_rmse(gp, nominal, S1, weight, mix)

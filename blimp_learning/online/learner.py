@@ -16,7 +16,8 @@ retrain period the node calls ``cycle(t)``, which
    active set alone;
 4. scores a candidate set over the box and picks the next target(s) by the configured rule;
 5. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there
-   (``linearise``).
+   (``linearise``), and whether it can learn (``health``: repeated failures, a model worse than
+   the nominal one on its held-out check).
 
 Until ``n_initial`` points are in the active set there is no GP: targets are drawn at random
 from the box (seeded, so every method starts from the same points) and the Jacobians come from
@@ -36,14 +37,15 @@ import numpy as np
 from blimp_learning.gp import DynamicsModel, LinearMean
 from blimp_learning.gp.validation import non_finite_state
 from blimp_learning.online import active_set, persist
-from blimp_learning.online.change import ChangeDetector
+from blimp_learning.online.change import ChangeDetector, standardised_errors
 from blimp_learning.online.config import RECONFIGURABLE, LearnerConfig
-from blimp_learning.online.guard import GUARD_WINDOW, guard_weights
+from blimp_learning.online.guard import GUARD_WINDOW, cross_validate
+from blimp_learning.online.health import Health
 from blimp_learning.online.linearise import hover, linearisation
 from blimp_learning.online.previous_action import PreviousActionModel, model_inputs
 from blimp_learning.online.reports import CycleReport, Publication
 from blimp_learning.online.targets import random_in_box, select_targets
-from blimp_learning.online.transitions import Transition, rows_of
+from blimp_learning.online.transitions import Transition, refusal, rows_of
 
 # After a detected change the model keeps at least CHANGE_KEEP transitions: those flown since it
 # began (the detector's onset), or the newest CHANGE_KEEP if that is fewer.
@@ -80,6 +82,7 @@ class OnlineLearner:
         self.reached_best = False
         self.converged = False
         self.counts: Counter = Counter()
+        self.health = Health()                  # whether it is learning (what it says at ERROR)
         self.posterior: deque = deque()         # transitions the posterior is conditioned on
         self.pending: deque = deque(maxlen=config.window)   # observed, not yet in the posterior
         self.sparse = False                     # the posterior is the sparse one
@@ -108,28 +111,16 @@ class OnlineLearner:
         ``previous_action`` one without a_prev (after a gap) under ``no_previous_action``.
         """
         self.counts['transitions'] += 1
-        x, n = tr.x, self.n_states
-        span = self.hi - self.lo
-        lo, hi = self.lo - span, self.hi + span
-        if not (np.isfinite(tr.t) and np.all(np.isfinite(x)) and np.all(np.isfinite(tr.s_next))
-                and np.all((x >= lo) & (x <= hi)) and np.all((tr.s_next >= lo[:n]) & (tr.s_next <= hi[:n]))):
-            self.counts['rejected_transition'] += 1
+        refused = refusal(tr, self.lo, self.hi, self.n_states, self.config.previous_action)
+        if refused:
+            self.counts[refused] += 1
             return
-        if self.config.previous_action:
-            if tr.a_prev is None:   # the first transition after a gap: no previous command is made up
-                self.counts['no_previous_action'] += 1
-                return
-            a_prev = np.ravel(np.asarray(tr.a_prev, dtype=float))
-            if not (a_prev.size == self.config.n_actions and np.all(np.isfinite(a_prev))
-                    and np.all((a_prev >= lo[n:]) & (a_prev <= hi[n:]))):
-                self.counts['rejected_transition'] += 1
-                return
         self.buffer.append(tr)
         self.pending.append(tr)
         self._last_state = tr.s_next
         if self.target is None:
             return
-        d = self._distance(x)
+        d = self._distance(tr.x)
         if d < self.best_dist:
             self.best, self.best_dist = tr, d
             self.reached_best = d <= self.config.reach_tolerance
@@ -155,24 +146,26 @@ class OnlineLearner:
         report.n_posterior = len(self.posterior) if self.config.data == 'all' else len(self.active)
         report.sparse = self.sparse
         if self.guarded():
-            report.gp_weight = tuple(float(w) for w in self.model.gp_weight)
-            report.gp_matched = tuple(bool(not np.array_equal(row, e)) for row, e in
-                                      zip(self.model.gp_mix, np.eye(self.n_states), strict=True))
+            report.set_guard(self.model.gp_weight, self.model.gp_mix)
         if self.target is None and not self.converged:
             try:
                 self._next_target(t, report)
+                self.health.record('select', False)
             except Exception as exc:  # noqa: BLE001 -- a scoring failure must not stop the loop
                 self.queue = []
                 self.counts['select_failed'] += 1
                 report.model_ok, report.reason = False, f'target selection failed: {exc!r}'
+                self.health.record('select', True, report.reason)
         report.converged = self.converged
         report.counts = self.counts.copy()
+        report.problem = self.health.problem()
+        report.held_out_rmse, report.nominal_held_out_rmse = self.health.held_out
         if self.target is None:
             return (self._hold() if self.converged else None), report
         return self._publication(self.target), report
 
     def _collect(self, t: float) -> bool:
-        """Admit the transition that reached (or came closest to) the target to the active set."""
+        """Admit the transition that reached (or came closest to) the target (unless a coverage pick)."""
         if self.target is None:
             return False
         timed_out = t - self.target_since >= self.config.target_timeout
@@ -181,10 +174,7 @@ class OnlineLearner:
         self.counts['reached' if self.reached_best else 'abandoned'] += 1
         tr = self.best
         self.target, self.best, self.best_dist, self.reached_best = None, None, np.inf, False
-        if tr is None:
-            return False
-        self._admit(tr)
-        return True
+        return tr is not None and self._admit(tr)
 
     def _cover(self) -> bool:
         """Admit the new transitions farthest from the active set (coverage of box and time)."""
@@ -193,15 +183,19 @@ class OnlineLearner:
             tr = active_set.farthest_new(self.pending, self.active, self.lo, self.hi)
             if tr is None:
                 break
-            self._admit(tr)
-            picked = True
+            picked = self._admit(tr) or picked
         return picked
 
-    def _admit(self, tr: Transition) -> None:
-        if active_set.admit(self.active, tr, self.config.max_active, self.lo, self.hi):
+    def _admit(self, tr: Transition) -> bool:
+        """Admit ``tr`` to the active set; False (nothing changes) if it is a member already."""
+        outcome = active_set.admit(self.active, tr, self.config.max_active, self.lo, self.hi)
+        if outcome == 'member':
+            return False
+        if outcome == 'replaced':
             self.counts['replaced'] += 1
         self.since_refit += 1
         self._active_changed = True
+        return True
 
     def rows(self, transitions):
         """(S (N, n), A (N, m), S' (N, n)) of transitions; A (N, 2m) = [a_prev, a] with previous_action."""
@@ -224,14 +218,9 @@ class OnlineLearner:
         """Score transitions not yet in the model: the change detector's evidence."""
         if not rows:
             return
-        S, A, S1 = self.rows(rows)
-        # The GP's own prediction: its variance describes its error, not that of the guard's
-        # shrunken mean nominal + w·δ, whose bias (1 − w)·δ varies over the box.
-        gp_mean, var = self.model.gp_mean(S, A), self.model.predict(S, A)[1]
-        z = (S1 - gp_mean) / np.sqrt(var + self.model.gp.noise_var)
         self.change.threshold = self.config.change_threshold or np.inf
         skipped = self.change.skipped
-        changed = self.change.update(z)
+        changed = self.change.update(standardised_errors(self.model, *self.rows(rows)))
         if self.change.skipped > skipped:
             self.counts['change_skipped'] += self.change.skipped - skipped   # a non-finite prediction
         report.change_statistic = self.change.statistic
@@ -258,7 +247,7 @@ class OnlineLearner:
         for tr in recent[::max(1, keep // (2 * self.config.n_initial))]:
             if len(self.active) >= 2 * self.config.n_initial:
                 break
-            if not any(tr is a for a in self.active):
+            if not active_set.is_member(self.active, tr):
                 self.active.append(tr)
         self._active_changed = True
         self.queue, self.target, self.best, self.best_dist, self.reached_best = [], None, None, np.inf, False
@@ -267,11 +256,19 @@ class OnlineLearner:
         """Whether the model has a mean function for the guard to fall back to."""
         return getattr(self.model, 'mean', None) is not None
 
-    def _apply_guard(self) -> None:
-        if self.config.guard and self.guarded():
-            S, A, S1 = self.rows(list(self.posterior)[-GUARD_WINDOW:])
-            self.model.gp_weight, self.model.gp_mix = guard_weights(
-                self.model, S, A, S1, self.config.prior()[1], self.config.guard_z)
+    def _cross_validate(self, report: CycleReport) -> None:
+        """The guard's weights (§5) and the held-out check (``health``) of the model's newest data.
+
+        One cross-validation of the posterior's newest GUARD_WINDOW transitions (or active set's).
+        """
+        c = self.config
+        S, A, S1 = self.rows(list(self.posterior if c.data == 'all' else self.active)[-GUARD_WINDOW:])
+        nominal = self.model.mean(S, A) if self.guarded() else c.nominal(S, A[:, -c.n_actions:])
+        guard = c.guard and self.guarded() and c.data == 'all'
+        self.model.gp_weight, self.model.gp_mix, errors = cross_validate(
+            self.model, S, A, S1, nominal, *((c.prior()[1], c.guard_z) if guard else ()))
+        if errors is not None:
+            self.health.check(*errors)
 
     def _sync_posterior(self, rebuild: bool) -> None:
         """Condition on the new transitions, forget those past the window, move inducing inputs."""
@@ -329,15 +326,16 @@ class OnlineLearner:
                     report.reason = f'optimiser failed ({self.model.gp.fit_message_}); kept the last params'
             if self.config.data == 'all':
                 self._sync_posterior(rebuild=refit)
-                self._apply_guard()
             elif not refit:
                 self.model.condition(S, A, S1)
+            self._cross_validate(report)
             nll = -float(self.model.gp.log_marginal_likelihood())
             problem = non_finite_state(self.model.gp, nll)
             if problem:
                 raise FloatingPointError(f'non-finite {problem}')
             self.fitted = True
             report.nll = nll
+            self.health.record('fit', not report.model_ok, report.reason)
         except Exception as exc:  # noqa: BLE001 -- any failure of the model keeps the last good one
             self.model, self.fitted = last_good, was_fitted
             self.posterior, self.sparse, self.pending = posterior
@@ -346,6 +344,7 @@ class OnlineLearner:
             report.model_ok = False
             report.reason = f'fit failed: {exc}; kept the last good model'
             self.counts['fit_failed'] += 1
+            self.health.record('fit', True, report.reason)
         self.model_seq += 1
         report.fit_seconds = time.perf_counter() - t0
 

@@ -36,3 +36,18 @@ class CycleReport:
     gp_matched: tuple = ()      # per output: True when that residual is the matched one
     change_statistic: float = float('nan')   # the change detector's larger CUSUM sum (block std devs)
     counts: Counter = field(default_factory=Counter)
+    held_out_rmse: tuple = ()            # per output, the published model's on its latest held-out check
+    nominal_held_out_rmse: tuple = ()    # ...and the nominal model's, on the same transitions
+    problem: str = ''                    # why the learner cannot learn ('' while it can: online.health)
+
+    def set_guard(self, weight, mix) -> None:
+        """The guard's weights (n,) and, per output, whether its residual is the matched one (mix (n, n))."""
+        self.gp_weight = tuple(float(w) for w in weight)
+        self.gp_matched = tuple(bool(not np.array_equal(row, e))
+                                for row, e in zip(mix, np.eye(len(weight)), strict=True))
+
+
+def gain_text(gain: float) -> str:
+    """A best information gain for a log line: '-' until there is one (never 'nan')."""
+    return f'{gain:.3f}' if np.isfinite(gain) else '-'
+

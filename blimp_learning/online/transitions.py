@@ -158,3 +158,26 @@ def transitions_of(t, S, A, S1, m: int, previous_action: bool = False) -> List[T
     if previous_action:
         return [Transition(float(t[i, 0]), S[i], A[i, m:], S1[i], a_prev=A[i, :m]) for i in range(len(S))]
     return [Transition(float(t[i, 0]), S[i], A[i], S1[i]) for i in range(len(S))]
+
+
+def refusal(tr: Transition, lo: np.ndarray, hi: np.ndarray, n: int, previous_action: bool) -> str:
+    """Why the learner leaves out ``tr`` (the count's name), '' if it takes it.
+
+    ``rejected_transition``: a non-finite value, or more than a box side outside the box [lo, hi]
+    (its x or s'; with ``previous_action`` its a_prev too); with ``previous_action``,
+    ``no_previous_action``: none (the first transition after a gap: none is made up).
+    """
+    x, span = tr.x, hi - lo
+    lo, hi = lo - span, hi + span
+    if not (np.isfinite(tr.t) and np.all(np.isfinite(x)) and np.all(np.isfinite(tr.s_next))
+            and np.all((x >= lo) & (x <= hi)) and np.all((tr.s_next >= lo[:n]) & (tr.s_next <= hi[:n]))):
+        return 'rejected_transition'
+    if not previous_action:
+        return ''
+    if tr.a_prev is None:
+        return 'no_previous_action'
+    a_prev = np.ravel(np.asarray(tr.a_prev, dtype=float))
+    if not (a_prev.size == lo.size - n and np.all(np.isfinite(a_prev))
+            and np.all((a_prev >= lo[n:]) & (a_prev <= hi[n:]))):
+        return 'rejected_transition'
+    return ''
