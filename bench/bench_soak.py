@@ -167,6 +167,7 @@ def main() -> int:
     parser.add_argument('--seed', type=int, default=0)
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
+    from blimp_learning.bag.settings import node_config
     from blimp_learning.share import config_dir as _config_dir
     CONFIG = _config_dir()
     sim = {} if args.leak is None else {'L0_rate': args.leak}
@@ -174,8 +175,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         runs = [('with forgetting (config/learner.yaml)', {}, args.record)]
         if args.compare:
-            buffer = yaml.safe_load((Path(CONFIG) / 'learner.yaml').read_text())
-            cap = next(iter(buffer.values()))['ros__parameters']['buffer_size']
+            cap = node_config(Path(CONFIG) / 'learner.yaml', 'blimp_learner_node').buffer_size
             runs.append(('without forgetting (window = buffer)', {'window': cap}, None))
         for k, (label, learner, record) in enumerate(runs):
             out = Path(tmp) / str(k)

@@ -4,6 +4,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 from config_copy import edited_config
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -15,6 +16,7 @@ from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import RunupParams
 from blimp_learning.evaluation.loop import ClosedLoop
 from blimp_learning.online.config import LearnerConfig
+from blimp_learning.params.params_file import ParamsFileError
 from blimp_learning.ros import msgs
 from blimp_learning.ros.controller_node import ControllerNode
 from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS, ConfigError
@@ -194,9 +196,11 @@ def test_a_params_file_with_a_run_up_setting_under_its_old_name_is_refused(graph
     # rclpy ignores an undeclared parameter: the file would otherwise run on the default run-up.
     path = tmp_path / 'controller.yaml'
     path.write_text(OLD_RUNUP.format(line=line))
-    overrides = parameter_overrides_from_yaml(str(path), 'blimp_controller_node')
+    with pytest.raises(ParamsFileError, match=f'^{re.escape(str(path))}:4: parameter {old}: renamed {new}$'):
+        parameter_overrides_from_yaml(str(path), 'blimp_controller_node')
+    value = yaml.safe_load(line)[old]    # the node itself refuses it too, given as an override
     with pytest.raises(ConfigError, match=f'^parameter {old}: renamed {new}$'):
-        ControllerNode(context=graph.context, parameter_overrides=overrides)
+        ControllerNode(context=graph.context, parameter_overrides=[Parameter(old, value=value)])
     ctrl = graph.add(ControllerNode(context=graph.context))
     result = ctrl.set_parameters([Parameter(old, value=2.0)])[0]
     assert not result.successful and ctrl.config.runup.scale == 1.5
@@ -244,16 +248,16 @@ def test_a_run_up_setting_in_the_controller_yaml_changes_the_numpy_loops_tracker
     ({'R': [1.0, 2.0]}, 'parameter R: expected 1'),
     ({'runup.scale': -1.0}, 'parameter runup.scale: must be'),
     ({'runup.recover_margin': [0.2, 0.4]}, 'parameter runup.recover_margin: its h entry must exceed'),
-    ({'runup.enabled': 'yes'}, 'parameter runup.enabled: expected bool'),
+    ({'runup.enabled': 'yes'}, 'parameter runup.enabled: expected true or false'),
     ({'x_hi': [1.0, 0.6]}, 'parameter x_lo: must have 3 values|parameter x_hi: must have 3 values'),
     ({'safe_command': 2.0}, 'parameter safe_command: must be in'),
     ({'model_timeout': 0}, 'parameter model_timeout: must be positive'),
-    ({'dt': 'fast'}, 'parameter dt: expected float'),
+    ({'dt': 'fast'}, 'parameter dt: expected a number'),
     ({'runup_scale': 2.0}, 'parameter runup_scale: renamed runup.scale'),
 ])
 def test_the_numpy_loop_reader_refuses_what_the_node_refuses_naming_the_parameter(tmp_path, edit, message):
     path = edited_config(tmp_path, {'controller.yaml': edit}) / 'controller.yaml'
-    with pytest.raises(EvalError, match=f'^{re.escape(str(path))}: ({message})'):
+    with pytest.raises(EvalError, match=f'^{re.escape(str(path))}(:[0-9]+)?: ({message})'):
         controller_settings(path)
 
 

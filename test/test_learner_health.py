@@ -12,6 +12,7 @@ import blimp_learning.online.learner as learner_module
 from blimp_learning.apps.experiments.settings import flight_loop
 from blimp_learning.online import active_set
 from blimp_learning.online.health import REPEATED
+from blimp_learning.online.reports import CycleReport, Publication
 from blimp_learning.online.transitions import Transition
 
 
@@ -107,3 +108,25 @@ def test_a_model_worse_than_the_nominal_one_on_its_held_out_check_is_a_problem()
     assert all(np.all(np.asarray(r.held_out_rmse) <= np.asarray(r.nominal_held_out_rmse) * (1 + 1e-9))
                for r in checked)
 
+
+def test_the_node_says_it_cannot_learn_at_error_on_its_log_and_diagnostics(graph, capfd):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+    from rclpy.node import Node
+
+    from blimp_learning.ros.learner_node import LearnerNode
+    learner = graph.add(LearnerNode(context=graph.context))
+    probe = graph.add(Node('probe', context=graph.context))
+    statuses = []
+    probe.create_subscription(DiagnosticArray, '/diagnostics', lambda m: statuses.extend(m.status), 10)
+    report = CycleReport(t=1.0, active_set_size=5, model_ok=False, reason='fit failed: x',
+                         problem='the last 3 model updates failed (fit failed: x)')
+    pub = Publication(1, np.zeros(2), np.zeros(1), np.eye(2), np.zeros((2, 1)), np.zeros(2))
+    learner._publish(pub, report)
+    assert graph.spin_until(lambda: statuses, 5.0)
+    status = statuses[-1]
+    assert status.level == DiagnosticStatus.ERROR
+    assert status.message == 'cannot learn: the last 3 model updates failed (fit failed: x)'
+    values = {kv.key: kv.value for kv in status.values}
+    assert values['best_gain'] == '-'                 # never 'nan'
+    err = capfd.readouterr().err
+    assert '[ERROR]' in err and 'cannot learn: the last 3 model updates failed' in err

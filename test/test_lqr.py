@@ -68,7 +68,8 @@ def test_uncontrollable_and_nonfinite_models_are_rejected():
 @pytest.mark.parametrize('Q,R,match', [
     (np.diag([1.0, -1.0]), np.eye(1), 'Q must be symmetric positive semi-definite'),
     (np.eye(2), np.zeros((1, 1)), 'R must be symmetric positive definite'),
-    (np.eye(3), np.eye(1), 'Q must be a finite 2x2'),
+    (np.eye(3), np.eye(1), 'Q must be a 2x2 matrix, got shape'),
+    (np.diag([np.nan, 1.0]), np.eye(1), r'Q must be finite, got \[\[nan, 0.0\], \[0.0, 1.0\]\]'),
 ])
 def test_bad_weights_are_named(Q, R, match):
     with pytest.raises(ValueError, match=match):

@@ -42,11 +42,11 @@ BAD = {
         ('max_active', 3, 'max_active: must exceed n_initial'),
         ('target_timeout', -1.0, 'target_timeout: must be positive'),
         ('x_lo', [-2.0, -0.6, -1.0], 'read-only parameter: x_lo'),      # valid, but read once
-        ('refit_every', 'four', 'refit_every: expected int'),
+        ('refit_every', 'four', 'refit_every: expected an integer'),
     ],
     'sim': [
-        ('dt', -0.25, "'dt'"),
-        ('real_time_factor', -1.0, "'real_time_factor'"),
+        ('dt', -0.25, 'parameter dt: the period of a timer'),
+        ('real_time_factor', -1.0, 'parameter real_time_factor: must be'),
         ('c2', -0.5, "'c2'"),
         ('seed', 3, 'read-only'),
     ],

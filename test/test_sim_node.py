@@ -185,7 +185,7 @@ def test_config_files_load_and_validate(ros_context):
     try:
         assert real.sim.model.dt == 0.25 and real.sim.model.m_eff == pytest.approx(1.905)
         assert paper.sim.model.dt == 0.2 and paper.sim.model.k_T == 10.0
-        assert paper.cfg['lockstep'] and math.isinf(paper.cfg['real_time_factor'])
+        assert paper.config.lockstep and math.isinf(paper.config.real_time_factor)
     finally:
         real.destroy_node()
         paper.destroy_node()
@@ -196,7 +196,7 @@ def test_entry_point_exits_non_zero_without_traceback_on_a_bad_parameter():
                            '--ros-args', '-p', 'dt:=-1.0'],
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 1
-    assert "'dt'" in proc.stderr and 'Traceback' not in proc.stderr
+    assert 'parameter dt: ' in proc.stderr and 'Traceback' not in proc.stderr
 
 
 def test_a_state_gone_non_finite_is_an_error_not_a_stall(graph):

@@ -85,6 +85,19 @@ class _Posterior:
         return 0.5 * (before - after)
 
 
+def reference_size(n: int, ref_size: int = DEFAULT_REF_SIZE) -> int:
+    """How many of n candidates alc and mi hold out as their reference set (never picked)."""
+    return min(ref_size, max(1, n // 2))
+
+
+def candidates_needed(rule: Optional[str], k: int, ref_size: int = DEFAULT_REF_SIZE) -> int:
+    """The fewest candidates ``select`` picks k from by ``rule`` (alc, mi: besides the reference set)."""
+    if (DEFAULT_RULE if rule is None else rule) not in ('alc', 'mi') or k < 1:
+        return k
+    # n − reference_size(n) ≥ k: ceil(n/2) ≥ k below 2·ref_size candidates, n − ref_size ≥ k above.
+    return max(2, 2 * k - 1) if k <= ref_size else k + ref_size
+
+
 def _scaled(X: np.ndarray, lo: np.ndarray, span: np.ndarray) -> np.ndarray:
     return (X - lo) / span
 
@@ -124,6 +137,9 @@ def select(model, candidates, k: int = 1, rule: Optional[str] = None, rng=None,
         raise ValueError(f'candidates must be a non-empty (n, D) array, got shape {candidates.shape}')
     if not 1 <= k <= n:
         raise ValueError(f'k must be in [1, {n}], got {k}')
+    if n < candidates_needed(rule, k, ref_size):
+        raise ValueError(f'rule {rule} picks {k} besides its reference set: needs at least '
+                         f'{candidates_needed(rule, k, ref_size)} candidates, got {n}')
     rng = np.random.default_rng(rng)
     gp = gp_of(model)
     if rule == 'random':
@@ -136,7 +152,7 @@ def select(model, candidates, k: int = 1, rule: Optional[str] = None, rng=None,
     allowed = np.ones(n, dtype=bool)
     ref = None
     if rule in ('alc', 'mi'):
-        r = min(ref_size, max(1, n // 2))
+        r = reference_size(n, ref_size)
         ref_idx = rng.choice(n, size=r, replace=False)
         allowed[ref_idx] = False          # a reference point would explain itself
         ref = candidates[ref_idx]

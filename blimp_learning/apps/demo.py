@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from blimp_learning.evaluation.plots import HEAVE_OUTPUTS, learning_curve
+from blimp_learning.online.reports import gain_text
 from blimp_learning.share import config_dir
 
 STALL_SECONDS = 120.0
@@ -100,9 +101,12 @@ def run(args) -> int:
                     next_print += args.progress
                     if not curve or curve[-1][1] != n:
                         curve.append((sim.sim.t, n, *err))
+                    scores = 'no model yet'
+                    if core.fitted:
+                        scores = (f'RMSE h {err[0]:.4f} m ({err[0] / nominal[0]:.2f}x nominal)  '
+                                  f'ḣ {err[1]:.4f} m/s ({err[1] / nominal[1]:.2f}x)')
                     print(f't={sim.sim.t:6.1f} s  active set {n:3d}  transitions {len(core.posterior):5d}  '
-                          f'RMSE h {err[0]:.4f} m ({err[0] / nominal[0]:.2f}x nominal)  ḣ {err[1]:.4f} m/s '
-                          f'({err[1] / nominal[1]:.2f}x)  best gain {learner.best_gain:.3f}', file=sys.stderr)
+                          f'{scores}  best gain {gain_text(learner.best_gain)}', file=sys.stderr)
                 if at_checkpoint:
                     flight.append((checkpoints.pop(0), *(err / nominal)))
         wall = time.monotonic() - wall0
@@ -114,7 +118,8 @@ def run(args) -> int:
               f'rejected {dict(learner.pairer.rejected)}; controller fallbacks '
               f'{ {k: v for k, v in ctrl.counts.items() if k.startswith("fallback")} }')
         print('learning in flight time (RMSE / nominal model\'s, h, ḣ): '
-              + '; '.join(f'{t:.0f} s {h:.2f}, {hd:.2f}' for t, h, hd in flight))
+              + '; '.join(f'{t:.0f} s {h:.2f}, {hd:.2f}' if np.isfinite(h) else f'{t:.0f} s no model'
+                          for t, h, hd in flight))
         if bag_dir is not None:
             graph.recorder.close_bag()
             print(f'bag: {bag_dir}')

@@ -5,6 +5,7 @@ The learner's settings come from its params file or, preferably, from the JSON i
 the robot ran (docs/architecture.md §8). No rclpy.
 """
 import json
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, Optional, Union
@@ -13,14 +14,17 @@ import numpy as np
 
 from blimp_learning.bag.run import Run
 from blimp_learning.control.config import ControllerConfig
-from blimp_learning.control.lqr import DEFAULT_TOLERANCE, RENAMED
-from blimp_learning.online.config import LearnerConfig, renamed_settings
-from blimp_learning.params import params_file
-from blimp_learning.params.build import ConfigError, build_config, refuse_renamed
-from blimp_learning.params.params_file import ParamsFileError
+from blimp_learning.control.lqr import DEFAULT_TOLERANCE
+from blimp_learning.online.config import LearnerConfig, LearnerNodeConfig, renamed_settings
+from blimp_learning.params import nodes
+from blimp_learning.params.build import ConfigError, build_config, parameter_defaults
+from blimp_learning.params.params_file import ParamsFileError, flat
+from blimp_learning.params.sim import SimConfig
 
 LEARNER_STATUS = 'blimp_learning/learner'
+CONTROLLER_STATUS = 'blimp_learning/controller'
 SIM_STATUS = 'blimp_sim/physics'   # the sim node's settings (its PHYSICS_STATUS)
+log = logging.getLogger(__name__)
 
 
 class EvalError(ValueError):
@@ -37,43 +41,61 @@ class RunSettings:
     tolerance: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_TOLERANCE))
 
 
-def _ros_parameters(path: Union[str, Path], node: str) -> dict:
-    """The ``ros__parameters`` of ``node`` (after ``/**``) in a ROS params file, as the nodes read them."""
+def _warn(message: str) -> None:
+    log.warning(f'warning: {message}')
+
+
+def node_config(path: Union[str, Path], node: str, values: Optional[dict] = None):
+    """``node``'s config from its params file, read, checked and validated as the node does it.
+
+    ``values`` override the file's. EvalError names the file and the parameter.
+    """
     try:
-        values = params_file.node_parameters(path, node)
+        return nodes.node_config(path, node, values, warn=_warn)
     except ParamsFileError as exc:
         raise EvalError(str(exc)) from None
-    if not values:
-        raise EvalError(f'{path}: no parameters for {node}')
-    return values
+    except ConfigError as exc:
+        raise EvalError(f'{path}: {exc}') from None
+
+
+def recorded_node_config(config_cls, values: dict, source: str):
+    """A node's config from the settings it recorded (JSON of its /diagnostics), validated.
+
+    Names the run no longer knows (settings since removed) are left out; nested groups
+    (``runup: {...}``) are read as dotted names.
+    """
+    known = set(parameter_defaults(config_cls))
+    try:
+        return build_config(config_cls, {k: v for k, v in flat(values).items() if k in known})
+    except ConfigError as exc:
+        raise EvalError(f'{source}: {exc}') from None
 
 
 def load_settings(learner_yaml, controller_yaml=None, rule: Optional[str] = None,
-                  seed: Optional[int] = None, recorded: Optional[dict] = None) -> RunSettings:
+                  seed: Optional[int] = None, recorded: Optional[dict] = None,
+                  recorded_controller: Optional[dict] = None) -> RunSettings:
     """RunSettings from the learner's (and controller's) params files, ``rule``/``seed`` overriding.
 
     ``recorded``: the learner's settings as its /diagnostics carried them (``recorded_config``),
-    used instead of ``learner_yaml``.
+    used instead of ``learner_yaml``; ``recorded_controller`` likewise (``recorded_controller_config``)
+    instead of ``controller_yaml``.
     """
-    values = _ros_parameters(learner_yaml, 'blimp_learner_node') if recorded is None else recorded
-    source = learner_yaml if recorded is None else 'the recorded learner config'
-    try:   # runs recorded before a rename carry the old name (``target: prior``)
-        values = renamed_settings(values)
-    except ValueError as exc:
-        raise EvalError(f'{source}: {exc}') from None
-    fields = LearnerConfig.__dataclass_fields__
-    kwargs = {k: (tuple(v) if isinstance(v, list) else v) for k, v in values.items() if k in fields}
-    if rule is not None:
-        kwargs['rule'] = rule
-    if seed is not None:
-        kwargs['seed'] = seed
-    try:
-        config = LearnerConfig(**kwargs).validate()
-    except (TypeError, ValueError) as exc:
-        raise EvalError(f'{source}: {exc}') from None
-    settings = RunSettings(config, float(values.get('retrain_period', 2.5)),
-                           float(values.get('dt_tolerance', 0.2)))
-    if controller_yaml is not None:
+    changes = {k: v for k, v in (('rule', rule), ('seed', seed)) if v is not None}
+    if recorded is None:
+        config = node_config(learner_yaml, 'blimp_learner_node', changes)
+    else:
+        source = 'the recorded learner config'
+        try:   # runs recorded before a rename carry the old name (``target: prior``)
+            values = renamed_settings(recorded)
+        except ValueError as exc:
+            raise EvalError(f'{source}: {exc}') from None
+        config = recorded_node_config(LearnerNodeConfig, {**values, **changes}, source)
+    settings = RunSettings(config.learner_settings(), config.retrain_period, config.dt_tolerance)
+    if recorded_controller is not None:
+        controller = recorded_node_config(ControllerConfig, recorded_controller,
+                                          'the recorded controller config')
+        settings.tolerance = np.asarray(controller.tolerance, dtype=float)
+    elif controller_yaml is not None:
         settings.tolerance = np.asarray(controller_settings(controller_yaml).tolerance, dtype=float)
     return settings
 
@@ -82,15 +104,10 @@ def controller_settings(controller_yaml) -> ControllerConfig:
     """The controller node's settings in a params file, converted and validated as the node does.
 
     A parameter the file leaves out has the node's default; a value the node would refuse at
-    start-up (a wrong type, size or range, a run-up setting under its old name) is an EvalError
-    naming the file and the parameter.
+    start-up (a wrong type, size or range, a run-up setting under its old name, an unknown key)
+    is an EvalError naming the file and the parameter.
     """
-    values = _ros_parameters(controller_yaml, 'blimp_controller_node')
-    try:
-        refuse_renamed(values, RENAMED)
-        return build_config(ControllerConfig, values)
-    except ConfigError as exc:
-        raise EvalError(f'{controller_yaml}: {exc}') from None
+    return node_config(controller_yaml, 'blimp_controller_node')
 
 
 def with_changes(config: LearnerConfig, **changes) -> LearnerConfig:
@@ -100,22 +117,9 @@ def with_changes(config: LearnerConfig, **changes) -> LearnerConfig:
     return LearnerConfig(**kwargs)
 
 
-def _heave_model(values: dict):
-    """The noise-free BlimpHeave of a sim's settings (its preset, then its physics overrides)."""
-    from blimp_sim.heave import BlimpHeave
-    preset = values.get('preset', 'realistic')
-    known = set(BlimpHeave.PRESETS.get(preset, {})) - {'seed'}   # noise-free use: no seed
-    return BlimpHeave.from_params({'preset': preset, **{k: v for k, v in values.items() if k in known}})
-
-
 def sim_model_from_yaml(path):
     """The BlimpHeave model of a sim params file (its preset, then its physics overrides)."""
-    from blimp_sim.model import ModelError
-    values = _ros_parameters(path, 'blimp_sim_node')
-    try:
-        return _heave_model(values)
-    except ModelError as exc:
-        raise EvalError(f'{path}: {exc}') from None
+    return node_config(path, 'blimp_sim_node').model()
 
 
 def learner_status(run: Run, status_name: str = LEARNER_STATUS) -> Dict[str, str]:
@@ -133,31 +137,37 @@ def recorded_sim_model(run: Run):
     The first: a run's test set is the physics it started with (a later status may follow a
     ``ros2 param set``). EvalError if the recorded settings do not make a model.
     """
-    from blimp_sim.model import ModelError
     d = run.diagnostics
     text = next((dict(values).get('config') for name, values in zip(d.name, d.values, strict=True)
                  if name == SIM_STATUS), None)
     if not text:
         return None
+    source = 'the sim settings recorded in the bag'
     try:
         params = json.loads(text)
-        return _heave_model({'preset': params['preset'], **params})
-    except (ValueError, KeyError, TypeError, AttributeError, ModelError) as exc:
-        raise EvalError(f'the sim settings recorded in the bag do not make a model: {exc}') from None
+        physics = {k: params[k] for k in ('preset', *SimConfig.physics_names()) if k in params}
+    except (ValueError, TypeError) as exc:
+        raise EvalError(f'{source} do not make a model: {exc}') from None
+    return recorded_node_config(SimConfig, physics, source).model()
 
 
-def recorded_config(run: Run) -> Optional[dict]:
-    """The learner node's settings from its last /diagnostics status, or None.
+def recorded_config(run: Run, status_name: str = LEARNER_STATUS) -> Optional[dict]:
+    """A node's settings from its last /diagnostics status (the learner's by default), or None.
 
     The status carries them as JSON under ``config``; a status without it, or a value that does
     not parse, gives None.
     """
-    text = learner_status(run).get('config')
+    text = learner_status(run, status_name).get('config')
     try:
         values = json.loads(text) if text else None
     except ValueError:
         return None
     return values if isinstance(values, dict) else None
+
+
+def recorded_controller_config(run: Run) -> Optional[dict]:
+    """The controller node's settings from its last /diagnostics status, or None (``recorded_config``)."""
+    return recorded_config(run, CONTROLLER_STATUS)
 
 
 def learner_counts(run: Run) -> Dict[str, int]:

@@ -18,6 +18,7 @@ from blimp_learning.control.lqr import (
     validate_weights,
     weight_matrix,
 )
+from blimp_learning.params.rules import box_checks, timer_period
 
 N_STATES, N_ACTIONS = 2, 1
 DT_MATCH = 1e-6   # relative: the Jacobians carry the learner's configured dt, a number like ours
@@ -74,16 +75,13 @@ class ControllerConfig:
              f'must be {N_STATES} positive values'),
             ('x_lo', lambda: lo.size == N_STATES + N_ACTIONS, f'must have {N_STATES + N_ACTIONS} values'),
             ('x_hi', lambda: hi.size == lo.size, f'must have {N_STATES + N_ACTIONS} values'),
-            ('x_lo', lambda: bool(np.all(np.isfinite(lo))), 'must be finite'),
-            ('x_hi', lambda: bool(np.all(np.isfinite(hi))), 'must be finite'),
-            ('x_hi', lambda: bool(np.all(hi > lo)), 'must exceed x_lo in every entry'),
+            *box_checks(lo, hi, 'targets outside it are refused'),
             ('safe_command', lambda: -1.0 <= self.safe_command <= 1.0, 'must be in [-1, 1]'),
             ('model_timeout', lambda: self.model_timeout > 0, 'must be positive'),
             ('state_timeout', lambda: self.state_timeout > 0, 'must be positive'),
-            ('diagnostics_period', lambda: self.diagnostics_period > 0, 'must be positive'),
+            timer_period('diagnostics_period', self.diagnostics_period),
             ('warn_period', lambda: self.warn_period >= 0, 'must be non-negative'),
-            ('source_check_period', lambda: 0 <= self.source_check_period < np.inf,
-             'must be finite and non-negative (0 = off)'),
+            timer_period('source_check_period', self.source_check_period, off=True),
         ]
         for name, ok, why in checks:
             if not ok():

@@ -77,10 +77,11 @@ def validate_weights(Q, R, n_states: int, n_actions: int) -> Tuple[np.ndarray, n
     """Q (n, n) symmetric positive semi-definite and R (m, m) symmetric positive definite."""
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     R = np.atleast_2d(np.asarray(R, dtype=float))
-    if Q.shape != (n_states, n_states) or not np.all(np.isfinite(Q)):
-        raise ValueError(f'Q must be a finite {n_states}x{n_states} matrix, got shape {Q.shape}')
-    if R.shape != (n_actions, n_actions) or not np.all(np.isfinite(R)):
-        raise ValueError(f'R must be a finite {n_actions}x{n_actions} matrix, got shape {R.shape}')
+    for name, M, n in (('Q', Q, n_states), ('R', R, n_actions)):
+        if M.shape != (n, n):
+            raise ValueError(f'{name} must be a {n}x{n} matrix, got shape {M.shape}')
+        if not np.all(np.isfinite(M)):
+            raise ValueError(f'{name} must be finite, got {M.tolist()}')
     if not np.allclose(Q, Q.T) or np.linalg.eigvalsh(Q).min() < -1e-12:
         raise ValueError('Q must be symmetric positive semi-definite')
     if not np.allclose(R, R.T) or np.linalg.eigvalsh(R).min() <= 0:

@@ -1,15 +1,25 @@
-"""The online learner's settings (the learner node's parameters, SI units) and their validation."""
-from dataclasses import dataclass, fields
+"""The online learner's settings (the learner node's parameters, SI units) and their validation.
+
+``LearnerConfig`` is what the numpy core needs; ``LearnerNodeConfig`` adds what only the node
+needs (its timer's period, the pairer's tolerance, paths).
+"""
+from dataclasses import dataclass, field, fields
+from typing import List
 
 import numpy as np
 
+from blimp_learning.active.select import candidates_needed
+from blimp_learning.control.config import N_ACTIONS, N_STATES
 from blimp_learning.control.linear import controllable
+from blimp_learning.params.rules import box_checks, run_checks, timer_period
 
 # What the model outputs: 'residual' is s' with the nominal linear model (prior_A, prior_B) as the
 # GP's mean function, 'delta' s' − s, 'next' s' (the paper).
 MODEL_OUTPUTS = ('residual', 'delta', 'next')
 # Settings renamed since runs were recorded: old name -> (new name, old value -> new value).
 RENAMED = {'target': ('model_output', {'prior': 'residual'})}
+#: Candidates per selection at most: alc's (200, m, n, m) covariances are 6.4 GB at a million.
+MAX_CANDIDATES = 100_000
 RULES = ('paper', 'joint', 'alc', 'mi', 'random', 'grid', 'flight', 'default')
 DATA = ('all', 'active')
 #: Settings read at each use, so a change applies from the next cycle; the others build the
@@ -59,8 +69,8 @@ class LearnerConfig:
     max_active: int = 200
     buffer_size: int = 20000
     model_output: str = 'residual'   # what the GP learns: MODEL_OUTPUTS
-    noise_floor: float = 1e-3
-    length_floor: float = 0.0   # GP length scales ≥ this fraction of each box side (0: the GP's own)
+    noise_floor: float = 0.01   # lower bound of the fitted noise std: the sensor's noise
+    length_floor: float = 0.3   # GP length scales ≥ this fraction of each box side (0: the GP's own)
     restarts: int = 2
     seed: int = 0
     prior_A: tuple = (1.0, 0.25, 0.0, 1.0)   # row-major n×n
@@ -89,14 +99,18 @@ class LearnerConfig:
             ('n_actions', lambda: self.n_actions >= 1, 'must be at least 1'),
             ('x_lo', lambda: n > 0, f'must have more than n_actions ({self.n_actions}) values'),
             ('x_hi', lambda: hi.shape == lo.shape, f'must have as many values as x_lo ({lo.size})'),
-            ('x_lo', lambda: bool(np.all(np.isfinite(lo))), 'must be finite (candidates come from the box)'),
-            ('x_hi', lambda: bool(np.all(np.isfinite(hi))), 'must be finite (candidates come from the box)'),
-            ('x_hi', lambda: bool(np.all(hi > lo)), 'every bound of x_hi must exceed x_lo'),
+            *box_checks(lo, hi, 'candidates come from the box'),
             ('rule', lambda: self.rule in RULES, f'must be one of {", ".join(RULES)}'),
             ('rule', lambda: self.rule != 'flight' or n == 2,
              'flight needs a [position, velocity] state (2 entries)'),
             ('targets_per_cycle', lambda: self.targets_per_cycle >= 1, 'must be at least 1'),
-            ('n_candidates', lambda: self.n_candidates >= 1, 'must be at least 1'),
+            ('n_candidates', lambda: self.n_candidates >= self.candidates_needed(),
+             f'rule {self.rule} picks {self.picks_per_round()} per round (targets_per_cycle '
+             f'{self.targets_per_cycle}{f" x {n} outputs" if self.rule == "paper" else ""})'
+             + (' besides its reference set' if self.candidates_needed() > self.picks_per_round() else '')
+             + f': needs at least {self.candidates_needed()} candidates'),
+            ('n_candidates', lambda: self.n_candidates <= MAX_CANDIDATES,
+             f'must be at most {MAX_CANDIDATES} (alc and mi hold (200, m, n, m) covariances)'),
             ('n_initial', lambda: self.n_initial >= 2, 'must be at least 2'),
             ('refit_every', lambda: self.refit_every >= 1, 'must be at least 1'),
             ('full_fit_growth', lambda: 1 <= self.full_fit_growth < np.inf, 'must be finite and at least 1'),
@@ -128,10 +142,38 @@ class LearnerConfig:
             ('prior_B', lambda: controllable(*self.prior()),
              'the nominal model (prior_A, prior_B) is not controllable: the controller cannot steer by it'),
         ]
-        for name, ok, why in checks:
-            if not ok():
-                raise ValueError(f'parameter {name}: {why}')
+        run_checks(checks)
         return self
+
+    def picks_per_round(self) -> int:
+        """Targets one selection picks: ``targets_per_cycle``, times the outputs for the paper rule."""
+        n = len(self.x_lo) - self.n_actions
+        return self.targets_per_cycle * (n if self.rule == 'paper' else 1)
+
+    def candidates_needed(self) -> int:
+        """The fewest ``n_candidates`` from which the rule can pick a round (``select.candidates_needed``)."""
+        if self.rule == 'flight':
+            return 1
+        return candidates_needed(None if self.rule == 'default' else self.rule, self.picks_per_round())
+
+    def warnings(self) -> List[str]:
+        """Settings that run but are likely not meant: a nominal model of another period than dt.
+
+        The nominal [h, ḣ] model of a zero-order hold is A0 = [[1, dt], [0, 1]] and
+        B0 = k·[dt²/2, dt]: A0's h-ḣ entry is its period, and 2·B0_h/B0_ḣ too.
+        """
+        A0, B0 = self.prior()
+        if A0.shape != (2, 2):
+            return []
+        periods = {'prior_A': A0[0, 1]}
+        if B0[1, 0] != 0:
+            periods['prior_B'] = 2 * B0[0, 0] / B0[1, 0]
+        off = {k: v for k, v in periods.items() if not abs(v - self.dt) <= 0.1 * self.dt}
+        if not off:
+            return []
+        return [f'parameter{"s" if len(off) > 1 else ""} {", ".join(off)}: the nominal model is of another '
+                f'period ({", ".join(f"{k} {v:.3g} s" for k, v in off.items())}: A0[0,1] = dt, '
+                f'B0 = [dt²/2, dt]·k) than parameter dt ({self.dt:g} s); set them for dt {self.dt:g} s']
 
     def learner_settings(self) -> 'LearnerConfig':
         """A plain LearnerConfig copy of these settings (of a node's config: its learner's part)."""
@@ -147,3 +189,36 @@ class LearnerConfig:
         """The nominal model's next state A0 s + B0 a for rows S (N, n), A (N, m), or one s, a."""
         A0, B0 = self.prior()
         return np.asarray(S, float) @ A0.T + np.asarray(A, float) @ B0.T
+
+
+READ_ONLY = {'read_only': True}
+
+
+@dataclass
+class LearnerNodeConfig(LearnerConfig):
+    """LearnerConfig plus what only the node needs (periods in the node's clock, paths)."""
+
+    retrain_period: float = field(default=2.5, metadata=READ_ONLY)    # the timer's period
+    dt_tolerance: float = field(default=0.2, metadata=READ_ONLY)      # the pairer's
+    inline_cycle: bool = field(default=False, metadata=READ_ONLY)     # the worker thread or not
+    model_path: str = ''
+    save_period: float = 60.0
+    load_path: str = field(default='', metadata=READ_ONLY)            # read once, at start-up
+    warn_period: float = 5.0
+    source_check_period: float = field(default=1.0, metadata=READ_ONLY)   # the watch's timer [wall s]; 0: off
+
+    def validate(self) -> 'LearnerNodeConfig':
+        """Raise ValueError naming the first bad parameter; return self."""
+        if self.n_actions != N_ACTIONS:
+            raise ValueError(f'parameter n_actions: the motor command carries {N_ACTIONS} action')
+        for name in ('x_lo', 'x_hi'):
+            if len(getattr(self, name)) != N_STATES + N_ACTIONS:
+                raise ValueError(f'parameter {name}: must have {N_STATES + N_ACTIONS} values [h, hdot, a]')
+        super().validate()
+        run_checks([
+            timer_period('retrain_period', self.retrain_period),
+            ('dt_tolerance', lambda: self.dt_tolerance > 0, 'must be positive'),
+            ('save_period', lambda: self.save_period > 0, 'must be positive'),
+            ('warn_period', lambda: self.warn_period >= 0, 'must be non-negative'),
+            timer_period('source_check_period', self.source_check_period, off=True)])
+        return self

@@ -25,7 +25,6 @@ def select_targets(gp, config: LearnerConfig, rng: np.random.Generator, lo: np.n
     a_prev = a*); ``s_now`` is where the blimp is (the 'flight' rule's start). The best gain goes
     to ``report``; converged when it is below ``gain_threshold``.
     """
-    n = lo.size - config.n_actions
     cand = random_in_box(rng, lo, hi, config.n_candidates)
     inputs = model_inputs(cand)
     if config.rule == 'flight':
@@ -34,10 +33,8 @@ def select_targets(gp, config: LearnerConfig, rng: np.random.Generator, lo: np.n
         q, report.best_gain = flight_select(gp, inputs, s_now, acc, float(hi[1]), FLIGHT_T0)
         return [cand[q]], False
     rule = None if config.rule == 'default' else config.rule
-    k = config.targets_per_cycle
-    if rule == 'paper':   # the paper asks for the argmax of every output each round
-        k *= n
-    idx, gains = select(gp, inputs, k, rule=rule, rng=rng, return_gains=True)
+    # The paper asks for the argmax of every output each round.
+    idx, gains = select(gp, inputs, config.picks_per_round(), rule=rule, rng=rng, return_gains=True)
     report.best_gain = float(np.max(gains)) if np.size(gains) else float('nan')
     if config.gain_threshold > 0 and report.best_gain < config.gain_threshold:
         report.reason = 'best information gain below threshold'

@@ -1,17 +1,34 @@
 """Parameters from a config dataclass, without rclpy: defaults, conversion and validation.
 
 One field is one parameter (a field holding a dataclass gives ``field.sub`` ones). The nodes
-declare them from here (``nodes.common.declare_config``) and the numpy core reads a params file
-with the same conversion and validation (``bag.settings.controller_settings``), so a value means
-the same, and is refused with the same message, in both.
+declare them from here (``ros.parameters.declare_config``) and every offline reader builds the
+same dataclass with the same conversion and validation (``params.nodes.node_config``), so a value
+means the same, and is refused with the same message, in both.
+
+A field whose default is None takes its value from the others when the config is validated
+(the sim's physics: the ``preset``'s); its type is the field's annotation (``Optional[float]``).
+A config's ``warnings()``, when it has one, lists settings that run but are likely not meant.
 """
 import dataclasses
+import typing
 from collections.abc import Sequence
-from typing import Dict, Type
+from typing import Dict, List, Type
 
 
 class ConfigError(ValueError):
     """A parameter value the node cannot run with; the message names the parameter."""
+
+
+#: What each kind of value is called in a message.
+_EXPECTED = {bool: 'true or false', int: 'an integer', float: 'a number', str: 'text'}
+#: A stand-in default per annotated type, for fields whose default is None.
+_PROTOTYPE = {bool: False, int: 0, float: 0.0, str: '', tuple: (0.0,), list: [0.0]}
+
+
+def _expected(default) -> str:
+    if isinstance(default, (list, tuple)):
+        return 'a list of text' if default and isinstance(default[0], str) else 'a list of numbers'
+    return _EXPECTED[type(default)]
 
 
 def _coerce(name: str, value, default):
@@ -19,7 +36,8 @@ def _coerce(name: str, value, default):
 
     An int is fine for a float and a list mixing ints and floats for a float list (what YAML
     gives for ``1`` and ``[-1, -0.6, -1]``); a float with an integral value is fine for an int.
-    Text, booleans and lists never stand for numbers.
+    Text, booleans and lists never stand for numbers. None for a list is the empty list (rcl
+    reads ``[]`` as a parameter without a value).
     """
     def number(v):
         if isinstance(v, (bool, str)) or not isinstance(v, (int, float)):
@@ -31,9 +49,9 @@ def _coerce(name: str, value, default):
             if not isinstance(value, bool):
                 raise TypeError
             return value
-        if isinstance(default, int):
+        if isinstance(default, int):   # a ROS integer parameter: 64 bits
             v = number(value)
-            if v != int(v):
+            if v != int(v) or not -2.0 ** 63 <= v < 2.0 ** 63:
                 raise TypeError
             return int(v)
         if isinstance(default, float):
@@ -43,6 +61,8 @@ def _coerce(name: str, value, default):
                 raise TypeError
             return value
         if isinstance(default, (list, tuple)):
+            if value is None:
+                return []
             if isinstance(value, (str, bytes)) or not isinstance(value, Sequence):
                 raise TypeError
             if default and isinstance(default[0], str):
@@ -52,10 +72,20 @@ def _coerce(name: str, value, default):
             return [number(v) for v in value]
     except (TypeError, ValueError, OverflowError):
         pass
-    is_list = isinstance(default, (list, tuple))
-    expected = ('list of text' if is_list and default and isinstance(default[0], str)
-                else 'list of numbers' if is_list else type(default).__name__)
-    raise ConfigError(f'parameter {name}: expected {expected}, got {value!r}')
+    got = 'no value (an empty list, or nothing after the colon)' if value is None else repr(value)
+    raise ConfigError(f'parameter {name}: expected {_expected(default)}, got {got}')
+
+
+def _prototype(cls: Type, f: dataclasses.Field):
+    """The default of field ``f`` of ``cls``, or for a None default a value of its annotated type."""
+    default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+    if default is not None:
+        return default
+    kind = typing.get_type_hints(cls)[f.name]
+    args = [a for a in typing.get_args(kind) if a is not type(None)]
+    if args:
+        kind = typing.get_origin(args[0]) or args[0]
+    return _PROTOTYPE[kind]
 
 
 def parameter_defaults(config_cls: Type) -> Dict:
@@ -65,8 +95,7 @@ def parameter_defaults(config_cls: Type) -> Dict:
     for f in dataclasses.fields(config_cls):
         value = getattr(defaults, f.name)
         if dataclasses.is_dataclass(value):
-            out.update({f'{f.name}.{sub.name}': getattr(value, sub.name)
-                        for sub in dataclasses.fields(value)})
+            out.update({f'{f.name}.{name}': v for name, v in parameter_defaults(type(value)).items()})
         else:
             out[f.name] = value
     return out
@@ -75,7 +104,8 @@ def parameter_defaults(config_cls: Type) -> Dict:
 def build_config(config_cls: Type, values: Dict):
     """The dataclass built from parameter values, validated; ConfigError on a bad value.
 
-    A field holding a dataclass is built from the ``field.sub`` values.
+    A field holding a dataclass is built from the ``field.sub`` values; a value of None for a
+    field whose default is None leaves it to ``validate`` (which fills it in).
     """
     def build(cls, prefix: str):
         defaults = cls()
@@ -86,8 +116,13 @@ def build_config(config_cls: Type, values: Dict):
                 kwargs[f.name] = build(type(default), f'{prefix}{f.name}.')
                 continue
             name = prefix + f.name
-            kwargs[f.name] = _coerce(name, values.get(name, default), default)
-            if isinstance(default, tuple):
+            value = values.get(name, default)
+            if default is None and value is None:
+                kwargs[f.name] = None
+                continue
+            prototype = _prototype(cls, f)
+            kwargs[f.name] = _coerce(name, value, prototype)
+            if isinstance(prototype, tuple):
                 kwargs[f.name] = tuple(kwargs[f.name])
         return cls(**kwargs)
 
@@ -97,6 +132,24 @@ def build_config(config_cls: Type, values: Dict):
         raise
     except ValueError as exc:
         raise ConfigError(str(exc)) from exc
+
+
+def config_warnings(config) -> List[str]:
+    """The config's ``warnings()`` (settings that run but are likely not meant), [] if it has none."""
+    warn = getattr(config, 'warnings', None)
+    return list(warn()) if callable(warn) else []
+
+
+def config_values(config) -> Dict:
+    """Parameter name -> value of a built config (the inverse of ``build_config``; tuples as lists)."""
+    out = {}
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        if dataclasses.is_dataclass(value):
+            out.update({f'{f.name}.{k}': v for k, v in config_values(value).items()})
+        else:
+            out[f.name] = list(value) if isinstance(value, tuple) else value
+    return out
 
 
 def refuse_renamed(values: Dict, renamed: Dict[str, str]) -> None:

@@ -11,7 +11,7 @@ import os
 import re
 import tempfile
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Union
+from typing import Any, Dict, List, Optional, Tuple, Union
 
 import yaml
 
@@ -52,17 +52,44 @@ def normalise(name: str, value):
 
 
 def load(path: Union[str, Path]) -> dict:
-    """The whole params file as a dict; ParamsFileError if it cannot be read or is not a mapping."""
+    """The whole params file as a dict; ParamsFileError if it cannot be read or is not a mapping.
+
+    A YAML error names the file, line and column (``learner.yaml:12:5: not YAML: ...``).
+    """
+    return load_with_lines(path)[0]
+
+
+def load_with_lines(path: Union[str, Path]) -> Tuple[dict, Dict[tuple, int]]:
+    """(the params file as a dict, the line of each mapping key by its path of keys); see ``load``."""
     path = Path(path)
     try:
-        doc = yaml.load(path.read_text(encoding='utf-8'), Loader=_Loader) or {}
+        text = path.read_text(encoding='utf-8')
+        node = yaml.compose(text, Loader=_Loader)
+        doc = (yaml.load(text, Loader=_Loader) if node is not None else None) or {}
     except OSError as exc:
         raise ParamsFileError(f'{path}: cannot read ({exc.strerror})') from None
+    except UnicodeDecodeError as exc:
+        raise ParamsFileError(f'{path}: not text ({exc.reason} at byte {exc.start})') from None
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f'{path}:{mark.line + 1}:{mark.column + 1}' if mark is not None else str(path)
+        problem = ', '.join(p for p in (exc.context, exc.problem) if p)
+        raise ParamsFileError(f'{where}: not YAML: {problem}') from None
     except yaml.YAMLError as exc:
         raise ParamsFileError(f'{path}: not YAML ({str(exc).splitlines()[0]})') from None
     if not isinstance(doc, dict):
         raise ParamsFileError(f'{path}: not a ROS params file (no node sections)')
-    return doc
+    lines: Dict[tuple, int] = {}
+    _key_lines(node, (), lines)
+    return doc, lines
+
+
+def _key_lines(node, keys: tuple, out: Dict[tuple, int]) -> None:
+    if isinstance(node, yaml.MappingNode):
+        for key, value in node.value:
+            here = keys + (str(key.value),)
+            out[here] = key.start_mark.line + 1
+            _key_lines(value, here, out)
 
 
 def node_parameters(path: Union[str, Path], node_name: str) -> Dict[str, Any]:
@@ -71,10 +98,10 @@ def node_parameters(path: Union[str, Path], node_name: str) -> Dict[str, Any]:
     values: Dict[str, Any] = {}
     for key in ('/**', '/**/' + node_name, node_name, '/' + node_name):
         section = doc.get(key) or {}
-        params = section.get('ros__parameters', {}) if isinstance(section, dict) else None
+        params = (section.get('ros__parameters') or {}) if isinstance(section, dict) else None
         if not isinstance(params, dict):
             raise ParamsFileError(f'{path}: section {key} has no ros__parameters mapping')
-        for name, value in _flat(params):
+        for name, value in flat(params).items():
             try:
                 values[name] = normalise(name, value)
             except ParamsFileError as exc:
@@ -82,13 +109,15 @@ def node_parameters(path: Union[str, Path], node_name: str) -> Dict[str, Any]:
     return values
 
 
-def _flat(params: dict, prefix: str = ''):
-    """(name, value) pairs with nested mappings as dotted names (``runup: {scale: 1}`` → ``runup.scale``)."""
+def flat(params: dict, prefix: str = '') -> Dict[str, Any]:
+    """Nested mappings as dotted names (``runup: {scale: 1}`` → ``{'runup.scale': 1}``)."""
+    out: Dict[str, Any] = {}
     for key, value in params.items():
         if isinstance(value, dict):
-            yield from _flat(value, f'{prefix}{key}.')
+            out.update(flat(value, f'{prefix}{key}.'))
         else:
-            yield prefix + str(key), value
+            out[prefix + str(key)] = value
+    return out
 
 
 def _normalised_tree(node, name: str = ''):

@@ -65,7 +65,7 @@ class ControllerNode(Node):
         self.create_timer(0.1, self.watch_state, clock=steady)
         self.create_timer(self.config.diagnostics_period, self.publish_diagnostics, clock=steady)
 
-    def _apply(self, config: ControllerConfig) -> None:
+    def _apply(self, config: ControllerConfig, changed: frozenset = frozenset()) -> None:
         self.config = config
         self.log.period = config.warn_period
         self.supervisor.configure(*config.supervisor_settings())

@@ -15,7 +15,7 @@ import threading
 import time
 from collections import Counter, deque
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import asdict, dataclass, field, fields
+from dataclasses import asdict, fields
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -24,9 +24,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
-from blimp_learning.online.config import RECONFIGURABLE, RENAMED, LearnerConfig
+from blimp_learning.online.config import RECONFIGURABLE, RENAMED, LearnerConfig, LearnerNodeConfig
 from blimp_learning.online.learner import OnlineLearner
-from blimp_learning.online.reports import CycleReport, Publication
+from blimp_learning.online.reports import CycleReport, Publication, gain_text
 from blimp_learning.online.transitions import TransitionPairer
 from blimp_learning.ros import msgs
 from blimp_learning.ros.parameters import (
@@ -41,40 +41,6 @@ from blimp_learning.ros.parameters import (
     status,
 )
 from blimp_learning.ros.source_watch import SourceWatch
-
-N_STATES, N_ACTIONS = 2, 1   # the topic contract: state [h, hdot], command data=[a]
-READ_ONLY = {'read_only': True}
-
-
-@dataclass
-class LearnerNodeConfig(LearnerConfig):
-    """LearnerConfig plus what only the node needs (periods in the node's clock, paths)."""
-
-    retrain_period: float = field(default=2.5, metadata=READ_ONLY)    # the timer's period
-    dt_tolerance: float = field(default=0.2, metadata=READ_ONLY)      # the pairer's
-    inline_cycle: bool = field(default=False, metadata=READ_ONLY)     # the worker thread or not
-    model_path: str = ''
-    save_period: float = 60.0
-    load_path: str = field(default='', metadata=READ_ONLY)            # read once, at start-up
-    warn_period: float = 5.0
-    source_check_period: float = field(default=1.0, metadata=READ_ONLY)   # the watch's timer [wall s]; 0: off
-
-    def validate(self) -> 'LearnerNodeConfig':
-        """Raise ValueError naming the first bad parameter; return self."""
-        if self.n_actions != N_ACTIONS:
-            raise ValueError(f'parameter n_actions: the motor command carries {N_ACTIONS} action')
-        for name in ('x_lo', 'x_hi'):
-            if len(getattr(self, name)) != N_STATES + N_ACTIONS:
-                raise ValueError(f'parameter {name}: must have {N_STATES + N_ACTIONS} values [h, hdot, a]')
-        super().validate()
-        for name in ('retrain_period', 'dt_tolerance', 'save_period'):
-            if not getattr(self, name) > 0:
-                raise ValueError(f'parameter {name}: must be positive')
-        for name in ('warn_period', 'source_check_period'):
-            if not getattr(self, name) >= 0:
-                raise ValueError(f'parameter {name}: must be non-negative')
-        return self
-
 
 #: Read once at start-up (the pairer, buffers, model and timers are built from them): the
 #: learner's settings it cannot reconfigure, and the node's marked read-only.
@@ -124,7 +90,7 @@ class LearnerNode(Node):
         self.create_timer(c.retrain_period, self.on_timer)
         self.create_timer(1.0, self.maybe_save, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
-    def _on_change(self, config: LearnerNodeConfig) -> None:
+    def _on_change(self, config: LearnerNodeConfig, changed: frozenset = frozenset()) -> None:
         # Only fields outside FIXED_AT_START change here (ROS refuses the read-only ones).
         with self._lock:
             self.learner.reconfigure(config)
@@ -241,11 +207,15 @@ class LearnerNode(Node):
             self.target_pub.publish(msgs.target_to_msg(now, pub.model_seq, pub.s_star, pub.a_star))
             self.jac_pub.publish(msgs.jacobians_to_msg(now, pub.model_seq, self.config.dt,
                                                        pub.A, pub.B, pub.f))
-        if report.refit or not report.model_ok or report.converged:
-            self.get_logger().info(
-                f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
-                f'NLL {report.nll:.2f}, best gain {report.best_gain:.3f}'
+        line = (f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
+                f'NLL {report.nll:.2f}, best gain {gain_text(self.best_gain)}'
                 + (f', {report.reason}' if report.reason else ''))
+        if report.problem:   # no INFO-only failures: a learner that cannot learn says so at ERROR
+            self.log.error('cannot learn', report.problem)
+        elif not report.model_ok:
+            self.log.warn('model', line)
+        elif report.refit or report.converged:
+            self.get_logger().info(line)
         self.diag_pub.publish(diagnostic_array(self, self._status(report)))
 
     def _status(self, report: CycleReport, level: str = ''):
@@ -253,12 +223,14 @@ class LearnerNode(Node):
             level = 'OK'
             if not report.model_ok:
                 level = 'ERROR' if not self.learner.fitted else 'WARN'
-            if self.pairer.period_error:
+            if self.pairer.period_error or report.problem:
                 level = 'ERROR'
         values = {
             'model_seq': self.learner.model_seq, 'active_set_size': report.active_set_size,
             'fit_ms': round(report.fit_seconds * 1e3, 1), 'nll': report.nll,
-            'best_gain': report.best_gain, 'converged': report.converged,
+            'best_gain': gain_text(self.best_gain), 'converged': report.converged,
+            'held_out_rmse': ' '.join(f'{e:.4g}' for e in report.held_out_rmse),
+            'nominal_held_out_rmse': ' '.join(f'{e:.4g}' for e in report.nominal_held_out_rmse),
             'transitions_accepted': self.pairer.accepted, 'buffer_size': len(self.learner.buffer),
             'posterior_size': report.n_posterior, 'sparse': report.sparse,
             'gp_weight': ' '.join(f'{w:.3f}' for w in report.gp_weight),
@@ -270,8 +242,8 @@ class LearnerNode(Node):
             # The settings in effect, so that a bag says how its run was configured (blimp eval).
             'config': json.dumps(asdict(self.config)),
         }
-        message = (self.pairer.period_error or report.reason
-                   or ('converged' if report.converged else 'learning'))
+        message = (self.pairer.period_error or (report.problem and f'cannot learn: {report.problem}')
+                   or report.reason or ('converged' if report.converged else 'learning'))
         return status('blimp_learning/learner', level, message, values)
 
     def maybe_save(self) -> None:

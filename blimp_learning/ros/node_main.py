@@ -3,13 +3,17 @@ import re
 import signal
 import sys
 from contextlib import contextmanager
-from typing import Callable, Tuple, Type
+from pathlib import Path
+from typing import Callable, List, Tuple, Type
 
 import rclpy
+import rclpy.logging
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor, TimeoutException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.signals import SignalHandlerOptions
 
+from blimp_learning.params import nodes
+from blimp_learning.params.check import check_file, unknown_parameter
 from blimp_learning.params.params_file import ParamsFileError, ros_args_readable
 
 STOP_POLL_S = 0.1   # how often the spin loop looks for a stop request [wall s]
@@ -70,15 +74,46 @@ def drain(executor, limit: int = 100000) -> None:
         handler()
 
 
+def checked_arguments(argv: List[str], node: str) -> List[str]:
+    """Check the parameters of a node's ROS arguments against its declaration; return the warnings.
+
+    Each ``--params-file`` (``params.nodes.check``) and each ``-p name:=value`` (rclpy ignores a
+    name the node never declared). A ``-r __node:=name`` remap is the same node under that name.
+    ParamsFileError names the file or argument and the parameter.
+    """
+    args = argv[argv.index('--ros-args'):] if '--ros-args' in argv else []
+    pairs = list(zip(args, args[1:], strict=False))
+    name = next((v.split(':=', 1)[1] for k, v in pairs if k in ('-r', '--remap')
+                 and v.split(':=', 1)[0] in ('__node', '__name') and ':=' in v), node)
+    declared = nodes.declared if name == node else (
+        lambda n: nodes.declared(node if n == name else n))
+    suite = (*nodes.NODES, name) if name not in nodes.NODES else tuple(nodes.NODES)
+    warnings = []
+    for flag, value in pairs:
+        if flag == '--params-file' and Path(value).is_file():
+            warnings += check_file(value, name, declared, suite)
+        elif flag in ('-p', '--param') and ':=' in value:
+            why = unknown_parameter(value.split(':=', 1)[0], *declared(node), node)
+            if why:
+                raise ParamsFileError(f'{flag} {value}: {why}')
+    return warnings
+
+
 def run_node(node_factory: Callable, args=None, prog: str = '',
              config_errors: Tuple[Type[Exception], ...] = (ValueError,)) -> int:
     """Create the node and spin it until SIGINT or SIGTERM; a bad parameter exits 1 with one line.
 
-    On a stop, a node with ``drain_on_stop`` first handles what DDS already delivered; then
-    every node's ``close()`` runs.
+    ``prog`` is the node's name: its params files are checked against what it declares before
+    rclpy reads them (``checked_arguments``), their warnings logged on its logger. On a stop, a
+    node with ``drain_on_stop`` first handles what DDS already delivered; then every node's
+    ``close()`` runs.
     """
+    argv = sys.argv if args is None else args
     try:
-        with ros_session(args) as (stop, executor):
+        warnings = checked_arguments(argv, prog) if prog in nodes.NODES else []
+        with ros_session(argv) as (stop, executor):
+            for message in warnings:
+                rclpy.logging.get_logger(prog).warning(message)
             return _spin(node_factory, stop, executor, prog, config_errors)
     except ParamsFileError as exc:
         print(f'{prog}: {exc}', file=sys.stderr)

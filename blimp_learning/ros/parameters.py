@@ -8,16 +8,27 @@ value kept (as ros2/demos' nodes do).
 import dataclasses
 import time
 from collections import Counter
-from typing import Callable, Dict, Iterable, Type
+from typing import Callable, Dict, Iterable, List, Type
 
+import rclpy.logging
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import QosDurability, QosReliability
 
 from blimp_learning.contract import CONTRACT, STATE, TARGET, hardware_id
-from blimp_learning.params.build import ConfigError, build_config, parameter_defaults, refuse_renamed
+from blimp_learning.params import nodes
+from blimp_learning.params.build import (
+    ConfigError,
+    build_config,
+    config_values,
+    config_warnings,
+    parameter_defaults,
+    refuse_renamed,
+)
+from blimp_learning.params.params_file import ParamsFileError
 from blimp_learning.ros.node_main import run_node
 
 
@@ -54,8 +65,8 @@ def declare_config(node: Node, config_cls: Type, on_change: Callable = None, rea
     change to it) when it is in ``read_only``, when ``read_only`` is True, or when its field
     metadata says ``read_only``. A run-time change to the others is validated as a whole new
     configuration in the on-set callback (refused with the reason, old value kept) and, once
-    ROS has set it, handed to ``on_change`` (the post-set callback), so nothing applies a change
-    that is then refused.
+    ROS has set it, handed to ``on_change(config, changed names)`` (the post-set callback), so
+    nothing applies a change that is then refused. The config's ``warnings()`` are logged at WARN.
 
     ``renamed`` (old name -> new name): a value under an old name is refused at start-up naming
     the new one (rclpy would ignore it silently); the old names are read-only placeholders.
@@ -74,6 +85,15 @@ def declare_config(node: Node, config_cls: Type, on_change: Callable = None, rea
         node.declare_parameter(name, _param_value(default), ParameterDescriptor(
             dynamic_typing=True, read_only=name in fixed or name.split('.')[0] in fixed))
     config = build_config(config_cls, {name: node.get_parameter(name).value for name in names})
+    # A parameter declared without a default (None: filled in by validate, the sim's physics from
+    # its preset) shows the value in effect, so ``ros2 param get`` and the on-set check see it.
+    resolved = config_values(config)
+    unset = [Parameter(name, value=_param_value(resolved[name])) for name in names
+             if node.get_parameter(name).value is None and resolved.get(name) is not None]
+    if unset:
+        node.set_parameters(unset)
+    for message in config_warnings(config):
+        node.get_logger().warning(message)
 
     def on_set(params: Iterable) -> SetParametersResult:
         current = {name: node.get_parameter(name).value for name in names}
@@ -85,13 +105,37 @@ def declare_config(node: Node, config_cls: Type, on_change: Callable = None, rea
         return SetParametersResult(successful=True)
 
     def after_set(params: Iterable) -> None:
-        if any(p.name in names for p in params):
-            on_change(build_config(config_cls, {name: node.get_parameter(name).value for name in names}))
+        changed = frozenset(p.name for p in params if p.name in names)
+        if changed:
+            new = build_config(config_cls, {name: node.get_parameter(name).value for name in names})
+            for message in config_warnings(new):
+                node.get_logger().warning(message)
+            on_change(new, changed)
 
     node.add_on_set_parameters_callback(on_set)
     if on_change is not None:
         node.add_post_set_parameters_callback(after_set)
     return config
+
+
+def parameter_overrides_from_yaml(path, node_name: str = 'blimp_sim_node') -> List[Parameter]:
+    """Parameters for ``node_name`` from a ROS params file (``/**``, then the node's own keys).
+
+    For in-process use, where ``--params-file`` would apply to every node of the context. The
+    file is checked against the nodes' declarations first (``params.nodes.check``: unknown keys,
+    sections, another node's file are a ParamsFileError naming them; an empty file a WARN on
+    the node's log); ints and floats may mix in a list.
+    """
+    values, warnings = nodes.checked_parameters(path, node_name)
+    for message in warnings:
+        rclpy.logging.get_logger(node_name).warning(message)
+    out = []
+    for name, value in values.items():
+        try:
+            out.append(Parameter(name, value=value))
+        except TypeError:   # a type no ROS parameter holds (a mapping, a list of lists)
+            raise ParamsFileError(f'{path}: parameter {name}: not a ROS parameter value: {value!r}') from None
+    return out
 
 
 def read_only_fields(config_cls: Type, read_only=()) -> tuple:
@@ -133,6 +177,19 @@ class RateLimitedLog:
 
     def warn(self, kind: str, message: str) -> bool:
         """Warn about ``kind`` unless it was warned about recently; return whether it logged."""
+        due = self._due(kind)
+        if due:
+            self.logger.warning(f'{kind}: {message}')
+        return due
+
+    def error(self, kind: str, message: str) -> bool:
+        """``warn`` at ERROR (a call site of rclpy's logger keeps one severity: its own line)."""
+        due = self._due(kind)
+        if due:
+            self.logger.error(f'{kind}: {message}')
+        return due
+
+    def _due(self, kind: str) -> bool:
         now = time.monotonic()
         last = self._last.get(kind)
         if last is not None and now - last < self.period:
@@ -140,7 +197,6 @@ class RateLimitedLog:
             return False
         self._last[kind] = now
         self.logged[kind] += 1
-        self.logger.warning(f'{kind}: {message}')
         return True
 
 

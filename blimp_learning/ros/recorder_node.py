@@ -5,25 +5,22 @@ the node's clock (sim time under ``use_sim_time``) to the BagWriter. SIGINT and 
 spinning, drain what DDS already delivered, and close the bag (summary and metadata.yaml).
 """
 import importlib
-import math
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from pathlib import Path
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from blimp_learning.bag.writer import DEFAULT_CHUNK_SIZE, TYPESTORE, BagWriteError, BagWriter
-from blimp_learning.contract import CONTRACT, TopicSpec, relative, topic_spec
+from blimp_learning.bag.recorder_config import RecorderConfig
+from blimp_learning.bag.writer import BagWriteError, BagWriter
+from blimp_learning.contract import TopicSpec
 from blimp_learning.ros.node_main import run_node
 from blimp_learning.ros.parameters import ConfigError, declare_config
 from blimp_learning.ros.source_watch import publishers
 from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
-
-MAX_CHUNK_SIZE = 1 << 30      # bytes: a chunk is held in memory until committed
-MAX_QUEUE_DEPTH = 1_000_000   # messages per subscription queue
 
 
 def message_class(msgtype: str):
@@ -47,47 +44,6 @@ def default_output_dir() -> str:
     return str(Path('bags') / time.strftime('blimp_%Y_%m_%d-%H_%M_%S'))
 
 
-@dataclass(frozen=True)
-class RecorderConfig:
-    """Parameters of the recorder node; all read once at start-up (read-only)."""
-
-    output_dir: str = ''              # '' = a timestamped folder under bags/
-    topics: tuple = tuple(relative(name) for name in CONTRACT)   # contract names or name:pkg/msg/Type
-    chunk_size: int = DEFAULT_CHUNK_SIZE   # bytes
-    flush_period: float = 1.0         # s of wall time; 0 = commit only at chunk_size
-    fsync: bool = False
-    queue_depth: int = 1000
-    # s of wall time between looks at each topic's publishers, 0 = off; the nodes seen go into
-    # metadata.yaml's custom_data (sources.SourceLog)
-    source_check_period: float = 1.0
-
-    def specs(self) -> list:
-        """The TopicSpec of every entry of ``topics``; ValueError naming the bad one."""
-        return [topic_spec(entry) for entry in self.topics]
-
-    def validate(self) -> 'RecorderConfig':
-        """Raise ValueError naming the first bad parameter; return self."""
-        checks = [('chunk_size', 1 <= self.chunk_size <= MAX_CHUNK_SIZE, f'must be in [1, {MAX_CHUNK_SIZE}]'),
-                  ('flush_period', 0 <= self.flush_period < math.inf,
-                   'must be finite and non-negative (0 = commit only at chunk_size)'),
-                  ('queue_depth', 1 <= self.queue_depth <= MAX_QUEUE_DEPTH,
-                   f'must be in [1, {MAX_QUEUE_DEPTH}]'),
-                  ('source_check_period', 0 <= self.source_check_period < math.inf,
-                   'must be finite and non-negative (0 = off)'),
-                  ('topics', len(self.topics) > 0, 'must name at least one topic')]
-        for name, ok, why in checks:
-            if not ok:
-                raise ValueError(f'parameter {name}: {why}')
-        try:
-            for spec in self.specs():
-                message_class(spec.msgtype)
-                TYPESTORE.types[spec.msgtype]   # noqa: B018 -- the bag needs its definition too
-        except (ValueError, ImportError, AttributeError, KeyError) as exc:
-            reason = exc if isinstance(exc, ValueError) else f'unknown message type ({exc})'
-            raise ValueError(f'parameter topics: {reason}') from None
-        return self
-
-
 class RecorderNode(Node):
     """Records every topic of ``topics`` into the bag at ``output_dir``.
 
@@ -103,8 +59,12 @@ class RecorderNode(Node):
         try:
             config = declare_config(self, RecorderConfig, read_only=True)
             specs = [replace(spec, name=self.resolve_topic_name(spec.name)) for spec in config.specs()]
+            for spec in specs:
+                message_class(spec.msgtype)
         except ConfigError as exc:
             raise BagWriteError(str(exc)) from None
+        except (ImportError, AttributeError) as exc:
+            raise BagWriteError(f'parameter topics: unknown message type ({exc})') from None
         except RuntimeError as exc:   # rcl's name validation
             raise BagWriteError(f'parameter topics: {exc}') from None
         self.config = config

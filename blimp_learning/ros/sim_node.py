@@ -26,28 +26,27 @@ import json
 import math
 import sys
 import time
-from typing import Any, Dict, List, Optional
+from typing import Dict, Optional
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning.contract import hardware_id
-from blimp_learning.params import params_file
+from blimp_learning.params.sim import SimConfig
 from blimp_learning.ros import msgs
-from blimp_learning.ros.node_main import run_node
+from blimp_learning.ros.parameters import ConfigError, declare_config, parameter_overrides_from_yaml, run
 from blimp_learning.ros.source_watch import SourceWatch
-from blimp_sim.heave import BlimpHeave
-from blimp_sim.model import ModelError
 from blimp_sim.simulation import CommandHold, NonFiniteState, Simulation
+
+__all__ = ['COMMAND_TOPIC', 'CONTRACT_QOS', 'STATE_TOPIC', 'BlimpSimNode', 'SimConfigError', 'main',
+           'parameter_overrides_from_yaml']
 
 # Relative: they resolve in the node's namespace (-r __ns:=/blimp2 moves them); /clock is global.
 STATE_TOPIC = 'blimp/state'
@@ -55,106 +54,12 @@ COMMAND_TOPIC = 'blimp/motor_cmd'
 CONTRACT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.VOLATILE)
 #: BlimpHeave parameters the node exposes (the box is the learner's business, not the sim's).
-PHYSICS = ('m', 'm_a', 'L0', 'k_T', 'reverse_thrust_ratio', 'c1', 'c2', 'tau_m', 'L0_rate', 'L0_walk',
-           'dt', 'substeps', 'process_noise_std', 'sensor_noise_std')
-#: Node parameters and defaults; the physics defaults come from the ``preset``.
-NODE_DEFAULTS: Dict[str, Any] = {
-    'initial_state': [0.0, 0.0],   # [h, ḣ]; the motor state (lag) starts at the safe action's thrust
-    'seed': 0,                     # -1: fresh OS entropy each run
-    'publish_clock': False,
-    'start_time': 0.0,             # sim time of the first state when publish_clock [s]
-    'real_time_factor': 1.0,       # sim s per wall s; 0 or inf: as fast as possible
-    'lockstep': False,
-    'lockstep_timeout': 2.0,       # wall s to wait for the command of a step; 0: forever
-    'command_timeout': 1.0,        # sim s after which the held command is stale; 0: never
-    'safe_action': [0.0],          # applied with no command or a stale one
-    'wait_for_subscribers': 0,     # hold the first state until this many state subscribers match
-    'warn_period': 5.0,            # wall s between repeated warnings of one kind
-    'source_check_period': 1.0,    # wall s between looks at the command's publishers; 0: off
-}
-READ_ONLY = ('preset', 'seed', 'initial_state', 'publish_clock', 'start_time', 'source_check_period')
-#: RK4 sub-steps per period at most: 1000 already cost ~100x the default 10 per state.
-MAX_SUBSTEPS = 1000
+PHYSICS = SimConfig.physics_names()
 #: The physics settings go out on /diagnostics at the first state and every this many steps.
 PHYSICS_STATUS_EVERY = 40
 PHYSICS_STATUS = 'blimp_sim/physics'
-
-
-class SimConfigError(ValueError):
-    """A parameter the sim cannot run with; the message names it."""
-
-
-def _number(name: str, value, integer: bool = False):
-    try:
-        if isinstance(value, bool) or isinstance(value, str):
-            raise TypeError
-        if integer:
-            if float(value) != int(value):
-                raise TypeError
-            return int(value)
-        return float(value)
-    except (TypeError, ValueError, OverflowError):
-        raise SimConfigError(f"parameter '{name}': expected a number, got {value!r}") from None
-
-
-def _numbers(name: str, value, size: int):
-    try:
-        arr = [float(v) for v in value]
-    except (TypeError, ValueError):
-        raise SimConfigError(f"parameter '{name}': expected {size} numbers, got {value!r}") from None
-    if len(arr) != size or not all(math.isfinite(v) for v in arr):
-        raise SimConfigError(f"parameter '{name}': expected {size} finite numbers, got {value!r}")
-    return arr
-
-
-def build_config(values: Dict[str, Any]) -> Dict[str, Any]:
-    """Validated node settings and model from raw parameter values; SimConfigError names the culprit."""
-    cfg: Dict[str, Any] = {'preset': values['preset']}
-    physics = {k: values[k] for k in PHYSICS}
-    physics['substeps'] = _number('substeps', physics['substeps'], integer=True)
-    if physics['substeps'] > MAX_SUBSTEPS:
-        raise SimConfigError(f"parameter 'substeps': at most {MAX_SUBSTEPS}, got {physics['substeps']}")
-    try:
-        cfg['model'] = BlimpHeave.from_params({'preset': values['preset'], **physics})
-    except ModelError as exc:
-        raise SimConfigError(str(exc)) from None
-    cfg['initial_state'] = _numbers('initial_state', values['initial_state'], 2)
-    cfg['seed'] = _number('seed', values['seed'], integer=True)
-    if cfg['seed'] < -1:
-        raise SimConfigError(f"parameter 'seed': must be -1 or >= 0, got {cfg['seed']}")
-    for name in ('publish_clock', 'lockstep'):
-        if not isinstance(values[name], bool):
-            raise SimConfigError(f"parameter '{name}': expected true or false, got {values[name]!r}")
-        cfg[name] = values[name]
-    for name in ('start_time', 'real_time_factor', 'lockstep_timeout', 'command_timeout', 'warn_period',
-                 'source_check_period'):
-        cfg[name] = _number(name, values[name])
-        if math.isnan(cfg[name]) or cfg[name] < 0 or (math.isinf(cfg[name]) and name != 'real_time_factor'):
-            raise SimConfigError(f"parameter '{name}': must be finite and >= 0, got {values[name]!r}")
-    cfg['safe_action'] = _numbers('safe_action', values['safe_action'], 1)
-    if abs(cfg['safe_action'][0]) > 1:
-        raise SimConfigError(f"parameter 'safe_action': must lie in [-1, 1], got {values['safe_action']!r}")
-    n = cfg['wait_for_subscribers'] = _number('wait_for_subscribers', values['wait_for_subscribers'], True)
-    if n < 0:
-        raise SimConfigError(f"parameter 'wait_for_subscribers': must be >= 0, got {n}")
-    return cfg
-
-
-def parameter_overrides_from_yaml(path: str, node_name: str = 'blimp_sim_node') -> List[Parameter]:
-    """Parameters for ``node_name`` from a ROS params file (``/**``, then the node's own keys).
-
-    For in-process use, where ``--params-file`` would apply to every node of the context. Read
-    by ``params_file`` (ints and floats may mix in a list); ParamsFileError names a bad one.
-    """
-    values = params_file.node_parameters(path, node_name)
-    out = []
-    for name, value in values.items():
-        try:
-            out.append(Parameter(name, value=value))
-        except TypeError:   # a type no ROS parameter holds (a mapping, a list of lists)
-            raise params_file.ParamsFileError(
-                f'{path}: parameter {name}: not a ROS parameter value: {value!r}') from None
-    return out
+#: The name the sim's start-up errors had before it declared its parameters like the other nodes.
+SimConfigError = ConfigError
 
 
 class BlimpSimNode(Node):
@@ -162,24 +67,13 @@ class BlimpSimNode(Node):
 
     def __init__(self, node_name: str = 'blimp_sim_node', *, start_timer: bool = True, **kwargs):
         super().__init__(node_name, **kwargs)
-        self.declare_parameter('preset', 'realistic',
-                               ParameterDescriptor(read_only=True, dynamic_typing=True))
-        preset = self.get_parameter('preset').value
-        if not isinstance(preset, str) or preset not in BlimpHeave.PRESETS:
-            raise SimConfigError(f"parameter 'preset': must be one of {sorted(BlimpHeave.PRESETS)}, "
-                                 f'got {preset!r}')
-        defaults = {**{k: BlimpHeave.PRESETS[preset][k] for k in PHYSICS}, **NODE_DEFAULTS}
-        for name, default in defaults.items():
-            self.declare_parameter(name, default,
-                                   ParameterDescriptor(dynamic_typing=True, read_only=name in READ_ONLY))
-        self._names = ['preset', *defaults]
-        self.cfg = build_config(self._values())
-
-        start_ns = (int(round(self.cfg['start_time'] * 1e9)) if self.cfg['publish_clock']
+        self.config = declare_config(self, SimConfig, on_change=self._on_change)
+        c = self.config
+        start_ns = (int(round(c.start_time * 1e9)) if c.publish_clock
                     else self.get_clock().now().nanoseconds)
-        seed = None if self.cfg['seed'] < 0 else self.cfg['seed']
-        self.sim = Simulation(self.cfg['model'], self.cfg['initial_state'], seed,
-                              CommandHold(self.cfg['safe_action'], self.cfg['command_timeout']), start_ns)
+        seed = None if c.seed < 0 else c.seed
+        self.sim = Simulation(c.model(), list(c.initial_state), seed,
+                              CommandHold(list(c.safe_action), c.command_timeout), start_ns)
         self.lockstep_timeouts = 0
         self.held_steps = 0            # steps taken with the safe action: more than one commander
         self.commands_ignored = 0      # good commands not applied for that reason
@@ -196,58 +90,46 @@ class BlimpSimNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self._physics_sent = False
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
-                          if self.cfg['publish_clock'] else None)
+                          if c.publish_clock else None)
         command_sub = self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
                                                CONTRACT_QOS)
         # One commander (docs/driver_contract.md): with more, hold the safe action.
-        self.sources = (SourceWatch(self, [command_sub], 'blimp_sim/sources', self.cfg['source_check_period'],
+        self.sources = (SourceWatch(self, [command_sub], 'blimp_sim/sources', c.source_check_period,
                                     on_check=self._on_sources, diag_pub=self.diag_pub)
-                        if self.cfg['source_check_period'] > 0 else None)
+                        if c.source_check_period > 0 else None)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.timer = None
         if start_timer:
             self._make_timer()
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.get_logger().info(
-            f"preset {preset}, dt {self.sim.model.dt} s, real_time_factor {self.cfg['real_time_factor']}, "
-            f"lockstep {self.cfg['lockstep']}, publish_clock {self.cfg['publish_clock']}")
+            f'preset {c.preset}, dt {self.sim.model.dt} s, real_time_factor {c.real_time_factor}, '
+            f'lockstep {c.lockstep}, publish_clock {c.publish_clock}')
 
     # --- parameters ---------------------------------------------------------------------------
 
-    def _values(self, changed=()) -> Dict[str, Any]:
-        values = {n: self.get_parameter(n).value for n in self._names}
-        values.update({p.name: p.value for p in changed if p.name in values})
-        return values
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        try:
-            cfg = build_config(self._values(params))
-        except SimConfigError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        names = {p.name for p in params}
-        if names & set(PHYSICS):
-            self.sim.replace_model(cfg['model'], keep_lift='L0' not in names)
+    def _on_change(self, config: SimConfig, changed: frozenset) -> None:
+        """Apply a validated run-time change (the read-only parameters ROS refused already)."""
+        if changed & set(PHYSICS):
+            self.sim.replace_model(config.model(), keep_lift='L0' not in changed)
             self._physics_sent = False
-        self.sim.hold.safe_action = np.asarray(cfg['safe_action'], dtype=float)
-        self.sim.hold.timeout = cfg['command_timeout']
-        self.cfg = cfg
-        if self.timer is not None and names & {'dt', 'real_time_factor', 'lockstep', 'lockstep_timeout'}:
+        self.sim.hold.safe_action = np.asarray(config.safe_action, dtype=float)
+        self.sim.hold.timeout = config.command_timeout
+        self.config = config
+        if self.timer is not None and changed & {'dt', 'real_time_factor', 'lockstep', 'lockstep_timeout'}:
             self.destroy_timer(self.timer)
             self._make_timer()
-        return SetParametersResult(successful=True)
 
     # --- pacing ---------------------------------------------------------------------------------
 
     def _period(self) -> float:
         """Wall seconds per step, 0 for as fast as possible."""
-        rtf = self.cfg['real_time_factor']
-        return 0.0 if rtf == 0 or math.isinf(rtf) else self.sim.model.dt / rtf
+        return self.config.step_period()
 
     def _make_timer(self) -> None:
         period = self._period()
-        if period == 0 and self.cfg['lockstep']:
+        if period == 0 and self.config.lockstep:
             # Steps happen on command arrival; the timer only watches the timeout.
-            timeout = self.cfg['lockstep_timeout']
+            timeout = self.config.lockstep_timeout
             period = min(timeout / 4, 0.05) if timeout > 0 else 0.05
         self.timer = self.create_timer(max(period, 1e-6), self._on_timer, clock=self._steady)
 
@@ -260,17 +142,17 @@ class BlimpSimNode(Node):
         self._maybe_step(time.monotonic())
 
     def _ready_to_start(self) -> bool:
-        n = self.cfg['wait_for_subscribers']
+        n = self.config.wait_for_subscribers
         if n == 0:
             return True
-        cmd_ok = not self.cfg['lockstep'] or self.count_publishers(COMMAND_TOPIC) > 0
+        cmd_ok = not self.config.lockstep or self.count_publishers(COMMAND_TOPIC) > 0
         return self.state_pub.get_subscription_count() >= n and cmd_ok
 
     def _maybe_step(self, now: float) -> None:
         if not self._published_first or self.failed or now < self._next_due:
             return
-        if self.cfg['lockstep'] and not self._command_since_publish:
-            timeout = self.cfg['lockstep_timeout']
+        if self.config.lockstep and not self._command_since_publish:
+            timeout = self.config.lockstep_timeout
             if timeout == 0 or now - self._published_wall < timeout:
                 return
             self.lockstep_timeouts += 1
@@ -304,7 +186,7 @@ class BlimpSimNode(Node):
                        'diverge; stopped')
             return self.sim.observed.copy()
         if self.sim.stale_steps > stale_before and self.sim.hold.action_ is not None:
-            self._warn('stale', f"command older than {self.cfg['command_timeout']} s; "
+            self._warn('stale', f"command older than {self.config.command_timeout} s; "
                        f'applying the safe action {self.sim.hold.safe_action.tolist()}')
         self._publish()
         return self.sim.observed.copy()
@@ -325,7 +207,7 @@ class BlimpSimNode(Node):
 
     def _publish_physics(self, level: str, message: str) -> None:
         """The settings of this run on /diagnostics, so a bag says what it was recorded with."""
-        config = {'preset': self.cfg['preset'], **self.sim.model.params}
+        config = {'preset': self.config.preset, **self.sim.model.params}
         values = [KeyValue(key='config', value=json.dumps(config)),
                   KeyValue(key='t', value=f'{self.sim.t:.3f}'),
                   *(KeyValue(key=k, value=str(v)) for k, v in self.stats.items())]
@@ -353,7 +235,7 @@ class BlimpSimNode(Node):
             self.commands_ignored += 1
         else:
             self.sim.hold.accept(a, self.sim.t)
-        if self.cfg['lockstep'] and self._published_first:
+        if self.config.lockstep and self._published_first:
             self._command_since_publish = True
             self._maybe_step(time.monotonic())
 
@@ -367,7 +249,7 @@ class BlimpSimNode(Node):
 
     def _warn(self, kind: str, text: str) -> None:
         now = time.monotonic()
-        if now - self._last_warn.get(kind, -math.inf) >= self.cfg['warn_period']:
+        if now - self._last_warn.get(kind, -math.inf) >= self.config.warn_period:
             self._last_warn[kind] = now
             self.warned[kind] = self.warned.get(kind, 0) + 1
             self.get_logger().warning(text)
@@ -390,7 +272,7 @@ class BlimpSimNode(Node):
 
 def main(args: Optional[list] = None) -> int:
     """Entry point: ``blimp_sim_node --ros-args --params-file config/sim.yaml``."""
-    return run_node(BlimpSimNode, args, prog='blimp_sim_node', config_errors=(SimConfigError,))
+    return run(BlimpSimNode, args, prog='blimp_sim_node')
 
 
 if __name__ == '__main__':

@@ -93,11 +93,10 @@ def _run_online(args: argparse.Namespace) -> int:
     """The online experiment; a bad config folder is one line on stderr and exit 1."""
     from blimp_learning.params.params_file import ParamsFileError
     from blimp_learning.ros.parameters import ConfigError
-    from blimp_learning.ros.sim_node import SimConfigError
     from blimp_sim.model import ModelError
     try:
         return importlib.import_module(ONLINE).run(args)
-    except (ConfigError, ParamsFileError, ModelError, SimConfigError, OSError) as exc:
+    except (ConfigError, ParamsFileError, ModelError, OSError) as exc:
         print(f'blimp experiment online: {exc}', file=sys.stderr)
         return 1
 
