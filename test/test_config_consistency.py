@@ -84,10 +84,11 @@ def test_jacobians_of_another_dt_are_refused_by_the_controller(graph, tmp_path):
     assert errors and all(e == 'dt_mismatch' for e in errors)
 
 
-def test_a_bag_is_evaluated_with_the_physics_it_was_recorded_with(graph, tmp_path, capsys):
+def test_a_bag_is_evaluated_with_the_physics_and_the_controller_it_was_recorded_with(graph, tmp_path,
+                                                                                    capsys):
     shipped = params_file.node_parameters(CONFIG / 'sim.yaml', 'blimp_sim_node')['k_T']
     k_T = 2 * shipped      # the evaluation must not use the shipped value
-    cfg = config_copy(tmp_path, sim={'k_T': k_T})
+    cfg = config_copy(tmp_path, sim={'k_T': k_T}, controller={'tolerance': [0.25, 0.25]})
     bag = tmp_path / 'bag'
     nodes, statuses = run_graph(graph, cfg, until=30.0, bag_dir=bag)
     nodes[-1].close_bag()
@@ -97,6 +98,13 @@ def test_a_bag_is_evaluated_with_the_physics_it_was_recorded_with(graph, tmp_pat
     assert cli.main(['eval', str(bag), '--no-plot', '--out', str(tmp_path)]) == 0
     out = capsys.readouterr().out
     assert 'noise-free points of the sim settings recorded in the bag' in out
+    # The tracking tolerance the controller recorded, not the shipped controller.yaml's [0.05, 0.05].
+    assert 'controller tolerance [0.25, 0.25] of the controller settings recorded in the bag)' in out
+    assert cli.main(['eval', str(bag), '--no-plot', '--out', str(tmp_path), '--controller-config',
+                     str(CONFIG / 'controller.yaml')]) == 0
+    tracking = next(line for line in capsys.readouterr().out.splitlines() if line.startswith('tracking'))
+    assert tracking.startswith('tracking (controller tolerance [0.05, 0.05] of ')
+    assert 'controller.yaml)' in tracking
 
 
 def test_the_paper_config_set_runs_and_learns(graph, tmp_path):

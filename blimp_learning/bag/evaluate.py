@@ -24,6 +24,7 @@ from blimp_learning.bag.settings import (
     learner_counts,
     load_settings,
     recorded_config,
+    recorded_controller_config,
     recorded_sim_model,
     sim_model_from_yaml,
 )
@@ -45,8 +46,9 @@ def add_arguments(parser) -> None:
     parser.add_argument('--learner-config', default=None, metavar='YAML',
                         help='learner params file the run used (default: the settings the learner '
                              'recorded in /diagnostics, else config/learner.yaml)')
-    parser.add_argument('--controller-config', default=str(CONFIG / 'controller.yaml'), metavar='YAML',
-                        help='controller params file, for the tracking tolerance')
+    parser.add_argument('--controller-config', default=None, metavar='YAML',
+                        help='controller params file, for the tracking tolerance (default: the settings '
+                             'the controller recorded in /diagnostics, else config/controller.yaml)')
     parser.add_argument('--sim-config', default=None, metavar='YAML',
                         help='sim params file for the noise-free comparison (default: the '
                              'settings the sim recorded in /diagnostics, else config/sim.yaml if '
@@ -110,7 +112,11 @@ def evaluate(bag, run_, args) -> dict:
     # The learner's settings as the run recorded them (its /diagnostics), else the params file.
     recorded = None if args.learner_config else recorded_config(run_)
     learner_yaml = args.learner_config or CONFIG / 'learner.yaml'
-    settings = load_settings(learner_yaml, args.controller_config, args.rule, args.seed, recorded)
+    # Likewise the controller's (its tracking tolerance), else the params file, named in the report.
+    recorded_controller = None if args.controller_config else recorded_controller_config(run_)
+    controller_yaml = args.controller_config or CONFIG / 'controller.yaml'
+    settings = load_settings(learner_yaml, controller_yaml, args.rule, args.seed, recorded,
+                             recorded_controller)
     tr = rerun.rebuild_transitions(bag, run_, settings)
     if not len(tr):
         raise EvalError(f'{bag.path}: no usable transitions (pairing rejected {tr.rejected or "all"})')
@@ -163,6 +169,8 @@ def evaluate(bag, run_, args) -> dict:
             'rule_note': rule_note, 'seed_note': seed_note, 'sim_path': sim_path, 'rep': rep,
             'settings_from': ('the learner settings recorded in the bag' if recorded is not None
                               else _shown(learner_yaml)),
+            'controller_from': ('the controller settings recorded in the bag'
+                                if recorded_controller is not None else _shown(controller_yaml)),
             'tracking': tracking.tracking(run_, settings.tolerance), 'counts': learner_counts(run_),
             'sources': provenance(bag, run_)}
 
@@ -229,7 +237,8 @@ def print_report(r: dict, out) -> None:
           'transition; exact = the same hyperparameters conditioned exactly on every transition so far)\n')
     times = trk.times()
     tol = ', '.join(f'{v:g}' for v in trk.tolerance)
-    w(f'tracking (controller tolerance [{tol}]): {len(trk.targets)} targets, reached {trk.reached}'
+    w(f'tracking (controller tolerance [{tol}] of {r["controller_from"]}): {len(trk.targets)} targets, '
+      f'reached {trk.reached}'
       + (f' (time to reach median {np.median(times):.2f} s, max {times.max():.2f} s)' if len(times) else '')
       + f', abandoned {trk.abandoned}, open at the end {trk.open}')
     counts = r['counts']

@@ -11,7 +11,9 @@ outside the box is steered back (``runup`` and the parameters after it; the law 
 the learner's topics (``source_watch``, every ``source_check_period``) it publishes the safe
 command until one remains.
 """
+import json
 from collections import Counter
+from dataclasses import asdict
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -163,7 +165,9 @@ class ControllerNode(Node):
         problem = 'state_stalled' if self._stalled else self.fallback
         level = 'ERROR' if problem == 'dt_mismatch' else 'WARN' if problem else 'OK'
         values = {'model_seq': self.model_seq, 'fallback': problem or 'none', 'phase': self.tracker.phase,
-                  **self.counts, **{f'phase_{k}': v for k, v in self.tracker.phase_counts.items()}}
+                  **self.counts, **{f'phase_{k}': v for k, v in self.tracker.phase_counts.items()},
+                  # The settings in effect, so that a bag says how its run was tracked (blimp eval).
+                  'config': json.dumps(asdict(self.config))}
         self.diag_pub.publish(diagnostic_array(
             self, status('blimp_learning/controller', level, problem or 'tracking', values)))
 
