@@ -370,9 +370,11 @@ def test_eval_reads_a_loop_recorded_in_a_namespace_with_its_own_diagnostics(grap
 
 def test_eval_reproduces_a_flight_in_which_the_change_detector_fired(tmp_path):
     """The re-run replays the detector's alarms too: every target of a flight with alarms is reproduced."""
-    # A fast leak and a low threshold: the detector fires within this short flight.
+    # A fast leak (80x the preset's) and a low threshold: the detector fires within this short flight
+    # (at 375 s; the one alarm of -3e-5 N/s was a chance one, gone once the active set stopped
+    # admitting duplicates).
     config = edited_config(tmp_path, {'learner.yaml': {'change_threshold': 2.0},
-                                      'sim.yaml': {'L0_rate': -3e-5}})
+                                      'sim.yaml': {'L0_rate': -3e-4}})
     bag = tmp_path / 'bag'
     assert blimp(['demo', '--config-dir', str(config), '--duration', '450', '--progress', '450',
                   '--output', str(bag)]) == 0

@@ -9,18 +9,17 @@ rosbag2_bagfile_information:
       "/blimp/state": {"nodes": ["/blimp_sim_node"], "most_at_once": 1, "more_than_one":
       []}, "/clock": {"nodes": ["/blimp_sim_node"], "most_at_once": 1, "more_than_one":
       []}, "/diagnostics": {"nodes": ["/blimp_controller_node", "/blimp_learner_node",
-      "/blimp_sim_node"], "most_at_once": 3, "more_than_one": [[30.000000000000004,
-      122.75000000000001]]}}'
+      "/blimp_sim_node"], "most_at_once": 3, "more_than_one": [[37.5, 122.75000000000001]]}}'
   duration:
     nanoseconds: 122750000000
   files:
   - duration:
       nanoseconds: 122750000000
-    message_count: 1640
+    message_count: 1639
     path: sim_ig.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1640
+  message_count: 1639
   relative_file_paths:
   - sim_ig.mcap
   ros_distro: rosbags
@@ -120,7 +119,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 67
+  - message_count: 66
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:

@@ -9,8 +9,7 @@ rosbag2_bagfile_information:
       "/blimp/state": {"nodes": ["/blimp_sim_node"], "most_at_once": 1, "more_than_one":
       []}, "/clock": {"nodes": ["/blimp_sim_node"], "most_at_once": 1, "more_than_one":
       []}, "/diagnostics": {"nodes": ["/blimp_controller_node", "/blimp_learner_node",
-      "/blimp_sim_node"], "most_at_once": 3, "more_than_one": [[31.000000000000004,
-      122.75000000000001]]}}'
+      "/blimp_sim_node"], "most_at_once": 3, "more_than_one": [[20.25, 122.75000000000001]]}}'
   duration:
     nanoseconds: 122750000000
   files:
