@@ -191,3 +191,14 @@ def test_the_fewest_candidates_are_the_fewest_select_can_pick_from():
         n = candidates_needed('alc', k)
         assert n - reference_size(n) >= k > (n - 1) - reference_size(n - 1)
         assert candidates_needed('paper', k) == candidates_needed('random', k) == k
+
+
+def test_a_learner_and_controller_of_one_loop_with_other_nominal_models_are_a_warning():
+    for folder in (ROOT / 'config', ROOT / 'config' / 'paper'):
+        learner = nodes.node_config(folder / 'learner.yaml', 'blimp_learner_node')
+        controller = nodes.node_config(folder / 'controller.yaml', 'blimp_controller_node')
+        assert nodes.loop_warnings(learner, controller) == []
+    dt_02 = {'dt': 0.2, 'prior_A': [1.0, 0.2, 0.0, 1.0], 'prior_B': [0.0031, 0.031]}
+    controller = nodes.node_config(None, 'blimp_controller_node')
+    warned = nodes.loop_warnings(build_config(LearnerNodeConfig, dt_02), controller)
+    assert len(warned) == 1 and warned[0].startswith('parameter runup.nominal_authority: 0.04, but the')

@@ -82,3 +82,17 @@ def node_config(path: Optional[Union[str, Path]], node: str, values: Optional[Di
     for message in warnings + config_warnings(config):
         warn(message)
     return config
+
+
+def loop_warnings(learner, controller) -> List[str]:
+    """Settings of one loop's learner and controller that disagree but run (where both are known).
+
+    The controller's ``runup.nominal_authority`` is the nominal model's ḣ change per period at
+    a = 1: the learner's prior_B ḣ entry (both are dt·k_T/m_eff), so a dt changed in one is seen.
+    """
+    B0 = learner.prior()[1]
+    authority = controller.runup.nominal_authority
+    if B0.shape != (2, 1) or abs(authority - B0[1, 0]) <= 0.1 * abs(B0[1, 0]):
+        return []
+    return [f'parameter runup.nominal_authority: {authority:g}, but the learner\'s prior_B ḣ entry (the '
+            f'same ḣ change per period at a = 1) is {B0[1, 0]:g}: set both for one dt and blimp']

@@ -14,6 +14,7 @@ def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overri
     """
     from rclpy.parameter import Parameter
 
+    from blimp_learning.params.nodes import loop_warnings
     from blimp_learning.ros.controller_node import ControllerNode
     from blimp_learning.ros.learner_node import LearnerNode
     from blimp_learning.ros.sim_node import BlimpSimNode, parameter_overrides_from_yaml
@@ -37,6 +38,8 @@ def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overri
     # In lockstep a wall-clock pause is the learner's inline fit, not a stalled sim: no watchdog.
     controller = ControllerNode(context=context, parameter_overrides=params(
         'blimp_controller_node', 'controller.yaml', state_timeout=1e9, **sim_time))
+    for message in loop_warnings(learner.config, controller.config):   # files known only together
+        controller.get_logger().warning(message)
     nodes = [sim, learner, controller]
     if bag_dir is not None:
         from blimp_learning.ros.recorder_node import RecorderNode
