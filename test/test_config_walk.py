@@ -263,6 +263,8 @@ def test_an_entry_points_arguments_are_checked_as_its_files_are(tmp_path):
     with pytest.raises(ParamsFileError, match=r'^-p r:=\[100.0\]: r: not a parameter of '
                                               r'blimp_controller_node; did you mean R\?$'):
         checked_arguments(['x', '--ros-args', '-p', 'r:=[100.0]'], 'blimp_controller_node')
+    path = write(tmp_path / 'ns.yaml', {'/blimp2/blimp_learner_node': {'ros__parameters': {'dt': 0.25}}})
+    assert checked_arguments(['x', '--ros-args', '--params-file', str(path)], 'blimp_learner_node') == []
     path = write(tmp_path / 'renamed.yaml', {'/**/learner2': {'ros__parameters': {'dt': 0.25}}})
     assert checked_arguments(['x', '--ros-args', '-r', '__node:=learner2', '--params-file', str(path)],
                              'blimp_learner_node') == []
@@ -352,6 +354,8 @@ def test_sections_and_files_for_no_node_or_another_node_are_errors(tmp_path):
          'ros_parameters is outside ros__parameters, where rcl ignores it; did you mean ros__parameters?'),
         ('/**/blimp_learner_node', 5, 'section /**/blimp_learner_node: expected ros__parameters:'),
         ('/**/blimp_learner_node', {'ros__parameters': [1, 2]}, 'ros__parameters must hold parameter: value'),
+        # The demo's nodes are at the root: a namespace's section would be left out without a word.
+        ('/blimp2/blimp_learner_node', learner, 'a section for a namespace, which this run does not read'),
     ]
     for k, (key, body, text) in enumerate(cases):
         message = refused(write(tmp_path / f'{k}.yaml', {key: body}), 'blimp_learner_node')

@@ -64,12 +64,19 @@ def _flat(params: dict, prefix: tuple = ()):
             yield prefix + (str(key),), value
 
 
+def read_keys(node: str) -> tuple:
+    """The section keys a reader without a namespace applies to ``node``, in order (``params_file``)."""
+    return ('/**', '/**/' + node, node, '/' + node)
+
+
 def check_file(path: Union[str, Path], node: str, declared: Callable[[str], tuple],
-               nodes: Iterable[str]) -> List[str]:
+               nodes: Iterable[str], namespaced: bool = False) -> List[str]:
     """Check the params file ``path`` given to ``node``; return its warnings, raise ParamsFileError.
 
     ``declared(name)`` gives (parameter names, renamed {old: new}) of node ``name``; ``nodes``
     are the names of the suite's nodes (a section must end in one of them or a wildcard).
+    ``namespaced``: the reader is rcl, which applies a section of a namespace (``/blimp2/x``) to
+    a node in it; the package's own readers apply ``read_keys`` only, so such a section is an error.
     """
     doc, lines = load_with_lines(path)
     nodes = tuple(nodes)
@@ -84,6 +91,10 @@ def check_file(path: Union[str, Path], node: str, declared: Callable[[str], tupl
             match = difflib.get_close_matches(target, nodes, n=1)
             hint = f'; did you mean {str(key)[:-len(target)]}{match[0]}?' if match else ''
             fail((key,), f'section {key} matches no node of the suite ({", ".join(nodes)}){hint}')
+        reads = ('/**',) if target in WILDCARDS else read_keys(target)
+        if not namespaced and key not in reads:
+            fail((key,), f'section {key}: a section for a namespace, which this run does not read '
+                 f'(it reads {", ".join(reads)}; the nodes started with --params-file read them all)')
         if body is None:
             continue
         if not isinstance(body, dict):

@@ -96,7 +96,7 @@ def node_parameters(path: Union[str, Path], node_name: str) -> Dict[str, Any]:
     """The ``ros__parameters`` of ``node_name`` (after the ``/**`` ones), flat and normalised."""
     doc = load(path)
     values: Dict[str, Any] = {}
-    for key in ('/**', '/**/' + node_name, node_name, '/' + node_name):
+    for key in ('/**', '/**/' + node_name, node_name, '/' + node_name):   # check.read_keys
         section = doc.get(key) or {}
         params = (section.get('ros__parameters') or {}) if isinstance(section, dict) else None
         if not isinstance(params, dict):

@@ -91,7 +91,7 @@ def checked_arguments(argv: List[str], node: str) -> List[str]:
     warnings = []
     for flag, value in pairs:
         if flag == '--params-file' and Path(value).is_file():
-            warnings += check_file(value, name, declared, suite)
+            warnings += check_file(value, name, declared, suite, namespaced=True)
         elif flag in ('-p', '--param') and ':=' in value:
             why = unknown_parameter(value.split(':=', 1)[0], *declared(node), node)
             if why:
