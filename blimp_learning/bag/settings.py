@@ -17,7 +17,7 @@ from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import DEFAULT_TOLERANCE
 from blimp_learning.online.config import LearnerConfig, LearnerNodeConfig, renamed_settings
 from blimp_learning.params import nodes
-from blimp_learning.params.build import ConfigError, build_config, parameter_defaults
+from blimp_learning.params.build import ConfigError, build_config, config_values, parameter_defaults
 from blimp_learning.params.params_file import ParamsFileError, flat
 from blimp_learning.params.sim import SimConfig
 
@@ -111,10 +111,12 @@ def controller_settings(controller_yaml) -> ControllerConfig:
 
 
 def with_changes(config: LearnerConfig, **changes) -> LearnerConfig:
-    """A new LearnerConfig: ``config``'s fields with ``changes`` applied."""
-    kwargs = {k: getattr(config, k) for k in LearnerConfig.__dataclass_fields__}
-    kwargs.update(changes)
-    return LearnerConfig(**kwargs)
+    """A new, validated LearnerConfig: ``config``'s settings with ``changes`` (parameter values) applied.
+
+    Built as every config is (``build_config``): a change is converted and refused as the node
+    would (ConfigError naming it).
+    """
+    return build_config(LearnerConfig, {**config_values(config), **changes})
 
 
 def sim_model_from_yaml(path):
