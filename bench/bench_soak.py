@@ -176,6 +176,7 @@ def main() -> int:
     args = parser.parse_args()
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'OFF'
     from blimp_learning.apps.experiments.parallel import run_flights
+    from blimp_learning.bag.settings import node_config
     from blimp_learning.share import config_dir as _config_dir
     CONFIG = _config_dir()
     sim = {} if args.leak is None else {'L0_rate': args.leak}
@@ -183,8 +184,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         variants = [('with forgetting (config/learner.yaml)', {}, True)]
         if args.compare:
-            buffer = yaml.safe_load((Path(CONFIG) / 'learner.yaml').read_text())
-            cap = next(iter(buffer.values()))['ros__parameters']['buffer_size']
+            cap = node_config(Path(CONFIG) / 'learner.yaml', 'blimp_learner_node').buffer_size
             variants.append(('without forgetting (window = buffer)', {'window': cap}, False))
         flights, tasks = [], []
         for seed in range(args.seed, args.seed + args.seeds):

@@ -50,7 +50,6 @@ def select_targets(gp, predict: Callable, config: LearnerConfig, rng: np.random.
     the blimp is (the 'flight' rule's start). The best gain goes to ``report``; converged when it
     is below ``gain_threshold``. No viable candidate: no target, counted by the caller.
     """
-    n = lo.size - config.n_actions
     cand = random_in_box(rng, lo, hi, config.n_candidates)
     cand = cand[viable_mask(predict, config, cand, lo, hi)]
     if not len(cand):
@@ -62,10 +61,8 @@ def select_targets(gp, predict: Callable, config: LearnerConfig, rng: np.random.
         q, report.best_gain = flight_select(gp, inputs, s_now, acc, float(hi[1]), FLIGHT_T0)
         return [cand[q]], False
     rule = None if config.rule == 'default' else config.rule
-    k = config.targets_per_cycle
-    if rule == 'paper':   # the paper asks for the argmax of every output each round
-        k *= n
-    k = min(k, len(cand))
+    # The paper asks for the argmax of every output each round; fewer if fewer are viable.
+    k = min(config.picks_per_round(), len(cand))
     idx, gains = select(gp, inputs, k, rule=rule, rng=rng, return_gains=True)
     report.best_gain = float(np.max(gains)) if np.size(gains) else float('nan')
     if config.gain_threshold > 0 and report.best_gain < config.gain_threshold:

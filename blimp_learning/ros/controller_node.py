@@ -14,8 +14,10 @@ command until one remains.
 Started as a process (``main``), the node imports python-control on a thread once its first
 command is out, so that neither the first command nor the first model's law waits for it.
 """
+import json
 import threading
 from collections import Counter
+from dataclasses import asdict
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
@@ -70,7 +72,7 @@ class ControllerNode(Node):
         self.create_timer(0.1, self.watch_state, clock=steady)
         self.create_timer(self.config.diagnostics_period, self.publish_diagnostics, clock=steady)
 
-    def _apply(self, config: ControllerConfig) -> None:
+    def _apply(self, config: ControllerConfig, changed: frozenset = frozenset()) -> None:
         self.config = config
         self.log.period = config.warn_period
         self.supervisor.configure(*config.supervisor_settings())
@@ -171,7 +173,9 @@ class ControllerNode(Node):
         problem = 'state_stalled' if self._stalled else self.fallback
         level = 'ERROR' if problem == 'dt_mismatch' else 'WARN' if problem else 'OK'
         values = {'model_seq': self.model_seq, 'fallback': problem or 'none', 'phase': self.tracker.phase,
-                  **self.counts, **{f'phase_{k}': v for k, v in self.tracker.phase_counts.items()}}
+                  **self.counts, **{f'phase_{k}': v for k, v in self.tracker.phase_counts.items()},
+                  # The settings in effect, so that a bag says how its run was tracked (blimp eval).
+                  'config': json.dumps(asdict(self.config))}
         if hasattr(self.tracker, 'solve_time_summary'):   # the MPC: its solves and their cost
             mean, p99 = self.tracker.solve_time_summary()
             values.update({f'mpc_{k}': v for k, v in self.tracker.counts.items()},
