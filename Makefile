@@ -42,6 +42,6 @@ samples: $(STAMP)
 	mkdir -p $(SAMPLES)
 	$(BIN)/blimp demo --duration 120 --rule paper --seed 6 --output $(SAMPLES)/sim_ig
 	$(BIN)/blimp demo --duration 120 --rule random --seed 6 --output $(SAMPLES)/sim_random
-	rm -f $(SAMPLES)/sim_ig_learning_curve.png $(SAMPLES)/sim_random_learning_curve.png
+	rm -f $(SAMPLES)/sim_*_learning_curve.png $(SAMPLES)/sim_*_model_map.png
 	$(BIN)/blimp eval $(SAMPLES)/sim_ig --out $(SAMPLES)
 	$(BIN)/blimp eval $(SAMPLES)/sim_random --out $(SAMPLES)

@@ -1,30 +1,18 @@
 """The online learner's cycle (paper Algorithm 1 run online; docs/architecture.md §6), without ROS.
 
 Between cycles the learner sees transitions (from ``transitions.TransitionPairer``); every
-retrain period the node calls ``cycle(t)``, which
-
-1. admits to the active set (``active_set``) the transition that reached the current target
-   (within a tolerance scaled by the box) or, when the target timed out, the one that came
-   closest; and ``coverage_per_cycle`` of the new transitions farthest from the active set;
-2. refits the hyperparameters on the active set every ``refit_every`` admissions (with restarts
-   when the set grew ``full_fit_growth``-fold since the last such fit, else warm-only);
-3. conditions the posterior on every accepted transition of the last ``window`` (``data='all'``):
-   exactly while they are at most ``exact_max``, beyond that through the sparse posterior
-   (``gp.sparse``) whose ``n_inducing`` inducing inputs are spread over the active set, updated
-   per transition and rebuilt only when the hyperparameters change; then the guard (``guard``)
-   sets how much of the GP's residual each output uses. ``data='active'`` conditions on the
-   active set alone;
-4. scores a candidate set over the box and picks the next target(s) by the configured rule;
-5. returns what to publish: the target x* = [s*, a*] and the linearisation [A | B | f*] there
-   (``linearise``), and whether it can learn (``health``: repeated failures, a model worse than
-   the nominal one on its held-out check).
+retrain period the node calls ``cycle(t)``, which admits to the active set (``active_set``) the
+transition that reached the current target or came closest, and the new ones farthest from the
+set; refits the hyperparameters every ``refit_every`` admissions (with restarts when the set grew
+``full_fit_growth``-fold); conditions the posterior on every accepted transition of the last
+``window``, exactly up to ``exact_max``, sparse beyond, and cross-validates it (``guard``); picks
+the next target among the viable candidates (``targets``, ``viable``); and returns what to
+publish: x* = [s*, a*] and the linearisation [A | B | f*] there (``linearise``).
 
 Until ``n_initial`` points are in the active set there is no GP: targets are drawn at random
-from the box (seeded, so every method starts from the same points) and the Jacobians come from
-the nominal linear model ``prior_A``, ``prior_B`` of the configuration. With ``model_output='residual'``
-(the default) that model is also the GP's mean function: measured in the closed loop, a zero-mean
-GP's Jacobians at 4-10 points drove the blimp out of its box (344 of 800 transitions), the
-nominal-mean model's kept it flying.
+from the box (seeded) and the Jacobians are the nominal model's (``prior_A``, ``prior_B``), also
+the GP's mean function with ``model_output='residual'``: a zero-mean GP's Jacobians at 4-10 points
+drove the blimp out of its box (344 of 800 transitions), the nominal-mean model's kept it flying.
 """
 import copy
 import time
