@@ -26,6 +26,7 @@ PAPER_BLIMP = "the paper's simulated blimp (F_m = 10 N on 1 kg, dt 0.2 s, box h 
 DELIBERATE = {
     **{('paper/learner.yaml', name): PAPER_BLIMP for name in ('dt', 'x_lo', 'x_hi', 'prior_A', 'prior_B')},
     ('paper/learner.yaml', 'refit_every'): "the paper's cadence: a refit every 4 new points",
+    ('paper/learner.yaml', 'viable_targets'): 'the paper asks for any state-action of its box (no walls)',
     **{('paper/controller.yaml', name): PAPER_BLIMP
        for name in ('x_lo', 'x_hi', 'dt', 'runup.nominal_authority')},
     ('paper/controller.yaml', 'R'): 'R 1 left the box with 383 of 600 transitions in 120 s, R 10 with 205',
@@ -144,14 +145,16 @@ def test_the_fewest_candidates_of_a_rule_are_enough_for_a_selection(rule, k, nee
     from blimp_learning.online.learner import OnlineLearner
     from blimp_learning.online.reports import CycleReport
     from blimp_learning.online.targets import select_targets
-    config = build_config(LearnerNodeConfig, {'rule': rule, 'targets_per_cycle': k, 'n_candidates': needed})
+    config = build_config(LearnerNodeConfig, {'rule': rule, 'targets_per_cycle': k, 'n_candidates': needed,
+                                              'viable_targets': False})   # every candidate is scored
     with pytest.raises(ConfigError):
         build_config(LearnerNodeConfig, {'rule': rule, 'targets_per_cycle': k, 'n_candidates': needed - 1})
     learner = OnlineLearner(config.learner_settings())
     rng = np.random.default_rng(0)
     X = learner.lo + rng.random((8, 3)) * (learner.hi - learner.lo)
     model = learner.new_model().fit(X[:, :2], X[:, 2:], X[:, :2] * 0.9)
-    targets, _ = select_targets(model.gp, config, rng, learner.lo, learner.hi, lambda x: x, X[0, :2],
+    targets, _ = select_targets(model.gp, model.predict, config, rng, learner.lo, learner.hi, lambda x: x,
+                                X[0, :2],
                                 CycleReport(t=0.0, active_set_size=8))
     assert len(targets) == config.picks_per_round() if rule != 'flight' else len(targets) == 1
 

@@ -8,9 +8,9 @@ import pytest
 from test_recorder import DT_NS, TARGET_MSG, record_run
 
 from blimp_learning.bag.reader import BagError, open_bag
-from blimp_learning.contract import CLOCK, COMMAND, DIAGNOSTICS, JACOBIANS, STATE, TARGET
+from blimp_learning.contract import CLOCK, COMMAND, CONTACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
 
-TOPICS = (STATE, COMMAND, TARGET, JACOBIANS, DIAGNOSTICS)
+TOPICS = (STATE, COMMAND, TARGET, JACOBIANS, CONTACT, DIAGNOSTICS)
 
 
 def listener(graph, name, topics=TOPICS):
@@ -50,7 +50,8 @@ def test_replay_delivers_the_recorded_sequence_with_its_clock(graph, recorded):
     assert CLOCK not in player.publishers
     n = player.play()
     expected = [(m.topic, m.data, m.timestamp) for m in recorded.messages(TOPICS)]
-    assert n == len(expected) + 1 == 100 * 2 + 5 + 2 + 1   # the player also sends the one model map
+    # 4 contacts; the player also sends the model map
+    assert n == len(expected) + 1 == 100 * 2 + 5 + 2 + 4 + 1
     assert got == expected   # same messages, same order, and now() equals each bag timestamp
     assert player.last_time_ns == 100 * DT_NS
 

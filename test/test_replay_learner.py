@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from blimp_learning.bag.reader import open_bag, read_run
-from blimp_learning.contract import CLOCK, COMMAND, STATE
+from blimp_learning.contract import CLOCK, COMMAND, CONTACT, STATE
 
 ROOT = Path(__file__).resolve().parents[1]
 SAMPLES = ROOT / 'bags' / 'samples'
@@ -98,10 +98,10 @@ def test_replayed_bag_reproduces_the_recorded_learner(graph, name):
     learner = graph.add(learner_node(graph.context, settings['rule'], settings['seed']))
     got = learner_outputs(graph)
     player = BagPlayer(graph.add(Node('player', context=graph.context)), bag,
-                       topics=[STATE, COMMAND, CLOCK], clock=False,
+                       topics=[CONTACT, STATE, COMMAND, CLOCK], clock=False,
                        spin=lambda: spin_until_idle(graph.executor))
-    assert player.wait_for_subscribers(10.0, [STATE, COMMAND]) == []
-    assert player.play() == sum(bag.topics[t].count for t in (STATE, COMMAND, CLOCK))
+    assert player.wait_for_subscribers(10.0, [CONTACT, STATE, COMMAND]) == []
+    assert player.play() == sum(bag.topics[t].count for t in (CONTACT, STATE, COMMAND, CLOCK))
     spin_until_idle(graph.executor)
 
     # The same inputs at the same cycles: per cycle, as many transitions and the same active set.

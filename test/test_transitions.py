@@ -129,6 +129,8 @@ def test_a_period_that_touched_a_wall_is_refused_and_a_late_contact_counted():
     p.on_command([0.5])
     p.on_contact(0.25)                       # the contact of the period ending at 0.25 s comes first
     assert p.on_state(0.25, [0.1, 0.0]) is None and p.rejected['wall_contact'] == 1
-    assert p.on_state(0.5, [0.1, 0.0]) is not None
-    p.on_contact(0.5)                        # heard after its state: the transition was taken
-    assert p.rejected['late_contact'] == 1
+    assert p.on_state(0.5, [0.1, 0.0]) is not None and p.accepted == 1
+    assert p.on_contact(0.5)                 # heard after its state: the caller takes it back
+    assert p.rejected['wall_contact'] == 2 and p.accepted == 0
+    assert p.on_state(0.75, [0.1, 0.0]) is not None
+    assert not p.on_contact(0.5) and p.rejected['late_contact'] == 1   # older: too late

@@ -78,6 +78,7 @@ class TransitionPairer:
         self._a_prev: Optional[np.ndarray] = None   # the command of the last clean period, if any
         self._periods: deque = deque(maxlen=PERIOD_WINDOW)   # recent positive periods [s]
         self._contacts: deque = deque(maxlen=PERIOD_WINDOW)  # stamps of states that ended a contact
+        self._given: Optional[float] = None   # the stamp of s' of the transition the last state closed
         self._median: Optional[float] = float('nan')          # theirs; None: not taken since the last
 
     @property
@@ -113,18 +114,26 @@ class TransitionPairer:
         self._a = a
         return True
 
-    def on_contact(self, stamp: float) -> None:
+    def on_contact(self, stamp: float) -> bool:
         """A wall contact in the period that ends at the state stamped ``stamp`` [s].
 
-        The contact comes before its state (docs/driver_contract.md §2a); one heard after it is
-        counted (``late_contact``): its transition was taken already.
+        The contact comes before its state (docs/driver_contract.md §2a), but DDS keeps no order
+        across topics: True when it ends the newest transition handed out, which the caller then
+        takes back (counted as refused, ``wall_contact``); an older one is counted ``late_contact``.
         """
+        self._contacts.append(float(stamp))
+        if self._given is not None and abs(self._given - stamp) <= CONTACT_MATCH:
+            self._given = None
+            self.accepted -= 1
+            self.rejected['wall_contact'] += 1
+            return True
         if self._last is not None and stamp <= self._last[0] + CONTACT_MATCH:
             self.rejected['late_contact'] += 1
-        self._contacts.append(float(stamp))
+        return False
 
     def on_state(self, t: float, s) -> Optional[Transition]:
         """Take the state at time t; return the transition it closes, or None."""
+        self._given = None
         s = np.ravel(np.asarray(s, dtype=float))
         if s.size != self.n_states or not np.all(np.isfinite(s)) or not np.isfinite(t):
             self.rejected['non_finite'] += 1
@@ -163,6 +172,7 @@ class TransitionPairer:
             self.rejected['outside_box'] += 1
             return None
         self.accepted += 1
+        self._given = float(t)
         return Transition(t=t0, s=s0, a=self._a.copy(), s_next=s, a_prev=a_prev)
 
 

@@ -4,16 +4,15 @@ All four real nodes on one executor, the sim in lockstep publishing /clock as fa
 answers, the others on sim time with the learner's cycle inline: a run is reproducible from its
 seed. `blimp demo` and `blimp experiment online` fly through it.
 
-The executor is rclpy's EventsExecutor (``rclpy.experimental``), where these wheels have it: it
-hands each event to its callback in the order it came, so a lockstep run publishes the same
-targets, bit for bit, as on the SingleThreadedExecutor, whose wait set rebuilt over every
-entity of the four nodes at each spin cost more than the sim's physics (a 300 s flight: 16.5 vs
-19.4 s here; the MultiThreadedExecutor: 1.5x slower still and not reproducible, 19 cycles in 60 s
-instead of 25; bench/bench_demo.py).
+The executor is the SingleThreadedExecutor. rclpy's EventsExecutor (``executor='events'``)
+flew a 300 s flight in 16.5 instead of 19.4 s (bench/bench_demo.py) with the same targets, but a
+bag it recorded did not replay on the single-threaded executor with the same transitions per
+cycle (test_replay_learner: 9 against 10 in one cycle), so the default stays the one every
+replay and test runs on; the MultiThreadedExecutor was 1.5x slower still and not reproducible.
 """
 from pathlib import Path
 
-EXECUTORS = ('events', 'single')   # LockstepGraph's choices; the first is the default
+EXECUTORS = ('single', 'events')   # LockstepGraph's choices; the first is the default
 
 
 def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overridden: list = None):

@@ -148,7 +148,9 @@ class LearnerNode(Node):
     def on_contact(self, msg: Header) -> None:
         """A wall contact: the transition ending at its stamp is not the free dynamics."""
         self.received['contact'] += 1
-        self.pairer.on_contact(contact_of(msg))
+        if self.pairer.on_contact(contact_of(msg)) and self.pending:   # it came after its state
+            self.pending.pop()
+            self._queued -= 1
 
     def on_state(self, msg: Odometry) -> None:
         """Pair the state with the previous one; queue the transition for the next cycle."""

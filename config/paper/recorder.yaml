@@ -7,6 +7,8 @@
       - blimp/motor_cmd
       - blimp/learner/target
       - blimp/learner/jacobians
+      - blimp/contact        # wall contacts (std_msgs/Header, stamped as the state that ends the period)
+      - blimp/learner/model_map
       - /diagnostics
       - /clock
     chunk_size: 262144       # bytes; a chunk is committed to disk when it grows past this
