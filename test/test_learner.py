@@ -313,7 +313,7 @@ def test_h_learns_from_the_matched_residual():
     np.testing.assert_allclose(P @ np.array([0.04, -0.0049]), 0.0, atol=1e-15)   # the orthogonal part is not
     # in flight: h's own residual is mostly noise, its matched one (dt/2 x ḣ's) is borne out
     lp = loop(seed=1, rule='paper', length_floor=0.3)
-    lp.run(120.0)
+    lp.run(240.0)   # viable targets fly slower: at 120 s h's weight was still 0 (0.36 at 240 s)
     report = lp.record.reports[-1]
     assert report.gp_matched[0] and report.gp_weight[0] > 0.3
     np.testing.assert_allclose(lp.learner.model.gp_mix[0], P[0])
