@@ -6,7 +6,7 @@ its log and /diagnostics). The closest transition to a target may have been admi
 already: it is not admitted twice.
 """
 import numpy as np
-import pytest
+from test_faults_model import one_blas_thread  # noqa: F401 -- the same autouse fixture
 
 import blimp_learning.online.learner as learner_module
 from blimp_learning.apps.experiments.settings import flight_loop
@@ -14,18 +14,6 @@ from blimp_learning.online import active_set
 from blimp_learning.online.health import REPEATED
 from blimp_learning.online.reports import CycleReport, Publication
 from blimp_learning.online.transitions import Transition
-
-
-@pytest.fixture(autouse=True, scope='module')
-def one_blas_thread():
-    """One BLAS thread: on 2 shared cores a threaded OpenBLAS made these small fits ~30x slower."""
-    try:
-        from threadpoolctl import threadpool_limits
-    except ImportError:
-        yield
-        return
-    with threadpool_limits(1):
-        yield
 
 
 def test_the_active_set_never_holds_a_transition_twice():
