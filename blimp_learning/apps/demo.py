@@ -59,7 +59,14 @@ def run(args) -> int:
     # Measured: two demos on one domain with LOCALHOST discovery pair each other's states.
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST' if args.visible else 'OFF'
     from blimp_learning.bag.writer import BagWriteError
-    from blimp_learning.evaluation.loop import flight_checkpoints, held_out_set, nominal_rmse, rmse
+    from blimp_learning.evaluation.loop import (
+        FLIGHT_TEST_SEED,
+        FLIGHT_TEST_SIZE,
+        flight_checkpoints,
+        held_out_set,
+        nominal_rmse,
+        rmse,
+    )
     from blimp_learning.ros.graph import LockstepGraph
     from blimp_learning.ros.parameters import ConfigError
     from blimp_sim.model import ModelError
@@ -117,7 +124,8 @@ def run(args) -> int:
             at_checkpoint = checkpoints and sim.sim.t - t0 >= checkpoints[0]
             if sim.sim.t >= next_print or at_checkpoint:
                 with np.errstate(over='ignore', invalid='ignore'):   # diverging physics: the sim reports it
-                    test = held_out_set(sim.sim.model, 500, seed=12345)   # the blimp as it is now (drift)
+                    # the blimp as it is now (drift)
+                    test = held_out_set(sim.sim.model, FLIGHT_TEST_SIZE, seed=FLIGHT_TEST_SEED)
                 nominal = nominal_rmse(core.config, *test)
                 err = rmse(core.model, *test) if core.fitted else np.full(ns, np.nan)
                 n = len(core.active)

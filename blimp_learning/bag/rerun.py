@@ -26,14 +26,20 @@ from blimp_learning.bag.run import Run
 from blimp_learning.bag.scan import Bag
 from blimp_learning.bag.settings import LEARNER_STATUS, RunSettings, with_changes
 from blimp_learning.contract import CLOCK, COMMAND, CONTACT, DIAGNOSTICS, STATE, contact_of, hardware_id
-from blimp_learning.evaluation.loop import flight_checkpoints, held_out_set, rmse
+from blimp_learning.evaluation.loop import (
+    FLIGHT_TEST_SEED,
+    FLIGHT_TEST_SIZE,
+    flight_checkpoints,
+    held_out_set,
+    rmse,
+)
 from blimp_learning.evaluation.metrics import rms_error
 from blimp_learning.online.learner import OnlineLearner
 from blimp_learning.online.reports import Publication
 from blimp_learning.online.transitions import Transition, TransitionPairer
 
 #: Held-out set of the sim comparison: the size and seed ``blimp demo`` uses.
-SIM_TEST_SIZE, SIM_TEST_SEED = 500, 12345
+SIM_TEST_SIZE, SIM_TEST_SEED = FLIGHT_TEST_SIZE, FLIGHT_TEST_SEED
 
 
 @dataclass

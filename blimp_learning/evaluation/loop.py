@@ -22,6 +22,7 @@ from blimp_learning.online.transitions import TransitionPairer
 
 #: Flight times [s] at which learning is reported (experiments, blimp eval, the demo's summary).
 FLIGHT_CHECKPOINTS = (60.0, 120.0, 300.0, 600.0, 800.0)
+FLIGHT_TEST_SIZE, FLIGHT_TEST_SEED = 500, 12345   # the held-out set a flight is scored on (demo, eval)
 
 
 def flight_checkpoints(duration: float) -> list:
@@ -100,7 +101,7 @@ class ClosedLoop:
                              f'{config.dt:g} s (the controller would refuse every model)')
         self.sim = simulation
         self.controller = controller
-        self.learner = OnlineLearner(config)
+        self.learner = OnlineLearner(config, retrain_period=retrain_period)
         self.pairer = TransitionPairer(config.dt, dt_tolerance, config.x_lo, config.x_hi, config.n_actions)
         self.supervisor = Supervisor(*controller.supervisor_settings())
         self.retrain_period = retrain_period

@@ -52,8 +52,10 @@ class OnlineLearner:
                 raise ValueError(f'parameter {f.name}: fixed at start-up; restart the node to change it')
         self.config = new
 
-    def __init__(self, config: LearnerConfig, model: Optional[DynamicsModel] = None):
+    def __init__(self, config: LearnerConfig, model: Optional[DynamicsModel] = None,
+                 retrain_period: float = 2.5):
         self.config = config.validate()
+        self.retrain_period = retrain_period   # s between cycles: the 'flight' rule's T0
         self.lo = np.asarray(config.x_lo, dtype=float)
         self.hi = np.asarray(config.x_hi, dtype=float)
         self.n_states = self.lo.size - config.n_actions
@@ -369,7 +371,7 @@ class OnlineLearner:
             return [first_target(self.rng, self.config, self.lo, self.hi)]
         targets, self.converged = select_targets(
             self.model.gp, published_predict(self.model), self.config, self.rng, self.lo, self.hi,
-            self.model_inputs, self._last_state, report)
+            self.model_inputs, self._last_state, report, self.retrain_period)
         if not targets and not self.converged:   # nothing viable: hover at the centre meanwhile
             self.counts['no_viable_target'] += 1
             targets = [hover(self.model, self.fitted, self.config, self.lo, self.hi)]

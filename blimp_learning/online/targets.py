@@ -13,8 +13,6 @@ from blimp_learning.online.config import LearnerConfig
 from blimp_learning.online.reports import CycleReport
 from blimp_learning.online.viable import viable
 
-FLIGHT_T0 = 2.5   # s added to every flight time of the 'flight' rule: one retrain period
-
 
 def random_in_box(rng: np.random.Generator, lo: np.ndarray, hi: np.ndarray, n: int = None) -> np.ndarray:
     """A uniform draw from the box [lo, hi]: one point (D,), or n rows (n, D)."""
@@ -42,12 +40,14 @@ def first_target(rng: np.random.Generator, config: LearnerConfig, lo: np.ndarray
 
 
 def select_targets(gp, predict: Callable, config: LearnerConfig, rng: np.random.Generator, lo: np.ndarray,
-                   hi: np.ndarray, model_inputs: Callable, s_now: np.ndarray, report: CycleReport) -> tuple:
+                   hi: np.ndarray, model_inputs: Callable, s_now: np.ndarray, report: CycleReport,
+                   t0: float = 2.5) -> tuple:
     """(targets x* = [s*, a*], converged) chosen by ``config.rule`` among ``n_candidates`` in the box.
 
     ``predict(S, A) -> (mean, var)`` is the model of s' the viability test uses; ``model_inputs``
     maps state-actions to the GP's inputs (a target holds its a*: a_prev = a*); ``s_now`` is where
-    the blimp is (the 'flight' rule's start). The best gain goes to ``report``; converged when it
+    the blimp is (the 'flight' rule's start); ``t0`` [s], one retrain period, is added to its
+    flight times. The best gain goes to ``report``; converged when it
     is below ``gain_threshold``. No viable candidate: no target, counted by the caller.
     """
     cand = random_in_box(rng, lo, hi, config.n_candidates)
@@ -58,7 +58,7 @@ def select_targets(gp, predict: Callable, config: LearnerConfig, rng: np.random.
     if config.rule == 'flight':
         B0 = config.prior()[1]
         acc = float(np.abs(B0[1]).max()) / config.dt   # nominal ḣ change per second at |a| = 1
-        q, report.best_gain = flight_select(gp, inputs, s_now, acc, float(hi[1]), FLIGHT_T0)
+        q, report.best_gain = flight_select(gp, inputs, s_now, acc, float(hi[1]), t0)
         return [cand[q]], False
     rule = None if config.rule == 'default' else config.rule
     # The paper asks for the argmax of every output each round; fewer if fewer are viable.

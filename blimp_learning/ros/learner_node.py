@@ -64,7 +64,7 @@ class LearnerNode(Node):
         self.log = RateLimitedLog(self.get_logger(), c.warn_period)
         self.received: Counter = Counter()     # messages per topic, valid or not
         self.pairer = TransitionPairer(c.dt, c.dt_tolerance, c.x_lo, c.x_hi, c.n_actions)
-        self.learner = OnlineLearner(c.learner_settings())
+        self.learner = OnlineLearner(c.learner_settings(), retrain_period=c.retrain_period)
         if c.load_path:
             try:
                 self.learner.restore(c.load_path)

@@ -2,7 +2,8 @@
 
 For each seed and each rule, the demo graph — sim (lockstep, /clock), learner, LQR controller —
 runs in one process over DDS, the controller reaching each target (nothing is teleported). At
-fixed flight times (CHECKPOINTS) the learner's published model is scored on a held-out set of
+fixed flight times (``evaluation.loop.FLIGHT_CHECKPOINTS``) the learner's published model is
+scored on a held-out set of
 the simulated blimp's box against the noise-free simulator as it is at that moment (a drifting
 lift's current value), beside
 
@@ -24,13 +25,12 @@ from pathlib import Path
 import numpy as np
 
 from blimp_learning.apps.experiments import parallel
-from blimp_learning.evaluation.loop import held_out_set, nominal_rmse, rmse
+from blimp_learning.evaluation.loop import FLIGHT_CHECKPOINTS, held_out_set, nominal_rmse, rmse
 from blimp_learning.evaluation.plots import learning_curve
 from blimp_learning.online.guard import unguarded
 from blimp_learning.share import config_dir
 
 OUTPUTS = ('h', 'hdot')
-CHECKPOINTS = (60.0, 120.0, 300.0, 600.0, 800.0)
 COLUMNS = ('seed', 'rule', 't', 'active_set', 'posterior', 'learned_h', 'learned_hdot',
            'exact_h', 'exact_hdot', 'raw_h', 'raw_hdot', 'nominal_h', 'nominal_hdot')
 
@@ -53,7 +53,7 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
 
     with LockstepGraph(config_dir, None, seed, rule) as graph:
         sim, core = graph.sim, graph.learner.learner
-        checkpoints = [c for c in CHECKPOINTS if c <= duration] or [duration]
+        checkpoints = [c for c in FLIGHT_CHECKPOINTS if c <= duration] or [duration]
         rows, t0 = [], sim.sim.t
         while checkpoints:
             graph.spin_once()
