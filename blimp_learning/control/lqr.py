@@ -35,6 +35,8 @@ from typing import Optional, Tuple
 
 import numpy as np
 
+from blimp_learning.control.linear import controllable
+
 # The run-up settings' parameter names before they moved under ``runup.``: old -> new. rclpy
 # ignores an undeclared parameter, so a params file with an old name would run on the default.
 RENAMED = {
@@ -268,7 +270,7 @@ class LQRTracker:
         if not all(np.all(np.isfinite(v)) for v in (A, B, f, s_star, a_star)):
             raise ModelRejected('model has non-finite values')
         control = python_control()
-        if np.linalg.matrix_rank(control.ctrb(A, B)) < n:
+        if not controllable(A, B):
             raise ModelRejected('(A, B) is not controllable')
         try:
             K, _, _ = control.dlqr(A, B, self.Q, self.R)

@@ -42,6 +42,8 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from blimp_learning.control.linear import controllable
+
 REFERENCES = ('arrival', 'every_step')
 #: Settings OSQP takes after setup; a change of any other field rebuilds the QP.
 SOLVER_FIELDS = ('max_iter', 'time_limit', 'eps_abs', 'eps_rel', 'warm_start')
@@ -279,7 +281,7 @@ class MPCTracker:
             raise ModelRejected('model shapes do not match the heave loop (2 states, 1 action)')
         if not all(np.all(np.isfinite(v)) for v in (A, B, f, s_star, a_star)):
             raise ModelRejected('model has non-finite values')
-        if np.linalg.matrix_rank(control.ctrb(A, B)) < 2:
+        if not controllable(A, B):
             raise ModelRejected('(A, B) is not controllable')
         try:
             P = np.asarray(control.dare(A, B, self.Q, np.array([[self.R]]))[0], dtype=float)
