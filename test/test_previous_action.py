@@ -131,8 +131,8 @@ def test_a_rerun_feeds_the_flights_transitions_when_the_learner_rejected_some():
     # count: it must feed the ones the learner saw and reproduce every target.
     from types import SimpleNamespace
 
+    from blimp_learning.bag.recorded import Targets
     from blimp_learning.bag.rerun import Cycle, Transitions, rerun
-    from blimp_learning.bag.run import Targets
     from blimp_learning.bag.settings import RunSettings
     lp = loop(seed=3)
     fed, cycles, steps, counts = [], [], [0], []

@@ -1,4 +1,4 @@
-"""Vectorised CDR decoding of the contract topics into the arrays of ``bag.run`` (no ROS package).
+"""Vectorised CDR decoding of the contract topics into the arrays of ``bag.recorded`` (no ROS package).
 
 Messages of one topic almost always share their byte layout (same frame ids, same
 MultiArray layout), so they are decoded as one 2-D byte block with fixed field offsets.
@@ -16,7 +16,7 @@ from typing import Callable, Dict, List, Optional, Tuple
 import numpy as np
 
 from blimp_learning import contract
-from blimp_learning.bag.run import Commands, Diagnostics, Jacobians, States, Targets
+from blimp_learning.bag.recorded import Commands, Diagnostics, Jacobians, States, Targets
 from blimp_learning.bag.writer import TYPESTORE
 from blimp_learning.contract import (
     CLOCK,

@@ -4,8 +4,8 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 from blimp_learning.bag import rerun as rr
+from blimp_learning.bag.recorded import Run
 from blimp_learning.bag.rerun import Cycle, Reproduction, Transitions
-from blimp_learning.bag.run import Run
 from blimp_learning.bag.settings import RunSettings, with_changes
 from blimp_learning.online.config import RULES
 from blimp_learning.online.learner import OnlineLearner

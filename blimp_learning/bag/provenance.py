@@ -10,7 +10,7 @@ from dataclasses import dataclass, field
 from typing import Dict, List, Optional
 
 from blimp_learning.bag.reader import LOOP_TOPICS
-from blimp_learning.bag.run import Run
+from blimp_learning.bag.recorded import Run
 from blimp_learning.bag.scan import Bag
 from blimp_learning.sources import CUSTOM_DATA_KEY, SourceLog
 

@@ -4,7 +4,7 @@ Two levels:
 
 * ``open_bag(path) -> Bag`` (``bag.scan``): validates the path and scans the MCAP file(s) once,
   recovering a file cut short; ``Bag.recovery`` says what was recovered.
-* ``read_run(path_or_bag) -> Run`` (``bag.run``): the contract topics decoded into arrays
+* ``read_run(path_or_bag) -> Run`` (``bag.recorded``): the contract topics decoded into arrays
   (``bag.decode``), for offline evaluation (transitions, learning curves) without a ROS graph.
 * ``loop_view(bag) -> Bag``: a bag recorded in a namespace (``/blimp2/blimp/state``, ...) seen
   with its contract topics under their root names, so the readers above take it as it is.
@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Dict, Sequence, Union
 
 from blimp_learning.bag import decode
-from blimp_learning.bag.run import Run
+from blimp_learning.bag.recorded import Run
 from blimp_learning.bag.scan import Bag, BagError, open_bag
 from blimp_learning.contract import (
     CLOCK,

@@ -22,7 +22,7 @@ from typing import Dict, List, Optional, Sequence, Tuple
 import numpy as np
 
 from blimp_learning.bag import decode
-from blimp_learning.bag.run import Run
+from blimp_learning.bag.recorded import Run
 from blimp_learning.bag.scan import Bag
 from blimp_learning.bag.settings import LEARNER_STATUS, RunSettings, with_changes
 from blimp_learning.contract import CLOCK, COMMAND, CONTACT, DIAGNOSTICS, STATE, contact_of, hardware_id

@@ -12,7 +12,7 @@ from typing import Dict, Optional, Union
 
 import numpy as np
 
-from blimp_learning.bag.run import Run
+from blimp_learning.bag.recorded import Run
 from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import DEFAULT_TOLERANCE
 from blimp_learning.online.config import LearnerConfig, LearnerNodeConfig, renamed_settings

@@ -8,7 +8,7 @@ from typing import List, Optional
 
 import numpy as np
 
-from blimp_learning.bag.run import Run
+from blimp_learning.bag.recorded import Run
 
 
 @dataclass
