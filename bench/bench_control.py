@@ -15,7 +15,8 @@ import time
 import numpy as np
 
 from blimp_learning.control.lqr import LQRTracker
-from blimp_learning.control.mpc import MPCParams, MPCTracker, time_summary
+from blimp_learning.control.mpc import MPCTracker, time_summary
+from blimp_learning.control.mpc_params import MPCParams
 from blimp_sim.dynamics import BlimpHeave
 
 WALL, PERIODS, N_TARGETS, SEEDS = 1.1, 40, 80, (0, 1, 2)

@@ -126,6 +126,9 @@ COMMAND_LABEL = 'motor'
 TARGET_LABEL = 's*,a*'
 TARGET_OFFSET = 3     # [stamp.sec, stamp.nanosec, model_seq]
 JACOBIAN_OFFSET = 4   # [stamp.sec, stamp.nanosec, model_seq, dt]
+#: With the action's ends (one action): [.., dt, braking toward the ceiling, toward the floor],
+#: then [A | B | f* | s'(a_min) | s'(a_max)] (``jacobian_ends``).
+JACOBIAN_ENDS_OFFSET = 6
 MODEL_MAP_ENCODING = 'rgb8'
 
 Dims = Sequence[Tuple[str, int, int]]   # MultiArrayDimension (label, size, stride), outermost first
@@ -251,26 +254,39 @@ def target_values(dims: Dims, offset: int, data, n_states: int = 2, n_actions: i
 
 # --- /blimp/learner/jacobians ------------------------------------------------------------------
 
-def jacobians_fields(t: float, model_seq: int, dt: float, A, B, f) -> Tuple[Dims, int, list]:
-    """(dims, offset, data): ``[sec, nanosec, model_seq, dt]``, then row-major ``[A | B | f*]``."""
+def jacobians_fields(t: float, model_seq: int, dt: float, A, B, f, f_ends=None,
+                     braking=None) -> Tuple[Dims, int, list]:
+    """(dims, offset, data): ``[sec, nanosec, model_seq, dt]``, then row-major ``[A | B | f*]``.
+
+    With ``f_ends`` ((2, n): the model's s' at s* for a_min and a_max, one action) and
+    ``braking`` ((2,): the deceleration [m/s²] from rest at the box's ceiling with a_min and at
+    its floor with a_max), the header gains the two braking values (data_offset 6) and the
+    matrix two columns, ``[A | B | f* | s'(a_min) | s'(a_max)]``.
+    """
     A = np.atleast_2d(A)
     n = A.shape[0]
     M = np.hstack([A, np.reshape(B, (n, -1)), np.reshape(f, (n, 1))]).astype(float)
+    header = [float(dt)]
+    if f_ends is not None:
+        M = np.hstack([M, np.reshape(f_ends, (2, n)).T.astype(float)])
+        header += [float(v) for v in np.ravel(braking)]
     rows, cols = M.shape
     sec, nanosec = stamp_ns(t)
-    return ((('rows', rows, rows * cols), ('cols', cols, cols)), JACOBIAN_OFFSET,
-            [float(sec), float(nanosec), float(model_seq), float(dt)] + M.ravel().tolist())
+    return ((('rows', rows, rows * cols), ('cols', cols, cols)), 3 + len(header),
+            [float(sec), float(nanosec), float(model_seq)] + header + M.ravel().tolist())
 
 
 def check_jacobians_layout(dims: Dims, offset: int, size: int, n_states: int, n_actions: int) -> None:
-    """ValueError unless Jacobians of ``size`` values with this layout fit the contract."""
-    rows, cols = n_states, n_states + n_actions + 1
+    """ValueError unless Jacobians of ``size`` values with this layout fit the contract (either form)."""
+    ends = offset == JACOBIAN_ENDS_OFFSET and n_actions == 1
+    if offset != JACOBIAN_OFFSET and not ends:
+        raise ValueError(f'jacobians: data_offset {offset}, expected {JACOBIAN_OFFSET} '
+                         f'(or {JACOBIAN_ENDS_OFFSET} with the action\'s ends, one action)')
+    rows, cols = n_states, n_states + n_actions + (3 if ends else 1)
     if tuple(map(tuple, dims)) != (('rows', rows, rows * cols), ('cols', cols, cols)):
         raise ValueError(f'jacobians: layout must be rows={rows}, cols={cols} with strides')
-    if offset != JACOBIAN_OFFSET:
-        raise ValueError(f'jacobians: data_offset {offset}, expected {JACOBIAN_OFFSET}')
-    if size != JACOBIAN_OFFSET + rows * cols:
-        raise ValueError(f'jacobians: expected {JACOBIAN_OFFSET + rows * cols} values, got {size}')
+    if size != offset + rows * cols:
+        raise ValueError(f'jacobians: expected {offset + rows * cols} values, got {size}')
 
 
 def jacobians_values(dims: Dims, offset: int, data, n_states: int = 2, n_actions: int = 1):
@@ -282,5 +298,14 @@ def jacobians_values(dims: Dims, offset: int, data, n_states: int = 2, n_actions
     dt = data[3]
     if dt <= 0:
         raise ValueError(f'jacobians: dt must be positive, got {dt}')
-    M = data[JACOBIAN_OFFSET:].reshape(n_states, n_states + n_actions + 1)
-    return t, seq, dt, M[:, :n_states], M[:, n_states:n_states + n_actions], M[:, -1]
+    M = data[offset:].reshape(n_states, -1)
+    return t, seq, dt, M[:, :n_states], M[:, n_states:n_states + n_actions], M[:, n_states + n_actions]
+
+
+def jacobian_ends(offset: int, data, n_states: int = 2):
+    """(s'(a_min), s'(a_max)) (2, n) and braking (2,) of checked Jacobians; (None, None) without them."""
+    if offset != JACOBIAN_ENDS_OFFSET:
+        return None, None
+    data = np.asarray(data, dtype=float)
+    M = data[offset:].reshape(n_states, -1)
+    return M[:, -2:].T.copy(), data[4:6].copy()

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from blimp_learning.control.lqr import ModelRejected
-from blimp_learning.control.mpc import MPCParams, MPCTracker, min_time, time_summary
+from blimp_learning.control.mpc import MPCTracker, min_time, time_summary
+from blimp_learning.control.mpc_params import MPCParams
 from blimp_learning.control.supervisor import Supervisor
 from blimp_sim.dynamics import BlimpHeave
 
@@ -49,7 +50,8 @@ def fly(tracker, s0, a0, s_star, a_star, periods, rng=None, republish=10):
 
 # --- 1. never infeasible ----------------------------------------------------------------------------
 
-def test_states_outside_the_box_never_make_the_qp_infeasible():
+@pytest.mark.parametrize('envelope', [False, True])
+def test_states_outside_the_box_never_make_the_qp_infeasible(envelope):
     rng = np.random.default_rng(0)
     tr = MPCTracker()
     solves = 0
@@ -57,14 +59,18 @@ def test_states_outside_the_box_never_make_the_qp_infeasible():
         A, B = random_model(rng)
         s_star = rng.uniform([-0.9, -0.5], [0.9, 0.5])
         a_star = rng.uniform(-1, 1, 1)
-        tr.set_model(A, B, s_star + rng.normal(0, 0.02, 2), s_star, a_star)
+        f = s_star + rng.normal(0, 0.02, 2)
+        ends = [f + B[:, 0] * (end - a_star[0]) * rng.uniform(0.5, 1.0) for end in (-1.0, 1.0)]
+        braking = rng.uniform(0.02, 0.3, 2)   # the stopping envelope's rows, on states far outside it
+        tr.set_model(A, B, f, s_star, a_star, *((ends, braking) if envelope else (None, None)))
         states = [[2.0, 1.0], [-2.0, -1.0]] + rng.uniform([-3, -2], [3, 2], (10, 2)).tolist()
         for s in states:
             a, reached = tr.command(s)
             solves += 1
             assert not reached and a.shape == (1,) and -1.0 <= a[0] <= 1.0
-    assert tr.counts['solved'] == solves, tr.counts
-    assert not any('infeasible' in k for k in tr.counts)
+    assert not any('infeasible' in k for k in tr.counts), tr.counts
+    if not envelope:     # with it, states 2 m/s past its rows may take OSQP to its limits (then: the plan)
+        assert tr.counts['solved'] == solves, tr.counts
 
 
 # --- 2. the LQR law when no constraint is active ----------------------------------------------------
@@ -152,6 +158,69 @@ def test_at_the_target_it_applies_a_star():
     assert tr.reached([0.23, 0.04]) and not tr.reached([0.26, 0.0])
     a, reached = tr.command([0.23, 0.04])
     assert reached and a[0] == 0.1
+
+
+# --- 3b. the action's ends and the stopping envelope --------------------------------------------------
+
+def asymmetric(s, a):
+    """A blimp whose reverse thrust is 0.6 of its forward thrust (realistic preset's constants, no lag)."""
+    h, v = s
+    acc = ((0.3 if a >= 0 else 0.18) * a + 0.02 - 0.05 * v - 0.51 * abs(v) * v) / 1.905
+    return np.array([h + v * DT + 0.5 * acc * DT ** 2, v + acc * DT])
+
+
+def published(s_star, a_star, eps=1e-6):
+    """The learner's publication for ``asymmetric`` at x*: [A | B | f*], the action's ends, the braking."""
+    s_star, f0 = np.asarray(s_star, float), asymmetric(s_star, a_star)
+    A = np.column_stack([(asymmetric(s_star + eps * e, a_star) - f0) / eps for e in np.eye(2)])
+    B = ((asymmetric(s_star, a_star + eps) - f0) / eps).reshape(2, 1)
+    ends = np.array([asymmetric(s_star, -1.0), asymmetric(s_star, 1.0)])
+    braking = [-asymmetric([1.0, 0.0], -1.0)[1] / DT, asymmetric([-1.0, 0.0], 1.0)[1] / DT]
+    return A, B, f0, ends, braking
+
+
+def highest(tracker, s0, periods=120):
+    s, top = np.asarray(s0, float), -np.inf
+    for _ in range(periods):
+        a, _ = tracker.command(s)
+        s = asymmetric(s, a[0])
+        top = max(top, s[0])
+    return top
+
+
+@pytest.mark.parametrize('s_star,a_star', [([0.6, 0.25], 0.9), ([0.7, 0.2], 0.8), ([0.4, 0.35], 0.95)])
+def test_with_the_action_ends_it_stops_inside_the_box_where_the_tangent_overshoots(s_star, a_star):
+    # The tangent at a* > 0 promises the forward thrust's slope for braking too; the reverse
+    # thrust gives 0.6 of it. Targets near the ceiling at speed, approached fast from below.
+    tops = {}
+    for name in ('tangent', 'ends'):
+        for s0 in ([0.2, 0.35], [0.0, 0.45], [0.5, 0.3]):
+            A, B, f, ends, braking = published(s_star, a_star)
+            tr = MPCTracker()
+            tr.set_model(A, B, f, s_star, [a_star], *((ends, braking) if name == 'ends' else (None, None)))
+            tops.setdefault(name, []).append(highest(tr, s0))
+    assert max(tops['ends']) <= 1.01                # the box's 1 m, within OSQP's tolerance
+    assert max(tops['tangent']) > 1.05              # without them, past the 5 cm the flight figures count
+
+
+def test_a_star_is_withheld_where_it_would_leave_the_stopping_envelope():
+    s_star, a_star = [0.75, 0.2], 0.95              # reached, a* carries the blimp on at ~0.24 m/s
+    A, B, f, ends, braking = published(s_star, a_star)
+    tr = MPCTracker()
+    tr.set_model(A, B, f, s_star, [a_star], ends, braking)
+    a, reached = tr.command([0.76, 0.22])
+    assert not reached and a[0] < a_star and tr.counts['a_star_withheld'] == 1
+    tr.set_model(A, B, f, s_star, [a_star], ends, [10.0, 10.0])   # a blimp that brakes hard
+    a, reached = tr.command([0.76, 0.22])
+    assert reached and a[0] == a_star
+
+
+def test_a_secant_against_the_thrust_is_not_planned_by():
+    A, B, f, ends, braking = published([0.0, 0.3], -0.6)
+    ends[0, 1] = f[1] + 0.01                          # "more reverse thrust lifts": a broken end
+    law = MPCTracker().set_model(A, B, f, [0.0, 0.3], [-0.6], ends, braking)
+    np.testing.assert_array_equal(law.B_lo, B)
+    np.testing.assert_allclose(law.B_hi, ((ends[1] - f) / 1.6).reshape(2, 1))
 
 
 # --- 4. failures: reused plan, then the safe command ------------------------------------------------

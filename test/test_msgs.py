@@ -59,11 +59,29 @@ def test_jacobians_layout_matches_contract():
     for i in range(R):
         for j in range(C):
             assert m.data[m.layout.data_offset + m.layout.dim[1].stride * i + j] == full[i, j]
-    t, seq, dt, A2, B2, f2 = msgs.jacobians_from_msg(m)
-    assert (seq, dt) == (9, 0.25)
+    t, seq, dt, A2, B2, f2, f_ends, braking = msgs.jacobians_from_msg(m)
+    assert (seq, dt, f_ends, braking) == (9, 0.25, None, None)
     np.testing.assert_array_equal(A2, A)
     np.testing.assert_array_equal(B2, B)
     np.testing.assert_array_equal(f2, f)
+
+
+def test_jacobians_with_the_action_ends_carry_them_in_two_more_columns_and_the_header():
+    rng = np.random.default_rng(1)
+    A, B, f = rng.normal(size=(2, 2)), rng.normal(size=(2, 1)), rng.normal(size=2)
+    ends = rng.normal(size=(2, 2))
+    m = msgs.jacobians_to_msg(4.0, 9, 0.25, A, B, f, ends, [0.08, 0.15])
+    assert [(d.label, d.size, d.stride) for d in m.layout.dim] == [('rows', 2, 12), ('cols', 6, 6)]
+    assert m.layout.data_offset == 6 and list(m.data[3:6]) == [0.25, 0.08, 0.15]
+    full = np.hstack([A, B, f[:, None], ends.T])   # column 4: s'(a_min), column 5: s'(a_max)
+    np.testing.assert_array_equal(np.reshape(m.data[6:], (2, 6)), full)
+    t, seq, dt, A2, B2, f2, ends2, braking = msgs.jacobians_from_msg(m)
+    np.testing.assert_array_equal(np.hstack([A2, B2, f2[:, None]]), full[:, :4])
+    np.testing.assert_array_equal(ends2, ends)
+    assert braking.tolist() == [0.08, 0.15]
+    m.layout.data_offset = 4   # the old header with the new matrix: refused
+    with pytest.raises(ValueError, match='layout|values'):
+        msgs.jacobians_from_msg(m)
 
 
 def test_jacobians_rejects_wrong_layout():

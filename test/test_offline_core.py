@@ -114,10 +114,14 @@ def test_decoders_match_rosbags_on_every_message_of_the_sample_bags():
         jac = np.array([m.data for m in ref[JACOBIANS]])
         assert len(jac) == len(run.jacobians.t)
         np.testing.assert_array_equal(run.jacobians.dt, jac[:, 3])
-        M = jac[:, 4:].reshape(-1, 2, 4)
+        # The learner publishes the action's ends: the braking after dt, two more columns.
+        assert {m.layout.data_offset for m in ref[JACOBIANS]} == {6}
+        M = jac[:, 6:].reshape(-1, 2, 6)
         np.testing.assert_array_equal(run.jacobians.A, M[:, :, :2])
         np.testing.assert_array_equal(run.jacobians.B, M[:, :, 2:3])
         np.testing.assert_array_equal(run.jacobians.f, M[:, :, 3])
+        np.testing.assert_array_equal(run.jacobians.f_ends, M[:, :, 4:].transpose(0, 2, 1))
+        np.testing.assert_array_equal(run.jacobians.braking, jac[:, 4:6])
         assert len(run.diagnostics.t) == sum(len(m.status) for m in ref[DIAGNOSTICS])
         assert run.diagnostics.values == [{kv.key: kv.value for kv in st.values}
                                           for m in ref[DIAGNOSTICS] for st in m.status]

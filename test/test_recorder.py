@@ -211,6 +211,8 @@ def test_recorded_run_reads_back_with_rosbags_and_mcap(graph, tmp_path):
     np.testing.assert_allclose(run.states.t, [t * 1e-9 for t, _ in sent[STATE]], rtol=0, atol=1e-9)
     np.testing.assert_array_equal(run.commands.a[:, 0], [m.data[0] for _, m in sent[COMMAND]])
     assert run.targets.model_seq.tolist() == [7] and run.jacobians.A.shape == (1, 2, 2)
+    # Jacobians without the action's ends (as bags before them were recorded) still read, with NaN ends.
+    assert run.jacobians.f.tolist() == [[0.41, -0.09]] and np.isnan(run.jacobians.braking).all()
     assert run.diagnostics.series('nll')[1].tolist() == [-1.5 * k for k in range(0, N_STATES, 20)]
     assert run.recovery is None and run.rejected == {}
 

@@ -18,9 +18,9 @@ def constant_authority(up: float, down: float, sigma: float = 0.0):
     return predict
 
 
-def stop_height(h, v, up, down):
-    """Brute force: one period at v, then brake at full thrust period by period; the extreme height."""
-    h = h + v * DT
+def stop_height(h, v, a, up, down):
+    """Brute force: the period of a at (h, v), then brake at full thrust period by period: the extreme h."""
+    h, v = h + v * DT, v + (up if a >= 0 else down) * a
     acc = down if v > 0 else up
     while v * np.sign(v) > 0:
         v_next = v - np.sign(v) * acc
@@ -45,7 +45,7 @@ def test_the_stopping_test_agrees_with_braking_period_by_period():
     X = np.column_stack([rng.uniform(-1, 1, 400), rng.uniform(-0.6, 0.6, 400), rng.uniform(-1, 1, 400)])
     mask = viable(predict, X, -1.0, 1.0, DT)
     run_up = X[:, 0] - np.sign(X[:, 1]) * X[:, 1] ** 2 / (2 * np.where(X[:, 1] >= 0, up, down) / DT)
-    stops = np.array([stop_height(h, v, up, down) for h, v in X[:, :2]])
+    stops = np.array([stop_height(h, v, a, up, down) for h, v, a in X])
     inside = (np.minimum(run_up, stops) >= -1.0) & (np.maximum(run_up, stops) <= 1.0)
     # The continuous stopping distance against the discrete one: they differ only at the edge.
     near_edge = (np.abs(np.abs(stops) - 1.0) < 0.05) | (np.abs(np.abs(run_up) - 1.0) < 0.05)

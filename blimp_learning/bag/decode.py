@@ -23,6 +23,7 @@ from blimp_learning.contract import (
     COMMAND,
     CONTRACT,
     DIAGNOSTICS,
+    JACOBIAN_ENDS_OFFSET,
     JACOBIAN_OFFSET,
     JACOBIANS,
     MODEL_MAP,
@@ -209,7 +210,7 @@ def _target_start(dims, offset: int, size: int) -> int:
 def _jacobians_start(dims, offset: int, size: int) -> int:
     if len(dims) != 2:
         raise ValueError('jacobians: layout must have rows and cols')
-    n, n_actions = dims[0][1], dims[1][1] - dims[0][1] - 1
+    n, n_actions = dims[0][1], dims[1][1] - dims[0][1] - (3 if offset == JACOBIAN_ENDS_OFFSET else 1)
     if n_actions < 1:
         raise ValueError('jacobians: too few columns')
     contract.check_jacobians_layout(dims, offset, size, n, n_actions)
@@ -244,17 +245,23 @@ def decode_targets(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[Targets, int]:
 def decode_jacobians(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[Jacobians, int]:
     """/blimp/learner/jacobians; rejected as ``contract.jacobians_values`` would."""
     rows, data, bad = _multiarrays(raw, CONTRACT[JACOBIANS].msgtype, _jacobians_start)
-    n = 2
+    n, offset = 2, JACOBIAN_OFFSET
     if len(rows):
-        n = deserialize(raw[rows[0]], CONTRACT[JACOBIANS].msgtype).layout.dim[0].size
+        layout = deserialize(raw[rows[0]], CONTRACT[JACOBIANS].msgtype).layout
+        n, offset = layout.dim[0].size, layout.data_offset
     else:
         data = np.zeros((0, JACOBIAN_OFFSET + n * (n + 2)))
-    cols = (data.shape[1] - JACOBIAN_OFFSET) // n
+    cols = (data.shape[1] - offset) // n
     ok = np.all(np.isfinite(data), axis=1) & contract.valid_stamp_and_seq(data) & (data[:, 3] > 0)
     data, rows = data[ok], rows[ok]
-    M = data[:, JACOBIAN_OFFSET:].reshape(-1, n, cols)
+    M = data[:, offset:].reshape(-1, n, cols)
+    ends = offset == JACOBIAN_ENDS_OFFSET
+    m = cols - n - (3 if ends else 1)
+    f_ends = M[:, :, -2:].transpose(0, 2, 1) if ends else np.full((len(M), 2, n), np.nan)
+    braking = data[:, 4:6] if ends else np.full((len(M), 2), np.nan)
     return (Jacobians(t_ns[rows] * 1e-9, data[:, 0] + data[:, 1] * 1e-9, data[:, 2].astype(np.int64),
-                      data[:, 3], M[:, :, :n], M[:, :, n:-1], M[:, :, -1]), bad + int((~ok).sum()))
+                      data[:, 3], M[:, :, :n], M[:, :, n:n + m], M[:, :, n + m], f_ends, braking),
+            bad + int((~ok).sum()))
 
 
 # --- /diagnostics, /clock and the model map (few messages: rosbags' deserializer) -------------

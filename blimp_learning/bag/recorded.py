@@ -44,7 +44,9 @@ class Targets:
 class Jacobians:
     """/blimp/learner/jacobians: ``t``, ``stamp``, ``model_seq``, ``dt`` (N,); ``A``, ``B``, ``f``.
 
-    ``A`` (N, n, n), ``B`` (N, n, m), ``f`` (N, n): s' ≈ f + A(s − s*) + B(a − a*).
+    ``A`` (N, n, n), ``B`` (N, n, m), ``f`` (N, n): s' ≈ f + A(s − s*) + B(a − a*). ``f_ends``
+    (N, 2, n): s' at (s*, a_min), (s*, a_max); ``braking`` (N, 2) toward the ceiling, the floor
+    [m/s²]; NaN in a bag recorded before the learner published them.
     """
 
     t: np.ndarray
@@ -54,6 +56,8 @@ class Jacobians:
     A: np.ndarray
     B: np.ndarray
     f: np.ndarray
+    f_ends: np.ndarray
+    braking: np.ndarray
 
 
 @dataclass

@@ -18,7 +18,8 @@ from blimp_learning.control.lqr import (
     validate_weights,
     weight_matrix,
 )
-from blimp_learning.control.mpc import MPCParams, MPCTracker
+from blimp_learning.control.mpc import MPCTracker
+from blimp_learning.control.mpc_params import MPCParams
 from blimp_learning.params.rules import box_checks, timer_period
 
 N_STATES, N_ACTIONS = 2, 1

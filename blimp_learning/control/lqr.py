@@ -294,8 +294,10 @@ class LQRTracker:
                     law.s_runup = law.u_runup = None
         return law
 
-    def set_model(self, A, B, f, s_star, a_star) -> TrackingLaw:
+    def set_model(self, A, B, f, s_star, a_star, f_ends=None, braking=None) -> TrackingLaw:
         """Compute and keep the law; on ModelRejected the previous law is dropped.
+
+        ``f_ends`` and ``braking`` (the action's ends, the MPC's) are not used.
 
         A new target starts in ``direct`` or ``runup``; a re-publication of the same target (a
         refreshed linearisation) keeps the phase.

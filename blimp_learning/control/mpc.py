@@ -13,6 +13,20 @@ soft (ρ = ``slack_weight``): a hard bound on s_1 would be infeasible for any me
 fast to be brought inside in one period. The QP is built once; each period only ``update``s
 q, l, u (Px and Ax on a new model or weights), warm-started, with the sparsity pattern kept.
 
+Where the learner publishes the action's ends (s' at (s*, a_min) and (s*, a_max)) and its
+braking (contract.jacobians_fields):
+
+* step k's B is the secant from f* to the end on a_k's side of a*, the side taken from the last
+  plan (the asymmetric thrust: a tangent at a* = 0.9 promised 1.7x the reverse thrust's braking);
+  the Riccati cost, the feed-forward and α use the ends' mean slope;
+* every planned state is bounded, softly, by the stopping envelope (control/envelope.py);
+* a* is applied on reaching s* only if the state it leads to (f* + A (s − s*)) can still stop
+  inside the box; else the plan is solved (``counts['a_star_withheld']``).
+
+Measured in the numpy loop (MPC, 4 seeds x both blimps of bench_envelope, 300 s): the ceiling
+contacts were all braking too late from ḣ = 0.3-0.45 m/s; with the ends and the envelope
+they fell from 9 to 2 per 8 flights.
+
 * Target at rest (|ḣ*| ≤ ``min_speed``): W_k = Q, W_N = the discrete Riccati solution of
   (A, B, Q, R), a_ref = LQRTracker's feed-forward a* + B⁺(s* − f*): with no constraint active
   the first action is the LQR law.
@@ -28,7 +42,7 @@ q, l, u (Px and Ax on a new model or weights), warm-started, with the sparsity p
   'arrival' reached 117, 'every_step' 45, LQRTracker 78, past |h| = 1.1 m in 2.8 %, 0.5 %
   and 15 % of the periods.
 
-Within ``tolerance`` of s* the tracker applies a* (LQRTracker's rule). A failed solve (status
+Within ``tolerance`` of s* the tracker applies a* (LQRTracker's rule, see above). A failed solve (status
 other than solved, or a non-finite result) applies the last solved plan's action for this
 period, then, with no plan left, ``safe_command``; ``counts`` tallies each outcome and status.
 """
@@ -42,69 +56,11 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
+from blimp_learning.control.envelope import TANGENTS, stoppable, tangent_rows
 from blimp_learning.control.linear import controllable
+from blimp_learning.control.mpc_params import SOLVER_FIELDS, MPCParams
 
-REFERENCES = ('arrival', 'every_step')
-#: Settings OSQP takes after setup; a change of any other field rebuilds the QP.
-SOLVER_FIELDS = ('max_iter', 'time_limit', 'eps_abs', 'eps_rel', 'warm_start')
-
-
-@dataclass(frozen=True)
-class MPCParams:
-    """The MPC's settings: the controller's parameters ``mpc.<field>`` (module docstring).
-
-    horizon : N steps, N·dt ≥ 3 s: the blimp needs 3 s to stop from 0.3 m/s upward, 4.5 s from 0.5.
-    R_delta : weight of (a_k − a_{k−1})². slack_weight : ρ, linear and quadratic, per slack.
-    reference : 'arrival' or 'every_step', for targets at speed; min_speed : |ḣ*| [m/s] up to
-        which a target is at rest. arrival_scale : > 1 lengthens the predicted run.
-    arrival_weight : the cost of one tolerance of error at the planned arrival.
-    max_iter, time_limit [s], eps_abs, eps_rel, warm_start : OSQP's settings.
-    """
-
-    horizon: int = 16
-    R_delta: float = 0.5
-    slack_weight: float = 1000.0
-    reference: str = 'arrival'
-    min_speed: float = 0.1
-    arrival_scale: float = 1.5
-    arrival_weight: float = 3.0
-    max_iter: int = 4000
-    time_limit: float = 0.05
-    eps_abs: float = 1e-3   # OSQP's default; 1e-4 reached no more targets at 3x the p99 iterations
-    eps_rel: float = 1e-3
-    warm_start: bool = True
-
-    def validate(self) -> 'MPCParams':
-        """Raise ValueError naming the first bad field (``parameter mpc.<field>: ...``); return self."""
-        def positive(v):
-            return isinstance(v, (int, float)) and math.isfinite(v) and v > 0
-
-        def non_negative(v):
-            return isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
-
-        checks = [
-            ('horizon', isinstance(self.horizon, int) and self.horizon >= 2, 'must be an integer >= 2'),
-            ('R_delta', non_negative(self.R_delta), 'must be finite and non-negative'),
-            ('slack_weight', positive(self.slack_weight), 'must be positive and finite'),
-            ('reference', self.reference in REFERENCES, f'must be one of {list(REFERENCES)}'),
-            ('min_speed', non_negative(self.min_speed), 'must be finite and non-negative'),
-            ('arrival_scale', positive(self.arrival_scale), 'must be positive and finite'),
-            ('arrival_weight', positive(self.arrival_weight), 'must be positive and finite'),
-            ('max_iter', isinstance(self.max_iter, int) and self.max_iter >= 1, 'must be an integer >= 1'),
-            ('time_limit', positive(self.time_limit), 'must be positive and finite [s]'),
-            ('eps_abs', non_negative(self.eps_abs), 'must be finite and non-negative'),
-            ('eps_rel', non_negative(self.eps_rel) and self.eps_abs + self.eps_rel > 0,
-             'must be finite and non-negative, and not 0 with eps_abs 0'),
-        ]
-        for name, ok, why in checks:
-            if not ok:
-                raise ValueError(f'parameter mpc.{name}: {why}')
-        return self
-
-    def solver_settings(self) -> dict:
-        """OSQP's settings of these parameters."""
-        return dict(max_iter=self.max_iter, time_limit=self.time_limit, eps_abs=self.eps_abs,
-                    eps_rel=self.eps_rel, warm_starting=self.warm_start)
+SECANT_MIN_SPAN = 0.05   # |a_end − a*| below which the tangent B stands for the secant
 
 
 @dataclass
@@ -120,6 +76,10 @@ class MPCModel:
     a_ref: float         # a* at speed, the feed-forward a* + B⁺(s* − f*) at rest
     at_speed: bool
     accel: float         # α of the arrival prediction [m/s²]
+    B_lo: np.ndarray     # (2, 1) secant of the model from a* down to a_min (B without f_ends)
+    B_hi: np.ndarray     # (2, 1) secant from a* up to a_max
+    f_ends: Optional[np.ndarray] = None    # (2, 2) the model's s' at (s*, a_min), (s*, a_max)
+    braking: Optional[np.ndarray] = None   # (2,) [m/s²] toward the ceiling, the floor: the envelope
 
 
 def min_time(h0: float, v0: float, h1: float, v1: float, accel: float) -> float:
@@ -169,7 +129,7 @@ class MPCTracker:
 
     """
 
-    def __init__(self, params: MPCParams = MPCParams(), tolerance=(0.05, 0.05), a_min: float = -1.0,
+    def __init__(self, params: Optional[MPCParams] = None, tolerance=(0.05, 0.05), a_min: float = -1.0,
                  a_max: float = 1.0, *, Q=(10.0, 1.0), R=(1.0,), dt: float = 0.25, box_lo=(-1.0, -0.6),
                  box_hi=(1.0, 0.6), safe_command: float = 0.0):
         from blimp_learning.control.lqr import validate_weights, weight_matrix
@@ -201,7 +161,7 @@ class MPCTracker:
         self.plan: Optional[np.ndarray] = None          # (N,) actions of the last solved QP
         self.plan_age = 0                               # periods since it was solved
         self.arrival = 0                                # steps to the planned arrival (< 1: predict)
-        self.configure(params)
+        self.configure(MPCParams() if params is None else params)
 
     def configure(self, params: MPCParams) -> None:
         """New settings (ValueError naming a bad one); the plan is kept, the QP rebuilt if needed."""
@@ -213,15 +173,17 @@ class MPCTracker:
             return
         self.N = params.horizon
         N = self.N   # variables z = [s_1..s_N | a_0..a_{N−1} | e_1..e_N]
+        self._n_rows = 9 * N + 2 * len(TANGENTS) * N
         self._iS, self._iU, self._iE = slice(0, 2 * N), slice(2 * N, 3 * N), slice(3 * N, 5 * N)
         self._P_pattern = _pattern(np.triu(self._hessian([np.ones((2, 2))] * N, 1.0)))
-        self._A_pattern = _pattern(self._constraint_matrix(np.ones((2, 2)), np.ones((2, 1))))
-        self._solver, self._weights_key = None, None
+        ones = np.ones((2, 1))
+        self._A_pattern = _pattern(self._constraint_matrix(ones @ ones.T, [ones] * N, np.ones(2)))
+        self._solver, self._weights_key, self._sides = None, None, None
         if self.plan is not None and self.plan.size != N:
             self.plan = None
         if self.law is not None:
             law = self.law
-            self.set_model(law.A, law.B, law.f, law.s_star, law.a_star)
+            self.set_model(law.A, law.B, law.f, law.s_star, law.a_star, law.f_ends, law.braking)
 
     # --- the QP's matrices: dense, gathered at the fixed sparsity pattern ------------------------
 
@@ -237,20 +199,38 @@ class MPCTracker:
         H[ie, ie] = self.params.slack_weight
         return 2.0 * H
 
-    def _constraint_matrix(self, A: np.ndarray, B: np.ndarray) -> np.ndarray:
-        """Rows: s_{k+1} − A s_k − B a_k; s + e (≥ lo); s − e (≤ hi); e (≥ 0); a (in limits)."""
+    def _constraint_matrix(self, A: np.ndarray, Bs, braking) -> np.ndarray:
+        """The constraint rows: dynamics, soft box, slack, action limits, stopping envelope.
+
+        s_{k+1} − A s_k − B_k a_k; s + e (≥ lo); s − e (≤ hi); e (≥ 0); a (in limits); then the
+        envelope's tangents (``envelope``), ceiling then floor, per tangent and step:
+        ±ḣ_k ± c_j h_k − e_k^ḣ ≤ b_j, relaxed by ḣ's slack.
+        """
         N, eye = self.N, np.eye(2 * self.N)
-        M = np.zeros((9 * N, 5 * N))
+        M = np.zeros((self._n_rows, 5 * N))
         for k in range(N):
             M[2 * k:2 * k + 2, 2 * k:2 * k + 2] = np.eye(2)
             if k:
                 M[2 * k:2 * k + 2, 2 * k - 2:2 * k] = -A
-            M[2 * k:2 * k + 2, 2 * N + k] = -B[:, 0]
+            M[2 * k:2 * k + 2, 2 * N + k] = -Bs[k][:, 0]
         M[2 * N:4 * N, self._iS], M[2 * N:4 * N, self._iE] = eye, eye
         M[4 * N:6 * N, self._iS], M[4 * N:6 * N, self._iE] = eye, -eye
         M[6 * N:8 * N, self._iE] = eye
-        M[8 * N:, self._iU] = np.eye(N)
+        M[8 * N:9 * N, self._iU] = np.eye(N)
+        row, k = 9 * N, np.arange(N)
+        if braking is None:    # no envelope: its rows stay in the pattern, empty
+            return M
+        for sign, c in ((1.0, self._envelope(braking)[0]), (-1.0, self._envelope(braking)[2])):
+            for cj in c:
+                M[row + k, 2 * k + 1], M[row + k, 2 * k] = sign, sign * cj
+                M[row + k, 3 * N + 2 * k + 1] = -1.0
+                row += N
         return M
+
+    def _envelope(self, braking) -> tuple:
+        """(c, b) of the ceiling's and (c, b) of the floor's tangent rows (``envelope.tangent_rows``)."""
+        up, down = (None, None) if braking is None else braking
+        return (*tangent_rows(up, float(self.box_hi[0])), *tangent_rows(down, -float(self.box_lo[0])))
 
     def _state_weights(self, s: np.ndarray) -> Tuple[list, int]:
         """W_1..W_N and the arrival step k_a (0: s* weighted at every step)."""
@@ -265,8 +245,12 @@ class MPCTracker:
 
     # --- the tracker's interface -------------------------------------------------------------------
 
-    def set_model(self, A, B, f, s_star, a_star) -> MPCModel:
+    def set_model(self, A, B, f, s_star, a_star, f_ends=None, braking=None) -> MPCModel:
         """Keep the model s' ≈ f + A (s − s*) + B (a − a*); ModelRejected (law dropped) if unusable.
+
+        With ``f_ends`` ((2, 2): s' at (s*, a_min), (s*, a_max)) the plan's step k uses the secant
+        from f* to the end on its side of a* (``_guess_sides``) instead of B; with ``braking``
+        ((2,) toward the ceiling, the floor) its states are bounded by the stopping envelope.
 
         A re-publication of the same target (a refreshed linearisation) keeps the planned arrival.
         """
@@ -283,30 +267,44 @@ class MPCTracker:
             raise ModelRejected('model has non-finite values')
         if not controllable(A, B):
             raise ModelRejected('(A, B) is not controllable')
+        sides, B_plan = [B, B], B
+        if f_ends is not None:   # the secants; the ends' mean slope: terminal cost, feed-forward, α
+            f_ends = np.asarray(f_ends, dtype=float).reshape(2, 2)
+            B_plan = ((f_ends[1] - f_ends[0]) / (self.a_max - self.a_min)).reshape(2, 1)
+            for i, a_end in enumerate((self.a_min, self.a_max)):
+                secant = ((f_ends[i] - f) / (a_end - a_star[0])).reshape(2, 1)
+                if abs(a_end - a_star[0]) >= SECANT_MIN_SPAN and secant[1, 0] * B[1, 0] > 0:
+                    sides[i] = secant   # else B: a secant against the thrust's sign is no model to plan by
+        if braking is not None:
+            braking = np.asarray(braking, dtype=float).reshape(2)
+        if not all(np.all(np.isfinite(v)) for v in (*sides, braking if braking is not None else 0.0)):
+            raise ModelRejected('the action\'s ends or the braking are not finite')
+        if not controllable(A, B_plan):
+            raise ModelRejected('(A, B) by the action\'s ends is not controllable')
         try:
-            P = np.asarray(control.dare(A, B, self.Q, np.array([[self.R]]))[0], dtype=float)
+            P = np.asarray(control.dare(A, B_plan, self.Q, np.array([[self.R]]))[0], dtype=float)
         except Exception as exc:  # python-control raises several types for unsolvable Riccati
             raise ModelRejected(f'dare failed: {exc}') from exc
         if not np.all(np.isfinite(P)):
             raise ModelRejected('dare returned a non-finite solution')
         at_speed = abs(s_star[1]) > self.params.min_speed
-        u_ff = float(a_star[0] + (np.linalg.pinv(B) @ (s_star - f))[0])
+        u_ff = float(a_star[0] + (np.linalg.pinv(B_plan) @ (s_star - f))[0])
         a_ref = float(np.clip(a_star[0] if at_speed else u_ff, self.a_min, self.a_max))
-        accel = float(abs(B[1, 0]) * (self.a_max - self.a_min) / (2 * self.dt * self.params.arrival_scale))
-        law = MPCModel(A, B, f, s_star, a_star, 0.5 * (P + P.T), a_ref, at_speed, accel)
-        Ax = self._constraint_matrix(A, B)[self._A_pattern[0], self._A_pattern[1]]
-        if self._solver is None:
+        span = self.a_max - self.a_min
+        accel = float(abs(B_plan[1, 0]) * span / (2 * self.dt * self.params.arrival_scale))
+        law = MPCModel(A, B, f, s_star, a_star, 0.5 * (P + P.T), a_ref, at_speed, accel, *sides, f_ends,
+                       braking)
+        if self._solver is None:   # set up once: later models reach it by update(Px, Ax) in _solve
+            Ax = self._constraint_matrix(A, [B] * self.N, braking)[self._A_pattern[0], self._A_pattern[1]]
             rows, _, indptr, shape = self._P_pattern
             Px = self._hessian([law.P] * self.N, self.params.R_delta)[rows, self._P_pattern[1]]
             P_csc = sp.csc_matrix((Px, rows, indptr), shape=shape)
             A_csc = sp.csc_matrix((Ax, self._A_pattern[0], self._A_pattern[2]), shape=self._A_pattern[3])
             self._solver = osqp.OSQP()
-            inf = np.full(9 * self.N, np.inf)
+            inf = np.full(self._n_rows, np.inf)
             self._solver.setup(P_csc, np.zeros(5 * self.N), A_csc, -inf, inf, verbose=False, polishing=False,
                                **self.params.solver_settings())
-        else:
-            self._solver.update(Ax=Ax)
-        self._weights_key = None                 # P (Riccati) changed: Px at the next solve
+        self._weights_key, self._sides = None, None   # P (Riccati) changed: Px, Ax at the next solve
         if previous is None or not (np.array_equal(previous.s_star, s_star)
                                     and np.array_equal(previous.a_star, a_star)):
             self.arrival = 0
@@ -332,7 +330,10 @@ class MPCTracker:
         self.plan_age += 1
         self.arrival -= 1
         if self.reached(s):
-            return self._out(float(np.clip(self.law.a_star[0], self.a_min, self.a_max))), True
+            law = self.law
+            if stoppable(law.f + law.A @ (s - law.s_star), law.braking, self.box_lo[0], self.box_hi[0]):
+                return self._out(float(np.clip(law.a_star[0], self.a_min, self.a_max))), True
+            self.counts['a_star_withheld'] += 1
         if not np.all(np.isfinite(s)):
             self.counts['non_finite_state'] += 1
             return self._fallback(), False
@@ -348,16 +349,25 @@ class MPCTracker:
         if k_a != self._weights_key:             # a refactorisation: only when the weights move
             update['Px'] = self._hessian(W, p.R_delta)[self._P_pattern[0], self._P_pattern[1]]
             self._weights_key = k_a
+        sides = self._guess_sides(a_prev)
+        Bs = [law.B_lo if lo else law.B_hi for lo in sides]
+        if sides != self._sides:
+            Ax = self._constraint_matrix(law.A, Bs, law.braking)
+            update['Ax'] = Ax[self._A_pattern[0], self._A_pattern[1]]
+            self._sides = sides
         q = np.zeros(5 * N)
         q[self._iS] = np.concatenate([-2.0 * w @ law.s_star for w in W])
         q[self._iU] = -2.0 * self.R * law.a_ref
         q[2 * N] -= 2.0 * p.R_delta * a_prev
         q[self._iE] = p.slack_weight
-        rhs = np.tile(law.f - law.A @ law.s_star - law.B[:, 0] * law.a_star[0], N)
+        rhs = np.concatenate([law.f - law.A @ law.s_star - b[:, 0] * law.a_star[0] for b in Bs])
         rhs[:2] += law.A @ s
         inf = np.full(2 * N, np.inf)
         lo = np.r_[rhs, np.tile(self.box_lo, N), -inf, np.zeros(2 * N), np.full(N, self.a_min)]
-        hi = np.r_[rhs, inf, np.tile(self.box_hi, N), inf, np.full(N, self.a_max)]
+        env = self._envelope(law.braking)
+        hi = np.r_[rhs, inf, np.tile(self.box_hi, N), inf, np.full(N, self.a_max),
+                   np.repeat(env[1], N), np.repeat(env[3], N)]
+        lo = np.r_[lo, np.full(hi.size - lo.size, -np.inf)]
         self._solver.update(q=q, l=lo, u=hi, **update)
         res = self._solver.solve(raise_error=False)
         self.solve_times.append(time.perf_counter() - t0)
@@ -372,6 +382,15 @@ class MPCTracker:
             self.arrival = k_a + 1               # not reachable this soon: the arrival slips a period
         self.plan, self.plan_age = np.clip(x[self._iU], self.a_min, self.a_max), 0
         return float(self.plan[0])
+
+    def _guess_sides(self, a_prev: float) -> tuple:
+        """Per step, whether a_k lies below a* (B_lo) or not (B_hi): from the last plan, shifted."""
+        a_star = self.law.a_star[0]
+        if self.plan is None:
+            return (a_prev < a_star,) * self.N
+        rest = self.plan[min(self.plan_age, self.plan.size):]
+        guess = np.r_[rest, np.full(self.N - rest.size, rest[-1] if rest.size else a_prev)]
+        return tuple(bool(a < a_star) for a in guess)
 
     def _fallback(self) -> np.ndarray:
         """The last plan's action for this period, or the safe command once the plan is used up."""

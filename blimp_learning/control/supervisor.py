@@ -49,7 +49,7 @@ class Supervisor:
         self.counts: Counter = Counter()
         self.warn = warn
         self._targets: OrderedDict = OrderedDict()     # model_seq -> (t, s*, a*)
-        self._jacobians: OrderedDict = OrderedDict()   # model_seq -> (t, A, B, f)
+        self._jacobians: OrderedDict = OrderedDict()   # model_seq -> (t, A, B, f, f_ends, braking)
         self._paired: OrderedDict = OrderedDict()      # model_seqs that were paired (recent)
         self.model_seq: Optional[int] = None
         self.model_stamp: Optional[float] = None
@@ -88,9 +88,12 @@ class Supervisor:
         self._remember(self._targets, seq, (t, s_star, a_star), 'target')
         self._try_pair(seq)
 
-    def on_jacobians(self, t: float, seq: int, A, B, f) -> None:
-        """Keep the Jacobians under their model_seq and try to pair them with a target."""
-        self._remember(self._jacobians, seq, (t, A, B, f), 'jacobians')
+    def on_jacobians(self, t: float, seq: int, A, B, f, f_ends=None, braking=None) -> None:
+        """Keep the Jacobians under their model_seq and try to pair them with a target.
+
+        ``f_ends`` and ``braking``: the action's ends, if the learner published them (the MPC's).
+        """
+        self._remember(self._jacobians, seq, (t, A, B, f, f_ends, braking), 'jacobians')
         self._try_pair(seq)
 
     def _remember(self, store: OrderedDict, seq: int, value, kind: str) -> None:
@@ -114,7 +117,7 @@ class Supervisor:
         if seq not in self._targets or seq not in self._jacobians:
             return
         t_target, s_star, a_star = self._targets[seq]
-        t, A, B, f = self._jacobians[seq]
+        t, A, B, f, f_ends, braking = self._jacobians[seq]
         if t != t_target:
             return
         self._paired[seq] = True
@@ -122,7 +125,7 @@ class Supervisor:
         while len(self._paired) > PAIRED_SIZE:
             self._paired.popitem(last=False)
         try:
-            self.tracker.set_model(A, B, f, s_star, a_star)
+            self.tracker.set_model(A, B, f, s_star, a_star, f_ends, braking)
         except ModelRejected as exc:
             self.reject('model', exc)
             self.model_seq, self.fallback = None, 'rejected_model'

@@ -119,7 +119,7 @@ class ClosedLoop:
         if pub is not None:
             self.record.publications.append((t, pub))
             self.supervisor.on_target(t, pub.model_seq, pub.s_star, pub.a_star)
-            self.supervisor.on_jacobians(t, pub.model_seq, pub.A, pub.B, pub.f)
+            self.supervisor.on_jacobians(t, pub.model_seq, pub.A, pub.B, pub.f, pub.f_ends, pub.braking)
         r = self.record
         r.t.append(t)
         r.active.append(report.active_set_size)

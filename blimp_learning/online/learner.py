@@ -7,7 +7,7 @@ set; refits the hyperparameters every ``refit_every`` admissions (with restarts 
 ``full_fit_growth``-fold); conditions the posterior on every accepted transition of the last
 ``window``, exactly up to ``exact_max``, sparse beyond, and cross-validates it (``guard``); picks
 the next target among the viable candidates (``targets``, ``viable``); and returns what to
-publish: x* = [s*, a*] and the linearisation [A | B | f*] there (``linearise``).
+publish: x* = [s*, a*], the linearisation [A | B | f*] there and the action's ends (``linearise``).
 
 Until ``n_initial`` points are in the active set there is no GP: targets are drawn at random
 from the box (seeded) and the Jacobians are the nominal model's (``prior_A``, ``prior_B``), also
@@ -29,7 +29,7 @@ from blimp_learning.online.change import ChangeDetector, standardised_errors
 from blimp_learning.online.config import RECONFIGURABLE, LearnerConfig
 from blimp_learning.online.guard import GUARD_WINDOW, cross_validate
 from blimp_learning.online.health import Health
-from blimp_learning.online.linearise import hover, linearisation
+from blimp_learning.online.linearise import hover, publication
 from blimp_learning.online.previous_action import PreviousActionModel, model_inputs
 from blimp_learning.online.reports import CycleReport, Publication
 from blimp_learning.online.targets import first_target, select_targets, viable_mask
@@ -357,8 +357,8 @@ class OnlineLearner:
 
     def _next_target(self, t: float, report: CycleReport) -> None:
         if self.queue and self.fitted:   # picked by an older model: still viable by this one?
-            ok = viable_mask(published_predict(self.model), self.config, np.array(self.queue),
-                             self.lo, self.hi)
+            ok = viable_mask(published_predict(self.model), self.config, np.array(self.queue), self.lo,
+                             self.hi)
             self.queue = [x for x, keep in zip(self.queue, ok, strict=True) if keep]
         if not self.queue:
             self.queue = self._select(report)
@@ -385,9 +385,8 @@ class OnlineLearner:
         return self._hold_pub
 
     def _publication(self, x: np.ndarray) -> Publication:
-        s_star, a_star = x[:self.n_states], x[self.n_states:]
-        A, B, f = linearisation(self.model, self.fitted, self.config, s_star, a_star, self.counts)
-        return Publication(self.model_seq, s_star.copy(), a_star.copy(), A, B, f)
+        return publication(self.model_seq, self.model, self.fitted, self.config, x, self.lo, self.hi,
+                           self.counts)
 
     # --- persistence -------------------------------------------------------------------------
 

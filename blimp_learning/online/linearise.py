@@ -9,6 +9,8 @@ from collections import Counter
 import numpy as np
 
 from blimp_learning.online.config import LearnerConfig
+from blimp_learning.online.reports import Publication
+from blimp_learning.online.viable import braking, published_predict
 
 
 def plausible(A: np.ndarray, B: np.ndarray, B0: np.ndarray, max_radius: float = 1.5) -> bool:
@@ -44,6 +46,45 @@ def linearisation(model, fitted: bool, config: LearnerConfig, s_star: np.ndarray
         counts['jacobian_fallback'] += 1
         A, B = A0, B0
     return np.asarray(A), np.asarray(B), np.ravel(f)
+
+
+def publication(model_seq: int, model, fitted: bool, config: LearnerConfig, x: np.ndarray, lo: np.ndarray,
+                hi: np.ndarray, counts: Counter) -> Publication:
+    """What is published for target x = [s*, a*]: the linearisation there and the action's ends."""
+    n = len(lo) - config.n_actions
+    s_star, a_star = x[:n].copy(), x[n:].copy()
+    A, B, f = linearisation(model, fitted, config, s_star, a_star, counts)
+    f_ends, braking = action_ends(model, fitted, config, s_star, lo, hi)
+    return Publication(model_seq, s_star, a_star, A, B, f, f_ends, braking)
+
+
+def model_predict(model, fitted: bool, config: LearnerConfig):
+    """``predict(S, A) -> (mean, var)`` of the published model, or of the nominal one unfitted."""
+    if fitted:
+        return published_predict(model)
+
+    def nominal(S, A):
+        return config.nominal(S, A), np.zeros((len(S), S.shape[1]))
+    return nominal
+
+
+def action_ends(model, fitted: bool, config: LearnerConfig, s_star: np.ndarray, lo: np.ndarray,
+                hi: np.ndarray) -> tuple:
+    """(f_ends (2, 2), braking (2,)) published beside [A | B | f*] for the heave loop, else (None, None).
+
+    f_ends: the published mean s' at (s*, a_min) and (s*, a_max), the MPC's secants. A GP's
+    tangent B at a* can be far off its secants (measured: 0.0032 at a* = 0.93, where the model's
+    ḣ' changed by 0.04 per unit of a over [−1, 1]), so the MPC plans by the ends. Means, not the
+    weaker pushes: KAPPA σ taken off each end turned a secant's sign (measured, 132 contacts in
+    300 s). braking: ``viable.braking`` at the box's h edges (the MPC's stopping envelope),
+    pessimistic.
+    """
+    if len(s_star) != 2 or config.n_actions != 1:
+        return None, None
+    predict = model_predict(model, fitted, config)
+    a_ends = np.array([[lo[2]], [hi[2]]])
+    f_ends = predict(np.repeat(np.asarray(s_star, dtype=float)[None], 2, axis=0), a_ends)[0]
+    return f_ends, braking(predict, float(lo[0]), float(hi[0]), float(lo[2]), float(hi[2]), config.dt)
 
 
 def hover(model, fitted: bool, config: LearnerConfig, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

@@ -1,6 +1,7 @@
 """What one cycle of the online learner gives: the publication and the cycle's report."""
 from collections import Counter
 from dataclasses import dataclass, field
+from typing import Optional
 
 import numpy as np
 
@@ -15,6 +16,8 @@ class Publication:
     A: np.ndarray
     B: np.ndarray
     f: np.ndarray
+    f_ends: Optional[np.ndarray] = None    # (2, n) s' at (s*, a_min), (s*, a_max), pessimistic
+    braking: Optional[np.ndarray] = None   # (2,) [m/s²] from rest at the ceiling, at the floor
 
 
 @dataclass

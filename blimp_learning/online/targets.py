@@ -10,6 +10,7 @@ import numpy as np
 from blimp_learning.active import select
 from blimp_learning.active.flight import flight_select
 from blimp_learning.online.config import LearnerConfig
+from blimp_learning.online.linearise import model_predict
 from blimp_learning.online.reports import CycleReport
 from blimp_learning.online.viable import viable
 
@@ -31,8 +32,7 @@ def viable_mask(predict: Callable, config: LearnerConfig, X: np.ndarray, lo: np.
 def first_target(rng: np.random.Generator, config: LearnerConfig, lo: np.ndarray,
                  hi: np.ndarray) -> np.ndarray:
     """A random target before any model (seeded): uniform over the box, viable by the nominal model."""
-    def nominal(S, A):
-        return config.nominal(S, A), np.zeros((len(S), S.shape[1]))
+    nominal = model_predict(None, False, config)
     while True:
         x = random_in_box(rng, lo, hi)
         if viable_mask(nominal, config, x[None], lo, hi)[0]:

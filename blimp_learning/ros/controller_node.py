@@ -118,7 +118,7 @@ class ControllerNode(Node):
         """Hand the Jacobians to the supervisor (kept under their model_seq, paired with a target)."""
         self.counts['received_jacobians'] += 1
         try:
-            t, seq, dt, A, B, f = msgs.jacobians_from_msg(msg, N_STATES, N_ACTIONS)
+            t, seq, dt, A, B, f, f_ends, braking = msgs.jacobians_from_msg(msg, N_STATES, N_ACTIONS)
         except ValueError as exc:
             self.supervisor.reject('jacobians', exc)
             return
@@ -134,7 +134,7 @@ class ControllerNode(Node):
                                         'and controller alike)')
             self.supervisor.model_seq, self.supervisor.fallback = None, 'dt_mismatch'
             return
-        self.supervisor.on_jacobians(t, seq, A, B, f)
+        self.supervisor.on_jacobians(t, seq, A, B, f, f_ends, braking)
 
     def on_state(self, msg: Odometry) -> None:
         """Publish one command for this state: the LQR action, or the safe command."""

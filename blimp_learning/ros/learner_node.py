@@ -221,8 +221,8 @@ class LearnerNode(Node):
         if pub is not None:
             self.last_publication = pub
             self.target_pub.publish(msgs.target_to_msg(now, pub.model_seq, pub.s_star, pub.a_star))
-            self.jac_pub.publish(msgs.jacobians_to_msg(now, pub.model_seq, self.config.dt,
-                                                       pub.A, pub.B, pub.f))
+            self.jac_pub.publish(msgs.jacobians_to_msg(now, pub.model_seq, self.config.dt, pub.A, pub.B,
+                                                       pub.f, pub.f_ends, pub.braking))
         line = (f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
                 f'NLL {report.nll:.2f}, best gain {gain_text(self.best_gain)}'
                 + (f', {report.reason}' if report.reason else ''))

@@ -83,15 +83,23 @@ def target_from_msg(msg: Float64MultiArray, n_states: int = 2, n_actions: int = 
                                   n_states, n_actions)
 
 
-def jacobians_to_msg(t: float, model_seq: int, dt: float, A, B, f) -> Float64MultiArray:
-    """Row-major ``[A | B | f*]`` (n × (n+m+1)) after ``[sec, nanosec, model_seq, dt]``."""
-    return _multiarray(*contract.jacobians_fields(t, model_seq, dt, A, B, f))
+def jacobians_to_msg(t: float, model_seq: int, dt: float, A, B, f, f_ends=None,
+                     braking=None) -> Float64MultiArray:
+    """Row-major ``[A | B | f*]`` after ``[sec, nanosec, model_seq, dt]``, and the action's ends.
+
+    The layout is ``contract.jacobians_fields``'s.
+    """
+    return _multiarray(*contract.jacobians_fields(t, model_seq, dt, A, B, f, f_ends, braking))
 
 
 def jacobians_from_msg(msg: Float64MultiArray, n_states: int = 2, n_actions: int = 1):
-    """(t, model_seq, dt, A, B, f*) of a Jacobians message; ValueError if it breaks the contract."""
-    return contract.jacobians_values(contract.dims_of(msg.layout), msg.layout.data_offset, msg.data,
-                                     n_states, n_actions)
+    """(t, model_seq, dt, A, B, f*, f_ends, braking) of Jacobians; ValueError if they break the contract.
+
+    f_ends and braking are None in a message without the action's ends.
+    """
+    offset = msg.layout.data_offset
+    values = contract.jacobians_values(contract.dims_of(msg.layout), offset, msg.data, n_states, n_actions)
+    return (*values, *contract.jacobian_ends(offset, msg.data, n_states))
 
 
 # --- blimp/learner/model_map: sensor_msgs/Image ----------------------------------------------

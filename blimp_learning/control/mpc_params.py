@@ -1,0 +1,65 @@
+"""The MPC's settings, ``mpc.<field>`` of the controller's parameters (control/mpc.py uses them)."""
+import math
+from dataclasses import dataclass
+
+REFERENCES = ('arrival', 'every_step')
+#: Settings OSQP takes after setup; a change of any other field rebuilds the QP.
+SOLVER_FIELDS = ('max_iter', 'time_limit', 'eps_abs', 'eps_rel', 'warm_start')
+
+
+@dataclass(frozen=True)
+class MPCParams:
+    """The MPC's settings: the controller's parameters ``mpc.<field>`` (module docstring).
+
+    horizon : N steps, N·dt ≥ 3 s: the blimp needs 3 s to stop from 0.3 m/s upward, 4.5 s from 0.5.
+    R_delta : weight of (a_k − a_{k−1})². slack_weight : ρ, linear and quadratic, per slack.
+    reference : 'arrival' or 'every_step', for targets at speed; min_speed : |ḣ*| [m/s] up to
+        which a target is at rest. arrival_scale : > 1 lengthens the predicted run.
+    arrival_weight : the cost of one tolerance of error at the planned arrival.
+    max_iter, time_limit [s], eps_abs, eps_rel, warm_start : OSQP's settings.
+    """
+
+    horizon: int = 16
+    R_delta: float = 0.5
+    slack_weight: float = 1000.0
+    reference: str = 'arrival'
+    min_speed: float = 0.1
+    arrival_scale: float = 1.5
+    arrival_weight: float = 3.0
+    max_iter: int = 4000
+    time_limit: float = 0.05
+    eps_abs: float = 1e-3   # OSQP's default; 1e-4 reached no more targets at 3x the p99 iterations
+    eps_rel: float = 1e-3
+    warm_start: bool = True
+
+    def validate(self) -> 'MPCParams':
+        """Raise ValueError naming the first bad field (``parameter mpc.<field>: ...``); return self."""
+        def positive(v):
+            return isinstance(v, (int, float)) and math.isfinite(v) and v > 0
+
+        def non_negative(v):
+            return isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
+
+        checks = [
+            ('horizon', isinstance(self.horizon, int) and self.horizon >= 2, 'must be an integer >= 2'),
+            ('R_delta', non_negative(self.R_delta), 'must be finite and non-negative'),
+            ('slack_weight', positive(self.slack_weight), 'must be positive and finite'),
+            ('reference', self.reference in REFERENCES, f'must be one of {list(REFERENCES)}'),
+            ('min_speed', non_negative(self.min_speed), 'must be finite and non-negative'),
+            ('arrival_scale', positive(self.arrival_scale), 'must be positive and finite'),
+            ('arrival_weight', positive(self.arrival_weight), 'must be positive and finite'),
+            ('max_iter', isinstance(self.max_iter, int) and self.max_iter >= 1, 'must be an integer >= 1'),
+            ('time_limit', positive(self.time_limit), 'must be positive and finite [s]'),
+            ('eps_abs', non_negative(self.eps_abs), 'must be finite and non-negative'),
+            ('eps_rel', non_negative(self.eps_rel) and self.eps_abs + self.eps_rel > 0,
+             'must be finite and non-negative, and not 0 with eps_abs 0'),
+        ]
+        for name, ok, why in checks:
+            if not ok:
+                raise ValueError(f'parameter mpc.{name}: {why}')
+        return self
+
+    def solver_settings(self) -> dict:
+        """OSQP's settings of these parameters."""
+        return dict(max_iter=self.max_iter, time_limit=self.time_limit, eps_abs=self.eps_abs,
+                    eps_rel=self.eps_rel, warm_starting=self.warm_start)
