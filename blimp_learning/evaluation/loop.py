@@ -6,7 +6,7 @@ state → (pairing, learner, controller) → command → next state, with the le
 learner's cycle and the soak; ``blimp demo`` runs the real nodes instead.
 """
 from dataclasses import dataclass, field
-from typing import List, Optional, Tuple
+from typing import Callable, List, Optional, Tuple
 
 import numpy as np
 
@@ -19,6 +19,7 @@ from blimp_learning.online.config import LearnerConfig
 from blimp_learning.online.learner import OnlineLearner
 from blimp_learning.online.reports import CycleReport, Publication
 from blimp_learning.online.transitions import TransitionPairer
+from blimp_learning.online.viable import viable
 
 #: Flight times [s] at which learning is reported (experiments, blimp eval, the demo's summary).
 FLIGHT_CHECKPOINTS = (60.0, 120.0, 300.0, 600.0, 800.0)
@@ -45,13 +46,40 @@ def held_out_set(sim_model, n: int, seed: int, L0: Optional[float] = None):
     the call: a drifting sim's current L0. ``L0`` scores against another lift instead (e.g. the
     lift at the time a model is scored).
     """
+    return _free_steps(sim_model, n, seed, L0)
+
+
+def visitable_set(sim_model, n: int, seed: int, L0: Optional[float] = None):
+    """``held_out_set`` restricted to the states the blimp may visit: X (n, 3), S1 (n, 2).
+
+    The same uniform draw of the box, keeping only the rows that are viable by the sim's own
+    noise-free dynamics (``online.viable.viable`` with ``true_predict``: the blimp can run up to
+    them and stop inside the box's h range after them, docs/architecture.md §6), drawn again
+    until n rows. A [h, ḣ, a] model only (the blimp's heave).
+    """
+    return _free_steps(sim_model, n, seed, L0, visitable=True)
+
+
+def true_predict(sim_model) -> Callable:
+    """``predict(S (n, 2), A (n, 1)) -> (mean, zeros)``: the sim's noise-free s', for ``viable``."""
+    def predict(S, A):
+        S1 = sim_model.transitions(np.column_stack([S, A]), noise_free=True)
+        return S1, np.zeros_like(S1)
+    return predict
+
+
+def _free_steps(sim_model, n: int, seed: int, L0: Optional[float], visitable: bool = False):
+    """(X, S1) of ``n`` rows of the box whose noise-free step meets no wall (``visitable``: and viable)."""
     rng = np.random.default_rng(seed)
     model = sim_model if L0 is None else sim_model.replaced(L0=L0)
     X, S1 = np.empty((0, sim_model.box.low.size)), np.empty((0, model.n_observed))
     while len(X) < n:   # rows whose step meets a wall are not the free dynamics: drawn again
         Xi = sim_model.box.sample(n - len(X), rng)
         S1i, touched = model.transitions_with_contact(Xi, noise_free=True)
-        X, S1 = np.vstack([X, Xi[~touched]]), np.vstack([S1, S1i[~touched]])
+        keep = ~touched
+        if visitable:
+            keep &= viable(true_predict(model), Xi, model.box.low[0], model.box.high[0], model.dt)
+        X, S1 = np.vstack([X, Xi[keep]]), np.vstack([S1, S1i[keep]])
     return X, S1
 
 
