@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from blimp_learning.evaluation.flight import summarise_flight
+from blimp_learning.evaluation.flight import FlightLog
 from blimp_learning.evaluation.model_map import model_map, write_png
 from blimp_learning.evaluation.plots import HEAVE_OUTPUTS, learning_curve
 from blimp_learning.online.reports import gain_text
@@ -105,7 +105,7 @@ def run(args) -> int:
         print(f'blimp demo: {args.duration:.0f} simulated s, config {config_dir}, rule '
               f'{learner.config.rule}, bag {bag_dir or "(none)"}', file=sys.stderr)
         last_t, last_progress = sim.sim.t, time.monotonic()
-        heights, applied = [], []   # the flight's observed heights and applied commands
+        log = FlightLog(sim.sim)
         while sim.sim.t < t_end + 3.0 and graph.ok():   # a little past the end
             graph.spin_once()
             while pace > 0 and sim.sim.t - t0 > pace * (time.monotonic() - wall0):
@@ -113,10 +113,8 @@ def run(args) -> int:
             if sim.failed:
                 print(f'blimp demo: sim.yaml: {sim.failure}', file=sys.stderr)
                 return 1
-            if sim.sim.t != last_t:
+            if log.record():
                 last_t, last_progress = sim.sim.t, time.monotonic()
-                heights.append(float(sim.sim.observed[0]))
-                applied.append(float(sim.sim.last_action[0]))
             elif time.monotonic() - last_progress > STALL_SECONDS:
                 print(f'blimp demo: simulated time stuck at {last_t:.2f} s for {STALL_SECONDS} wall s',
                       file=sys.stderr)
@@ -149,10 +147,7 @@ def run(args) -> int:
               f'{learner.learner.counts["abandoned"]}; transitions {learner.pairer.accepted}, '
               f'rejected {dict(learner.pairer.rejected)}; controller fallbacks '
               f'{ {k: v for k, v in ctrl.counts.items() if k.startswith("fallback")} }')
-        box = ctrl.config
-        print('flight: ' + summarise_flight(
-            heights, applied, box.x_lo[0], box.x_hi[0], sim.sim.contacts, core.counts['reached'],
-            core.counts['abandoned'], core.reach_times, getattr(ctrl.tracker, 'solve_times', ())).line())
+        print('flight: ' + log.summary(core, ctrl.config, ctrl.tracker).line())
         print('learning in flight time (RMSE / nominal model\'s, h, ḣ): '
               + '; '.join(f'{t:.0f} s {h:.2f}, {hd:.2f}' if np.isfinite(h) else f'{t:.0f} s no model'
                           for t, h, hd in flight))

@@ -6,7 +6,7 @@ OUTSIDE_MARGIN and the largest |h|, wall contacts, targets reached and abandoned
 time to reach, the share of saturated commands, and the controller's solve time.
 """
 from dataclasses import dataclass
-from typing import Sequence
+from typing import List, Sequence
 
 import numpy as np
 
@@ -62,3 +62,37 @@ def summarise_flight(h: Sequence[float], commands: Sequence[float], h_lo: float,
         abandoned=int(abandoned), median_reach=_nan_stat(reach_times, np.median),
         saturated=_nan_stat(a >= SATURATED, np.mean), solve_mean=_nan_stat(solve_ms, np.mean),
         solve_p99=_nan_stat(solve_ms, lambda x: np.percentile(x, 99)))
+
+
+class FlightLog:
+    """A simulated flight's observed heights and applied commands, one of each per sim step.
+
+    For loops that step a ``blimp_sim.simulation.Simulation`` out of sight (the lockstep node
+    graph of ``blimp demo`` and ``blimp experiment online``): ``record`` after each callback.
+    """
+
+    def __init__(self, simulation):
+        self.simulation, self.t = simulation, simulation.t
+        self.h: List[float] = []
+        self.commands: List[float] = []
+
+    def record(self) -> bool:
+        """Log the sim's observed h and the command it applied, if it stepped since; whether it did."""
+        sim = self.simulation
+        if sim.t == self.t:
+            return False
+        self.t = sim.t
+        self.h.append(float(sim.observed[0]))
+        self.commands.append(float(sim.last_action[0]))
+        return True
+
+    def summary(self, learner, controller, tracker) -> FlightSummary:
+        """The FlightSummary of the flight so far (``summarise_flight``).
+
+        The box of the ``controller``'s settings (ControllerConfig), the sim's wall contacts, the
+        ``learner``'s (OnlineLearner) targets and the ``tracker``'s solve times.
+        """
+        c = learner.counts
+        return summarise_flight(self.h, self.commands, controller.x_lo[0], controller.x_hi[0],
+                                self.simulation.contacts, c['reached'], c['abandoned'], learner.reach_times,
+                                getattr(tracker, 'solve_times', ()))
