@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from blimp_learning.evaluation.flight import FlightLog
 from blimp_learning.evaluation.loop import held_out_set, visitable_set
 from blimp_learning.online.viable import viable
 from blimp_sim.dynamics import BlimpHeave
@@ -93,3 +94,88 @@ def test_from_the_rows_own_next_state_the_blimp_brakes_within_8_cm_of_the_box(se
         return braked_extreme(model, model.step(model.full_state(S, A), A, noise_free=True))
     assert beyond_box(stop_from_s_next(X)).max() < 0.08
     assert np.mean(beyond_box(stop_from_s_next(U)) >= 0.08) > 0.05
+
+
+class SteppedSim:
+    """What FlightLog reads of a Simulation: t, observed, last_action, contacts."""
+
+    def __init__(self):
+        self.t, self.observed, self.last_action, self.contacts = 0.0, np.zeros(2), np.zeros(1), 0
+
+    def step(self, h: float, a: float, touched: bool = False) -> None:
+        self.t += 0.25
+        self.observed, self.last_action = np.array([h, 0.0]), np.array([a])
+        self.contacts += touched
+
+
+class Learner:
+    counts = {'reached': 3, 'abandoned': 1}
+    reach_times = [2.0, 4.0, 9.0]
+
+
+class Box:
+    x_lo, x_hi = np.array([-1.0, -0.6, -1.0]), np.array([1.0, 0.6, 1.0])
+
+
+class Tracker:
+    solve_times = [0.001] * 98 + [0.006, 0.011]
+
+
+def test_the_flight_log_records_each_step_once_and_summarises_the_flight():
+    sim = SteppedSim()
+    log = FlightLog(sim)
+    assert not log.record() and log.h == []          # no step yet: the initial state is not logged
+    for h, a, touched in ((0.0, 0.2, False), (1.04, 1.0, False), (1.06, -1.0, True), (-1.2, 0.5, False)):
+        sim.step(h, a, touched)
+        assert log.record() and not log.record()     # once per step, however often it is asked
+    assert log.h == [0.0, 1.04, 1.06, -1.2] and log.commands == [0.2, 1.0, -1.0, 0.5]
+    f = log.summary(Learner(), Box(), Tracker())
+    assert f.outside == 0.5 and f.max_abs_h == 1.2 and f.contacts == 1      # 1.06 and -1.2 beyond 5 cm
+    assert (f.reached, f.abandoned, f.median_reach, f.saturated) == (3, 1, 4.0, 0.5)
+    assert f.solve_mean == pytest.approx(1.15) and f.solve_p99 == pytest.approx(6.05)   # ms, p99 interpolated
+    assert np.isnan(log.summary(Learner(), Box(), None).solve_mean)   # the LQR has no solve times
+
+
+def online_row(seed: int, rule: str, t: float, **values) -> tuple:
+    """A runs.csv row of `blimp experiment online`: 1.0 in every column not given."""
+    from blimp_learning.apps.experiments.online import COLUMNS
+    values = {'seed': seed, 'rule': rule, 't': t, **values}
+    return tuple(values.get(name, 1.0) for name in COLUMNS)
+
+
+def test_the_online_summary_gives_both_sets_and_each_rules_flights_mean_and_worst_seed():
+    from blimp_learning.apps.experiments.online import summarise
+    rows = [online_row(0, 'paper', 60.0, visitable_learned_h=0.5, outside_share=0.0, max_abs_h=1.0),
+            online_row(0, 'paper', 120.0, visitable_learned_h=0.4, visitable_learned_hdot=0.3,
+                       outside_share=0.02, wall_contacts=0, targets_reached=8, solve_ms_mean=np.nan),
+            online_row(1, 'paper', 120.0, visitable_learned_h=0.6, visitable_learned_hdot=0.5,
+                       outside_share=0.04, wall_contacts=3, targets_reached=4, solve_ms_mean=np.nan)]
+    text = summarise(rows, ['paper'], [0, 1])
+    assert '| visitable h, ḣ: learned / nominal (max) |' in text.splitlines()[0]
+    at_120 = next(line for line in text.splitlines() if line.startswith('| paper | 120 |'))
+    assert at_120.endswith('| 0.50 (0.60), 0.40 (0.50) |')
+    flights = next(line for line in text.splitlines()[4:] if line.startswith('| paper |'))
+    cells = [c.strip() for c in flights.strip('|').split('|')]
+    # outside [%], max |h|, contacts, reached (worst: fewest), abandoned, median reach, saturated, solves
+    assert cells == ['paper', '3.0 (4.0)', '1.00 (1.00)', '1.5 (3.0)', '6.0 (4.0)', '1.0 (1.0)', '1.0 (1.0)',
+                     '100.0 (100.0)', '–', '1.00 (1.00)']
+    assert 'Flights to 120 s' in text
+
+
+def test_the_online_experiment_writes_both_scores_and_the_flight_of_each_checkpoint(tmp_path):
+    import csv
+
+    from blimp_learning.apps.cli import main
+    from blimp_learning.apps.experiments.online import COLUMNS
+    assert main(['experiment', 'online', '--seeds', '1', '--rules', 'paper', '--duration', '20',
+                 '--out', str(tmp_path)]) == 0
+    with open(tmp_path / 'runs.csv', newline='') as f:
+        reader = csv.DictReader(f)
+        assert tuple(reader.fieldnames) == COLUMNS
+        (row,) = list(reader)
+    box, visitable = ([float(row[f'{s}learned_{o}']) for o in ('h', 'hdot')] for s in ('', 'visitable_'))
+    assert np.all(np.isfinite(box + visitable)) and box != visitable
+    assert 0 <= float(row['outside_share']) <= 1 and 0 < float(row['max_abs_h']) < 1.2
+    assert int(row['targets_reached']) + int(row['targets_abandoned']) >= 1
+    assert 0 < float(row['saturated_share']) < 1 and row['solve_ms_mean'] == 'nan'   # the LQR: no solves
+    assert 'wall contacts' in (tmp_path / 'summary.md').read_text()

@@ -3,19 +3,23 @@
 For each seed and each rule, the demo graph — sim (lockstep, /clock), learner, LQR controller —
 runs in one process over DDS, the controller reaching each target (nothing is teleported). At
 fixed flight times (``evaluation.loop.FLIGHT_CHECKPOINTS``) the learner's published model is
-scored on a held-out set of
-the simulated blimp's box against the noise-free simulator as it is at that moment (a drifting
-lift's current value), beside
+scored on two held-out sets against the noise-free simulator as it is at that moment (a drifting
+lift's current value): the whole box (``loop.held_out_set``) and the states the blimp may visit
+(``loop.visitable_set``: the box's rows it can reach and stop from by the sim's own dynamics), beside
 
 - the nominal linear model (config/learner.yaml's prior_A, prior_B) on the same set, and
 - the reference: the same hyperparameters and guard weights, conditioned exactly on every in-box
   transition flown so far (what the learner would have with no budget), and that exact model
   with the GP's full residual on every output (no guard).
 
+Each row also has the flight so far (``evaluation.flight``: time outside the box, wall contacts,
+targets, saturated commands, the controller's solve time), from the sim's steps as flown.
+
 Output: runs.csv (a row per seed, rule and checkpoint), learning_curve.png (learned / nominal
-error against flight time) and summary.md (the ratios, and paired Wilcoxon tests of each rule
-against random targets). ``--jobs N`` flies N at once (``parallel``: a process pool, or a Dask
-cluster with ``--backend dask``), each flight on its own ROS domain; runs.csv is the same.
+error against flight time) and summary.md (the ratios, paired Wilcoxon tests of each rule
+against random targets, and the flights per rule: mean and worst seed). ``--jobs N`` flies N at
+once (``parallel``: a process pool, or a Dask cluster with ``--backend dask``), each flight on
+its own ROS domain; runs.csv is the same (but for the MPC's solve times, which are the machine's).
 """
 import argparse
 import csv
@@ -25,25 +29,35 @@ from pathlib import Path
 import numpy as np
 
 from blimp_learning.apps.experiments import parallel
-from blimp_learning.evaluation.loop import FLIGHT_CHECKPOINTS, held_out_set, nominal_rmse, rmse
+from blimp_learning.evaluation.flight import OUTSIDE_MARGIN, FlightLog
+from blimp_learning.evaluation.loop import FLIGHT_CHECKPOINTS, held_out_set, nominal_rmse, rmse, visitable_set
 from blimp_learning.evaluation.plots import learning_curve
 from blimp_learning.online.guard import unguarded
 from blimp_learning.share import config_dir
 
 OUTPUTS = ('h', 'hdot')
-COLUMNS = ('seed', 'rule', 't', 'active_set', 'posterior', 'learned_h', 'learned_hdot',
-           'exact_h', 'exact_hdot', 'raw_h', 'raw_hdot', 'nominal_h', 'nominal_hdot')
+#: FlightSummary field -> runs.csv column: the flight from its start to the checkpoint.
+FLIGHT_COLUMNS = {'outside': 'outside_share', 'max_abs_h': 'max_abs_h', 'contacts': 'wall_contacts',
+                  'reached': 'targets_reached', 'abandoned': 'targets_abandoned',
+                  'median_reach': 'median_reach_s', 'saturated': 'saturated_share',
+                  'solve_mean': 'solve_ms_mean', 'solve_p99': 'solve_ms_p99'}
+SCORES = ('learned', 'exact', 'raw', 'nominal')
+COLUMNS = ('seed', 'rule', 't', 'active_set', 'posterior',
+           *(f'{k}_{o}' for k in SCORES for o in OUTPUTS),
+           *(f'visitable_{k}_{o}' for k in SCORES for o in OUTPUTS), *FLIGHT_COLUMNS.values())
 
 
-def score(learner, test) -> tuple:
-    """(learned, exact reference, exact without guard) RMSE (n,) each; NaN rows if no model yet."""
+def score(learner, tests: list) -> list:
+    """Per test set (X, S1): (learned, exact reference, exact without guard) RMSE (n,) each.
+
+    NaN rows if there is no model yet. The exact reference is built once for all the sets.
+    """
     nan = np.full(learner.n_states, np.nan)
     if not learner.fitted:
-        return nan, nan, nan
-    learned = rmse(learner.model, *test)
+        return [(nan, nan, nan) for _ in tests]
     ref = learner.exact_reference()
-    exact = rmse(ref, *test)
-    return learned, exact, rmse(unguarded(ref), *test)
+    raw = unguarded(ref)
+    return [(rmse(learner.model, *test), rmse(ref, *test), rmse(raw, *test)) for test in tests]
 
 
 def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: int = 500) -> list:
@@ -52,20 +66,22 @@ def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: in
     from blimp_learning.ros.graph import LockstepGraph
 
     with LockstepGraph(config_dir, None, seed, rule) as graph:
-        sim, core = graph.sim, graph.learner.learner
+        sim, core, ctrl = graph.sim, graph.learner.learner, graph.controller
         checkpoints = [c for c in FLIGHT_CHECKPOINTS if c <= duration] or [duration]
-        rows, t0 = [], sim.sim.t
+        rows, t0, log = [], sim.sim.t, FlightLog(sim.sim)
         while checkpoints:
             graph.spin_once()
             if sim.failed:   # non-finite physics: the sim holds its state, so time would stall here
                 raise SystemExit(f'blimp experiment online: sim.yaml: {sim.failure}')
+            log.record()
             if sim.sim.t - t0 >= checkpoints[0]:
                 # The blimp as it is now: with a drifting lift, the dynamics of this moment.
-                test = held_out_set(sim.sim.model, n_test, seed=10_000 + seed)
-                nominal = nominal_rmse(core.config, *test)
-                learned, exact, raw = score(core, test)
+                tests = [draw(sim.sim.model, n_test, 10_000 + seed) for draw in (held_out_set, visitable_set)]
+                errors = [e for scored, test in zip(score(core, tests), tests, strict=True)
+                          for e in (*scored, nominal_rmse(core.config, *test))]   # SCORES per set
+                flight = log.summary(core, ctrl.config, ctrl.tracker)
                 rows.append((checkpoints.pop(0), len(core.active), len(core.posterior),
-                             *learned, *exact, *raw, *nominal))
+                             *np.concatenate(errors), *(getattr(flight, k) for k in FLIGHT_COLUMNS)))
         return rows
 
 
@@ -87,21 +103,24 @@ def summarise(rows: list, rules: list, seeds: list) -> str:
     times = sorted({row[2] for row in rows})
     lines = ['| rule | flight time [s] | points (active / posterior) | h: learned / nominal (max) | '
              'ḣ: learned / nominal (max) | h, ḣ: learned / exact all-data | h, ḣ: exact all-data without '
-             'guard / nominal |', '|---|---|---|---|---|---|---|']
+             'guard / nominal | visitable h, ḣ: learned / nominal (max) |', '|---' * 8 + '|']
     for r in rules:
         for t in times:
             h, hd = (_ratio(rows, r, t, 'learned', 'nominal', o, seeds) for o in OUTPUTS)
             if not np.any(np.isfinite(h)):
-                lines.append(f'| {r} | {t:.0f} | – | no model yet | | | |')
+                lines.append(f'| {r} | {t:.0f} | – | no model yet | | | | |')
                 continue
             ref = [np.nanmean(_ratio(rows, r, t, 'learned', 'exact', o, seeds)) for o in OUTPUTS]
             raw = [np.nanmean(_ratio(rows, r, t, 'raw', 'nominal', o, seeds)) for o in OUTPUTS]
             act, post = (np.nanmean(_column(rows, r, t, k, seeds)) for k in ('active_set', 'posterior'))
+            visitable = (_ratio(rows, r, t, 'visitable_learned', 'visitable_nominal', o, seeds)
+                         for o in OUTPUTS)
             lines.append(f'| {r} | {t:.0f} | {act:.0f} / {post:.0f} '
                          f'| {np.nanmean(h):.2f} ({np.nanmax(h):.2f}) '
                          f'| {np.nanmean(hd):.2f} ({np.nanmax(hd):.2f}) '
-                         f'| {ref[0]:.2f}, {ref[1]:.2f} | {raw[0]:.2f}, {raw[1]:.2f} |')
-    out = '\n'.join(lines)
+                         f'| {ref[0]:.2f}, {ref[1]:.2f} | {raw[0]:.2f}, {raw[1]:.2f} '
+                         f'| {", ".join(_mean_worst(v, np.nanmax) for v in visitable)} |')
+    out = '\n'.join(lines) + '\n\n' + flight_table(rows, rules, seeds)
     if 'random' not in rules or len(seeds) < 2:
         return out
     out += '\n\nPaired over seeds against random targets (learned error: ratio of means, wins, Wilcoxon p):\n'
@@ -119,6 +138,42 @@ def summarise(rows: list, rules: list, seeds: list) -> str:
             if parts:
                 out += f'- {r} at {t:.0f} s: ' + '; '.join(parts) + '\n'
     return out
+
+
+def _mean_worst(values: np.ndarray, worst, scale: float = 1.0, digits: int = 2) -> str:
+    """'mean (worst)' of one figure over seeds, ``worst`` (np.nanmax, np.nanmin) picking; '–' if none."""
+    values = scale * np.asarray(values, dtype=float)
+    if not np.any(np.isfinite(values)):
+        return '–'
+    return f'{np.nanmean(values):.{digits}f} ({worst(values):.{digits}f})'
+
+
+#: The flight table's columns: (runs.csv column, header, the worst seed's pick, scale, digits).
+FLIGHT_TABLE = (
+    ('outside_share', f'outside the box by > {100 * OUTSIDE_MARGIN:.0f} cm [%]', np.nanmax, 100.0, 1),
+    ('max_abs_h', 'max \\|h\\| [m]', np.nanmax, 1.0, 2),
+    ('wall_contacts', 'wall contacts', np.nanmax, 1.0, 1),
+    ('targets_reached', 'targets reached', np.nanmin, 1.0, 1),
+    ('targets_abandoned', 'abandoned', np.nanmax, 1.0, 1),
+    ('median_reach_s', 'median time to reach [s]', np.nanmax, 1.0, 1),
+    ('saturated_share', 'saturated commands [%]', np.nanmax, 100.0, 1),
+    ('solve_ms_mean', 'solve mean [ms]', np.nanmax, 1.0, 2),
+    ('solve_ms_p99', 'solve p99 [ms]', np.nanmax, 1.0, 2),
+)
+
+
+def flight_table(rows: list, rules: list, seeds: list) -> str:
+    """Markdown: each rule's flights to the last checkpoint, every figure's mean over seeds (worst seed)."""
+    t = max(row[2] for row in rows)
+    lines = [f'Flights to {t:.0f} s (mean over seeds, worst seed in brackets; solve times: the MPC '
+             'controller\'s, – for the LQR):', '',
+             '| rule | ' + ' | '.join(head for _, head, *_ in FLIGHT_TABLE) + ' |',
+             '|---|' + '---|' * len(FLIGHT_TABLE)]
+    for r in rules:
+        cells = [_mean_worst(_column(rows, r, t, name, seeds), worst, scale, digits)
+                 for name, _, worst, scale, digits in FLIGHT_TABLE]
+        lines.append(f'| {r} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
 
 
 def plot(rows: list, rules: list, seeds: list, path: Path) -> None:
@@ -181,6 +236,8 @@ def run(args) -> int:
         f'({seeds[0]}–{seeds[-1]}), {duration:.0f} simulated s per run, config folder {args.config_dir}, '
         f'RMSE of the learned s\' on 500 held-out state-actions of the sim\'s box against the '
         f'noise-free simulator, as a ratio to the nominal model\'s on the same set (max over seeds '
-        f'in brackets).\n\n{summary}\n\n![learning curve](learning_curve.png)\n')
+        f'in brackets); "visitable": on 500 of the box\'s state-actions the blimp can reach and stop '
+        f'from by the sim\'s own dynamics (evaluation.loop.visitable_set).\n\n{summary}\n\n'
+        f'![learning curve](learning_curve.png)\n')
     print(summary)
     return 0
