@@ -179,3 +179,26 @@ def test_the_online_experiment_writes_both_scores_and_the_flight_of_each_checkpo
     assert int(row['targets_reached']) + int(row['targets_abandoned']) >= 1
     assert 0 < float(row['saturated_share']) < 1 and row['solve_ms_mean'] == 'nan'   # the LQR: no solves
     assert 'wall contacts' in (tmp_path / 'summary.md').read_text()
+
+
+class WeightedModel:
+    """A model of s' that predicts its guard weights: what the guard changes shows in its error."""
+
+    def __init__(self, weight: float):
+        self.n_state, self.gp_weight, self.gp_mix = 2, np.full(2, weight), np.zeros((2, 2))
+
+    def predict(self, S, A):
+        return np.tile(self.gp_weight, (len(S), 1)), None
+
+
+def test_each_set_is_scored_by_the_guarded_reference_before_its_guard_is_removed():
+    from blimp_learning.apps.experiments.online import score
+
+    class Learner:
+        fitted, n_states, model = True, 2, WeightedModel(0.2)
+
+        def exact_reference(self):
+            return WeightedModel(0.5)
+    test = (np.zeros((3, 3)), np.zeros((3, 2)))
+    for learned, exact, raw in score(Learner(), [test, test]):   # RMSE against s' = 0: the weights
+        assert learned.tolist() == [0.2, 0.2] and exact.tolist() == [0.5, 0.5] and raw.tolist() == [1, 1]

@@ -56,8 +56,9 @@ def score(learner, tests: list) -> list:
     if not learner.fitted:
         return [(nan, nan, nan) for _ in tests]
     ref = learner.exact_reference()
-    raw = unguarded(ref)
-    return [(rmse(learner.model, *test), rmse(ref, *test), rmse(raw, *test)) for test in tests]
+    exact = [rmse(ref, *test) for test in tests]
+    raw = unguarded(ref)   # in place: after the guarded reference's errors
+    return [(rmse(learner.model, *test), e, rmse(raw, *test)) for test, e in zip(tests, exact, strict=True)]
 
 
 def run_once(seed: int, rule: str, duration: float, config_dir: Path, n_test: int = 500) -> list:
