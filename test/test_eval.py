@@ -37,8 +37,8 @@ RANDOM = next(name for name, r in RUNS.items() if r['rule'] == 'random')
 
 
 def recorded(path: Path) -> dict:
-    """Targets (stamp, x*), states (stamp, s) and the learner's last status, via rosbags."""
-    out = {'targets': [], 'states': [], 'status': None}
+    """Targets (stamp, x*), states (stamp, s), commands, contacts, the learner's last status, via rosbags."""
+    out = {'targets': [], 'states': [], 'status': None, 'commands': [], 'contacts': 0}
     with AnyReader([path], default_typestore=TYPESTORE) as reader:
         for conn, _, raw in reader.messages():
             m = reader.deserialize(raw, conn.msgtype)
@@ -48,6 +48,10 @@ def recorded(path: Path) -> dict:
             elif conn.topic == STATE:
                 out['states'].append((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9,
                                       m.pose.pose.position.z, m.twist.twist.linear.z))
+            elif conn.topic == '/blimp/motor_cmd':
+                out['commands'].append(m.data[m.layout.data_offset])
+            elif conn.topic == '/blimp/contact':
+                out['contacts'] += 1
             elif conn.topic == '/diagnostics':
                 for st in m.status:
                     if st.name == LEARNER_STATUS:
@@ -150,6 +154,42 @@ def test_eval_tracking_report_counts_the_recorded_targets(evaluated, name):
     status = rec['status']
     counts = f'reached {status.get("reached", 0)}, abandoned {status.get("abandoned", 0)}'
     assert counts in line.split('learner')[1]
+
+
+@pytest.mark.parametrize('name', sorted(RUNS))
+def test_eval_prints_the_flight_figures_of_the_recorded_states_commands_and_contacts(evaluated, name):
+    rec = recorded(sample(name))
+    h, a = rec['states'][:, 1], np.abs(rec['commands'])
+    line = next(x for x in evaluated[name]['out'].splitlines() if x.startswith('flight: '))
+    status = rec['status']
+    # The box is config/controller.yaml's h range, [-1, 1] m; beyond it by 5 cm counts as outside.
+    assert line.startswith(f'flight: outside the box {100 * np.mean(np.abs(h) > 1.05):.1f} % '
+                           f'(max |h| {np.abs(h).max():.2f} m), wall contacts {rec["contacts"]}; '
+                           f'targets reached {status["reached"]}, abandoned {status["abandoned"]} ')
+    assert rec['contacts'] >= 1 and 0 < np.mean(np.abs(h) > 1.05) < 0.1   # the samples touch the walls
+    assert f'saturated commands {100 * np.mean(a >= 0.999):.0f} %' in line
+    median = float(re.search(r'median ([0-9.]+) s to reach', line).group(1))
+    assert 0 < median <= yaml.safe_load(status['config'])['target_timeout']   # then abandoned
+    assert line.endswith('controller solve nan ms mean, nan ms p99')   # the LQR: no solves
+
+
+def test_the_flight_of_a_bag_falls_back_on_the_sims_contacts_and_reads_the_mpcs_solves():
+    from dataclasses import replace
+
+    from blimp_learning.bag.flight import recorded_flight
+    from blimp_learning.bag.reader import read_run
+    run = read_run(sample(IG))
+    full = recorded_flight(run, -1.0, 1.0)
+    without = replace(run, counts={k: v for k, v in run.counts.items() if k != '/blimp/contact'})
+    assert recorded_flight(without, -1.0, 1.0).contacts == full.contacts == run.counts['/blimp/contact']
+    d = run.diagnostics
+    solves = {'solve_ms_mean': '1.250', 'solve_ms_p99': '4.5'}   # the MPC's last controller status
+    mpc = replace(d, t=np.append(d.t, d.t[-1]), name=[*d.name, 'blimp_learning/controller'],
+                  level=np.append(d.level, 0), values=[*d.values, solves])
+    flight = recorded_flight(replace(run, diagnostics=mpc), -1.0, 1.0)
+    assert (flight.solve_mean, flight.solve_p99) == (1.25, 4.5)
+    assert np.isnan(full.median_reach)   # the reach times are the re-run learner's, given
+    assert recorded_flight(run, -1.0, 1.0, [3.0, 5.0, 9.0]).median_reach == 5.0
 
 
 @pytest.mark.parametrize('name', sorted(RUNS))

@@ -2,11 +2,12 @@
 
 Re-runs the learner on the bag's transitions (``rerun.rerun``), checks that it reproduces
 the recorded targets, prints the learning curve (RMSE of the next state at each active-set
-size, on the run's held-out transitions and against the noise-free sim) and the controller's
-tracking, says whether a loop topic had more than one publisher (``provenance``), and writes
-``<bag>_eval.csv`` and ``<bag>_eval.png`` beside the bag (or in ``--out``). Bad input: one
-line on stderr, exit 1. A loop recorded in a namespace is read with the /diagnostics statuses
-of that namespace's nodes only (``reader.loop_view``; the report counts those left out).
+size, on the run's held-out transitions and against the noise-free sim), the controller's
+tracking and the flight's figures (``bag.flight``: ``blimp demo``'s ``flight:`` line), says
+whether a loop topic had more than one publisher (``provenance``), and writes ``<bag>_eval.csv``
+and ``<bag>_eval.png`` beside the bag (or in ``--out``). Bad input: one line on stderr, exit 1.
+A loop recorded in a namespace is read with the /diagnostics statuses of that namespace's nodes
+only (``reader.loop_view``; the report counts those left out).
 """
 import csv
 import logging
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from blimp_learning.bag import inference, rerun, tracking
+from blimp_learning.bag.flight import recorded_flight
 from blimp_learning.bag.provenance import provenance
 from blimp_learning.bag.reader import BagError, loop_view, open_bag, read_run
 from blimp_learning.bag.settings import (
@@ -165,6 +167,8 @@ def evaluate(bag, run_, args) -> dict:
     elif rule != configured:
         rule_note = 'inferred from the recorded targets'
     settings.learner.rule = rule
+    box = settings.controller
+    flight = recorded_flight(run_, box.x_lo[0], box.x_hi[0], rep.learner.reach_times, rep.learner.counts)
     return {'bag': bag, 'run': run_, 'settings': settings, 'transitions': tr, 'cycles_from': cycles_from,
             'rule_note': rule_note, 'seed_note': seed_note, 'sim_path': sim_path, 'rep': rep,
             'settings_from': ('the learner settings recorded in the bag' if recorded is not None
@@ -172,7 +176,7 @@ def evaluate(bag, run_, args) -> dict:
             'controller_from': ('the controller settings recorded in the bag'
                                 if recorded_controller is not None else _shown(controller_yaml)),
             'tracking': tracking.tracking(run_, settings.tolerance), 'counts': learner_counts(run_),
-            'sources': provenance(bag, run_)}
+            'sources': provenance(bag, run_), 'flight': flight}
 
 
 def _shown(path: Path) -> str:
@@ -246,6 +250,7 @@ def print_report(r: dict, out) -> None:
         w(f'; learner (reach tolerance {c.reach_tolerance:g} of the box): '
           f'reached {counts.get("reached", 0)}, abandoned {counts.get("abandoned", 0)}')
     w('\n')
+    w(f'flight: {r["flight"].line()}\n')
 
 
 def write_csv(path: Path, r: dict) -> Path:

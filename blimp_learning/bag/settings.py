@@ -33,12 +33,16 @@ class EvalError(ValueError):
 
 @dataclass
 class RunSettings:
-    """How the recorded run was configured: learner settings plus node-only periods."""
+    """How the recorded run was configured: learner settings plus node-only periods.
+
+    ``controller``: the controller's settings (its box), ``tolerance`` theirs.
+    """
 
     learner: LearnerConfig
     retrain_period: float = 2.5
     dt_tolerance: float = 0.2
     tolerance: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_TOLERANCE))
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
 
 
 def _warn(message: str) -> None:
@@ -92,11 +96,11 @@ def load_settings(learner_yaml, controller_yaml=None, rule: Optional[str] = None
         config = recorded_node_config(LearnerNodeConfig, {**values, **changes}, source)
     settings = RunSettings(config.learner_settings(), config.retrain_period, config.dt_tolerance)
     if recorded_controller is not None:
-        controller = recorded_node_config(ControllerConfig, recorded_controller,
-                                          'the recorded controller config')
-        settings.tolerance = np.asarray(controller.tolerance, dtype=float)
+        settings.controller = recorded_node_config(ControllerConfig, recorded_controller,
+                                                   'the recorded controller config')
     elif controller_yaml is not None:
-        settings.tolerance = np.asarray(controller_settings(controller_yaml).tolerance, dtype=float)
+        settings.controller = controller_settings(controller_yaml)
+    settings.tolerance = np.asarray(settings.controller.tolerance, dtype=float)
     return settings
 
 
