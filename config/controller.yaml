@@ -26,7 +26,7 @@
       recover_inset: 0.2         # m, the recovery hold lies this far inside the box
       hold_limit: 0.3            # |feed-forward| cap at the run-up and recovery holds (near hover)
       nominal_authority: 0.04    # hdot change per period at a = 1 (dt*k_T/m_eff): gain of the holds
-    controller: lqr           # lqr: the tracker above; mpc: the constrained MPC below (OSQP, blimp_learning/control/mpc.py)
+    controller: mpc           # mpc: the constrained MPC below (OSQP, blimp_learning/control/mpc.py); lqr: the tracker above
     mpc:                      # Q and R above are its stage weights; the terminal cost is their Riccati solution
       horizon: 16                # steps (4 s at dt 0.25: the blimp needs 3 s to stop from 0.3 m/s upward)
       R_delta: 0.5               # weight of the command's change per period

@@ -46,7 +46,7 @@ class ControllerConfig:
     dt: float = 0.25
     runup: RunupParams = field(default_factory=RunupParams)
     # 'lqr': LQRTracker with its run-up phases; 'mpc': the constrained MPC (control.mpc, mpc.<field>).
-    controller: str = 'lqr'
+    controller: str = 'mpc'
     mpc: MPCParams = field(default_factory=MPCParams)
     # Wall s between looks at the publishers of the state and the learner's topics; 0: off.
     source_check_period: float = 1.0

@@ -12,17 +12,17 @@ rosbag2_bagfile_information:
       "most_at_once": 1, "more_than_one": []}, "/clock": {"nodes": ["/blimp_sim_node"],
       "most_at_once": 1, "more_than_one": []}, "/diagnostics": {"nodes": ["/blimp_controller_node",
       "/blimp_learner_node", "/blimp_sim_node"], "most_at_once": 3, "more_than_one":
-      [[14.25, 122.75000000000001]]}}'
+      [[15.000000000000002, 122.75000000000001]]}}'
   duration:
     nanoseconds: 122750000000
   files:
   - duration:
       nanoseconds: 122750000000
-    message_count: 1697
+    message_count: 1695
     path: sim_ig.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1697
+  message_count: 1695
   relative_file_paths:
   - sim_ig.mcap
   ros_distro: rosbags
@@ -122,7 +122,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 2
+  - message_count: 0
     topic_metadata:
       name: /blimp/contact
       offered_qos_profiles:

@@ -12,17 +12,17 @@ rosbag2_bagfile_information:
       "most_at_once": 1, "more_than_one": []}, "/clock": {"nodes": ["/blimp_sim_node"],
       "most_at_once": 1, "more_than_one": []}, "/diagnostics": {"nodes": ["/blimp_controller_node",
       "/blimp_learner_node", "/blimp_sim_node"], "most_at_once": 3, "more_than_one":
-      [[16.75, 122.75000000000001]]}}'
+      [[15.000000000000002, 122.75000000000001]]}}'
   duration:
     nanoseconds: 122750000000
   files:
   - duration:
       nanoseconds: 122750000000
-    message_count: 1696
+    message_count: 1699
     path: sim_random.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1696
+  message_count: 1699
   relative_file_paths:
   - sim_random.mcap
   ros_distro: rosbags
@@ -53,7 +53,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 491
+  - message_count: 492
     topic_metadata:
       name: /blimp/motor_cmd
       offered_qos_profiles:
@@ -122,7 +122,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 2
+  - message_count: 1
     topic_metadata:
       name: /blimp/contact
       offered_qos_profiles:
@@ -168,7 +168,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 72
+  - message_count: 75
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:
