@@ -43,15 +43,16 @@ class Peer:
         self.node.create_subscription(Float64MultiArray, '/blimp/motor_cmd',
                                       lambda m: self.commands.append(list(m.data)), STATE_QOS)
 
-    def send_model(self, seq, s_star, a_star, A=A, B=B, f=None, t=None):
+    def send_model(self, seq, s_star, a_star, A=A, B=B, f=None, t=None, f_ends=None, braking=None):
         f = A @ s_star + B @ a_star if f is None else f
         t = self.node.get_clock().now().nanoseconds * 1e-9 if t is None else t
         self.target.publish(msgs.target_to_msg(t, seq, s_star, a_star))
-        self.jac.publish(msgs.jacobians_to_msg(t, seq, DT, A, B, f))
+        self.jac.publish(msgs.jacobians_to_msg(t, seq, DT, A, B, f, f_ends, braking))
 
 
 def start(graph, params=None, **more):
-    overrides = [Parameter(k, value=v) for k, v in {**(params or {}), **more}.items()]
+    """The controller node (the LQR tracker unless ``controller`` is given: most tests here are its)."""
+    overrides = [Parameter(k, value=v) for k, v in {'controller': 'lqr', **(params or {}), **more}.items()]
     ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=overrides))
     peer = Peer(graph)
     assert graph.spin_until(lambda: peer.state.get_subscription_count() > 0
@@ -209,7 +210,7 @@ def test_a_params_file_with_a_run_up_setting_under_its_old_name_is_refused(graph
 EDITS = {'Q': [4.0, 1.0, 1.0, 2.0], 'R': [0.5], 'tolerance': [0.1, 0.2], 'x_lo': [-0.8, -0.5, -1.0],
          'safe_command': 0.1, 'model_timeout': 4.0, 'runup.scale': 2.0, 'runup.min_speed': 0.2,
          'runup.margin': 0.1, 'runup.tolerance': [0.2, 0.15], 'runup.recover_inset': 0.3,
-         'runup.hold_limit': 0.5, 'runup.nominal_authority': 0.05}
+         'runup.hold_limit': 0.5, 'runup.nominal_authority': 0.05, 'controller': 'lqr'}
 
 
 def numpy_loop(controller=None, **learner):
@@ -224,7 +225,8 @@ def test_the_numpy_loop_reads_the_controller_yaml_as_the_node_does(graph, tmp_pa
         str(path), 'blimp_controller_node')))
     loop = numpy_loop(controller_settings(path))
     assert loop.controller == ctrl.config
-    for name in ('Q', 'R', 'tolerance', 'params', 'dt', 'box_lo', 'box_hi', 'K_hold'):
+    assert type(loop.tracker) is type(ctrl.tracker)    # the MPC by default, the LQR tracker as edited
+    for name in ('Q', 'R', 'tolerance', 'params', 'dt', 'box_lo', 'box_hi') + (('K_hold',) if edit else ()):
         np.testing.assert_equal(getattr(loop.tracker, name), getattr(ctrl.tracker, name), err_msg=name)
     for name in ('lo', 'hi', 'safe_command', 'model_timeout'):
         np.testing.assert_equal(getattr(loop.supervisor, name), getattr(ctrl.supervisor, name), err_msg=name)
@@ -234,8 +236,10 @@ def test_the_numpy_loop_reads_the_controller_yaml_as_the_node_does(graph, tmp_pa
 
 
 def test_a_run_up_setting_in_the_controller_yaml_changes_the_numpy_loops_tracker(tmp_path):
-    path = edited_config(tmp_path, {'controller.yaml': {'runup.scale': 3.0}}) / 'controller.yaml'
-    edited, default = numpy_loop(controller_settings(path)).tracker, numpy_loop().tracker
+    edits = {'runup.scale': 3.0, 'controller': 'lqr'}
+    path = edited_config(tmp_path, {'controller.yaml': edits}) / 'controller.yaml'
+    edited = numpy_loop(controller_settings(path)).tracker
+    default = numpy_loop(ControllerConfig(controller='lqr')).tracker
     assert edited.params.scale == 3.0 and default.params.scale == 1.5
     # The same model of a target at speed: the run-up distance grows with the scale.
     model = (np.array([[1.0, 0.25], [0.0, 0.99]]), np.array([0.0, 0.04]), np.array([0.1, 0.4]),
@@ -272,3 +276,18 @@ def test_the_numpy_loop_refuses_a_controller_dt_other_than_the_learners():
     with pytest.raises(ValueError, match='^parameter dt: '):
         numpy_loop(ControllerConfig(dt=0.2))
     assert numpy_loop(ControllerConfig(dt=0.2), dt=0.2).tracker.dt == 0.2
+
+
+def test_the_default_mpc_plans_by_the_action_ends_and_the_braking_it_receives(graph):
+    ctrl, peer = start(graph, controller='mpc')
+    s_star, a_star = np.array([0.6, 0.25]), np.array([0.9])
+    f = A @ s_star + B @ a_star
+    ends = np.array([f + B[:, 0] * (-1.0 - 0.9) * 0.6, f + B[:, 0] * 0.1])   # the weaker reverse thrust
+    peer.send_model(5, s_star, a_star, f=f, f_ends=ends, braking=[0.08, 0.15])
+    assert graph.spin_until(lambda: ctrl.model_seq == 5, 10)
+    law = ctrl.tracker.law
+    assert law.braking.tolist() == [0.08, 0.15]
+    np.testing.assert_allclose(law.B_lo, 0.6 * B)       # the secant down to a_min
+    np.testing.assert_allclose(law.B_hi, B)
+    a = step(graph, peer, [0.3, 0.45])                  # fast below it: brakes, inside the envelope
+    assert -1.0 <= a < a_star[0] and ctrl.tracker.counts['solved'] == 1

@@ -166,11 +166,12 @@ def test_eval_prints_the_flight_figures_of_the_recorded_states_commands_and_cont
     assert line.startswith(f'flight: outside the box {100 * np.mean(np.abs(h) > 1.05):.1f} % '
                            f'(max |h| {np.abs(h).max():.2f} m), wall contacts {rec["contacts"]}; '
                            f'targets reached {status["reached"]}, abandoned {status["abandoned"]} ')
-    assert rec['contacts'] >= 1 and 0 < np.mean(np.abs(h) > 1.05) < 0.1   # the samples touch the walls
+    assert rec['contacts'] <= 2 and np.mean(np.abs(h) > 1.05) < 0.05   # the MPC's flights: inside, or nearly
     assert f'saturated commands {100 * np.mean(a >= 0.999):.0f} %' in line
     median = float(re.search(r'median ([0-9.]+) s to reach', line).group(1))
     assert 0 < median <= yaml.safe_load(status['config'])['target_timeout']   # then abandoned
-    assert line.endswith('controller solve nan ms mean, nan ms p99')   # the LQR: no solves
+    solve = re.search(r'controller solve ([0-9.]+) ms mean, ([0-9.]+) ms p99$', line)   # the MPC's
+    assert solve and 0 < float(solve.group(1)) <= float(solve.group(2))
 
 
 def test_the_flight_of_a_bag_falls_back_on_the_sims_contacts_and_reads_the_mpcs_solves():

@@ -64,36 +64,20 @@ def test_the_set_leaves_out_fast_states_near_the_walls_that_the_uniform_one_has(
     assert np.abs(X[:, 1]).max() < 0.5 < np.abs(U[:, 1]).max()
 
 
-def test_braking_with_the_sim_stops_every_row_inside_the_box_and_not_every_uniform_one(sets):
-    """viable's stop: one period at ḣ*, then full thrust against it (docs/architecture.md §6).
+def test_braking_with_the_sim_after_the_rows_own_step_stops_every_row_near_the_box(sets):
+    """viable's stop (docs/architecture.md §6): the transition a* at s*, then full thrust against ḣ'.
 
     Flown with the sim itself, period by period, every visitable row stops within 2 cm of the
-    box (the discrete periods and the motor's lag at the switch: 1.7 cm at most over seeds 0-8),
-    where a fifth of the uniform rows run 2 cm or more past it.
-    """
-    model, (U, _), (X, _) = sets
-
-    def stop_after_one_period_at_hdot_star(Z):
-        S, A = Z[:, :2], Z[:, 2:]
-        ahead = S + np.column_stack([S[:, 1] * model.dt, np.zeros(len(S))])
-        return braked_extreme(model, model.full_state(ahead, A))
-    assert beyond_box(stop_after_one_period_at_hdot_star(X)).max() < 0.02
-    assert np.mean(beyond_box(stop_after_one_period_at_hdot_star(U)) >= 0.02) > 0.15
-
-
-def test_from_the_rows_own_next_state_the_blimp_brakes_within_8_cm_of_the_box(sets):
-    """The transition itself, then the braking: viable brakes from ḣ*, the step at a* ends at ḣ'.
-
-    A target accelerating toward a wall (a* = 0.87 at ḣ* = 0.18 m/s ends its period at 0.21)
-    stops past the box by up to 7.8 cm over seeds 0-8, inside the walls at ±1.1 m.
+    box (the discrete periods and the motor's lag at the switch), where a fifth of the uniform
+    rows run 2 cm or more past it.
     """
     model, (U, _), (X, _) = sets
 
     def stop_from_s_next(Z):
         S, A = Z[:, :2], Z[:, 2:]
         return braked_extreme(model, model.step(model.full_state(S, A), A, noise_free=True))
-    assert beyond_box(stop_from_s_next(X)).max() < 0.08
-    assert np.mean(beyond_box(stop_from_s_next(U)) >= 0.08) > 0.05
+    assert beyond_box(stop_from_s_next(X)).max() < 0.02
+    assert np.mean(beyond_box(stop_from_s_next(U)) >= 0.02) > 0.15
 
 
 class SteppedSim:
@@ -177,7 +161,8 @@ def test_the_online_experiment_writes_both_scores_and_the_flight_of_each_checkpo
     assert np.all(np.isfinite(box + visitable)) and box != visitable
     assert 0 <= float(row['outside_share']) <= 1 and 0 < float(row['max_abs_h']) < 1.2
     assert int(row['targets_reached']) + int(row['targets_abandoned']) >= 1
-    assert 0 < float(row['saturated_share']) < 1 and row['solve_ms_mean'] == 'nan'   # the LQR: no solves
+    assert 0 < float(row['saturated_share']) < 1
+    assert 0 < float(row['solve_ms_mean']) <= float(row['solve_ms_p99'])   # the MPC's solves
     assert 'wall contacts' in (tmp_path / 'summary.md').read_text()
 
 

@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 
+from blimp_learning.control.config import ControllerConfig
 from blimp_learning.evaluation.loop import ClosedLoop, held_out_set, rmse
 from blimp_learning.online.config import LearnerConfig, renamed_settings
 from blimp_learning.online.learner import OnlineLearner
@@ -10,11 +11,11 @@ from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 
 
-def loop(seed=0, **cfg):
+def loop(seed=0, controller=None, **cfg):
     model = BlimpHeave.realistic()
     sim = Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0))
     config = LearnerConfig(seed=seed, noise_floor=0.01, n_candidates=500, **cfg)
-    return ClosedLoop(sim, config, test=held_out_set(model, 200, seed=5))
+    return ClosedLoop(sim, config, controller, test=held_out_set(model, 200, seed=5))
 
 
 def test_closed_loop_grows_the_active_set_and_is_reproducible():
@@ -312,7 +313,9 @@ def test_h_learns_from_the_matched_residual():
     np.testing.assert_allclose(P @ B0, B0)                   # a command error is all matched
     np.testing.assert_allclose(P @ np.array([0.04, -0.0049]), 0.0, atol=1e-15)   # the orthogonal part is not
     # in flight: h's own residual is mostly noise, its matched one (dt/2 x ḣ's) is borne out
-    lp = loop(seed=1, rule='paper', length_floor=0.3)
+    # The LQR tracker's flight: h's matched residual and its weight move with what is flown (the
+    # MPC's, seed 1: matched at 120 s with weight 0.30, not at 240 s, again at 300 s).
+    lp = loop(seed=1, controller=ControllerConfig(controller='lqr'), rule='paper', length_floor=0.3)
     lp.run(240.0)   # viable targets fly slower: at 120 s h's weight was still 0 (0.36 at 240 s)
     report = lp.record.reports[-1]
     assert report.gp_matched[0] and report.gp_weight[0] > 0.3
@@ -323,7 +326,10 @@ def test_a_lift_step_is_detected_and_the_learner_starts_over_from_what_was_flown
     from blimp_learning.online.learner import CHANGE_KEEP
     # config/learner.yaml's length floor: without it the GP absorbs the step where it flies
     # within a cycle or two; a threshold below the default makes it fire in this short flight.
-    lp = loop(seed=1, rule='paper', length_floor=0.3, change_threshold=4.0)
+    # The LQR tracker's flight: the MPC's (seed 1) raises one alarm in the steady 300 s at this
+    # lowered threshold.
+    lp = loop(seed=1, controller=ControllerConfig(controller='lqr'), rule='paper', length_floor=0.3,
+              change_threshold=4.0)
     learner = lp.learner
     lp.run(300.0)   # the detector is armed after change.WARMUP_BLOCKS blocks of transitions
     assert learner.counts['change_detected'] == 0       # steady flight: no alarm

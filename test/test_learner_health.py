@@ -83,7 +83,7 @@ def test_a_model_worse_than_the_nominal_one_on_its_held_out_check_is_a_problem()
     # data: active conditions on the active set alone and has no guard: the model it published
     # was 7x worse than the nominal one (issue 27). With the guard it never is.
     loop = flight_loop(0, {}, {'data': 'active'})
-    loop.run(150.0)
+    loop.run(300.0)   # the MPC's smoother flight: first worse at 262.5 s (the LQR tracker's: before 150 s)
     worse = [r for r in loop.record.reports if r.problem]
     assert worse and worse[0].problem.startswith('the published model is worse than the nominal one on its '
                                                  'held-out check (RMSE per output')

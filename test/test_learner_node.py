@@ -10,7 +10,9 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning.evaluation.loop import ClosedLoop
+from blimp_learning.online import viable
 from blimp_learning.online.config import LearnerConfig
+from blimp_learning.online.viable import published_predict
 from blimp_learning.ros import msgs
 from blimp_learning.ros.learner_node import LearnerNode
 from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS, ConfigError
@@ -87,7 +89,8 @@ def test_resumes_from_a_saved_model_and_late_joiners_get_the_latched_target(grap
     assert graph.spin_until(lambda: learner.last_publication is not None, 20)
     driver = Driver(graph)                  # joins after the publication
     assert graph.spin_until(lambda: driver.targets and driver.jacobians, 10)
-    (_, seq_t, s_star, a_star), (_, seq_j, dt, A, B, f) = driver.targets[-1], driver.jacobians[-1]
+    (_, seq_t, s_star, a_star), (_, seq_j, dt, A, B, f, f_ends, braking) = (driver.targets[-1],
+                                                                      driver.jacobians[-1])
     f_model = learner.learner.model.predict(s_star, a_star)[0]
     np.testing.assert_allclose(f, f_model, atol=1e-9)
     assert seq_t == seq_j and dt == 0.25
@@ -95,6 +98,12 @@ def test_resumes_from_a_saved_model_and_late_joiners_get_the_latched_target(grap
     np.testing.assert_allclose(A, A2, atol=1e-9)
     np.testing.assert_allclose(B, B2, atol=1e-9)
     assert B[1, 0] > 0                      # more thrust, more upward speed
+    # The action's ends are the model's s' at a = ±1; the braking is viable.braking's, at the box's h edges.
+    ends = learner.learner.model.predict(np.repeat(s_star[None], 2, axis=0), np.array([[-1.0], [1.0]]))[0]
+    np.testing.assert_allclose(f_ends, ends, atol=1e-9)
+    predict = published_predict(learner.learner.model)
+    np.testing.assert_allclose(braking, viable.braking(predict, -1.0, 1.0, -1.0, 1.0, 0.25), atol=1e-9)
+    assert np.all(braking > 0)
 
 
 def test_saves_on_close(graph, tmp_path):

@@ -5,8 +5,9 @@ import control
 import numpy as np
 import pytest
 
+from blimp_learning.control.linear import min_time
 from blimp_learning.control.lqr import ModelRejected
-from blimp_learning.control.mpc import MPCTracker, min_time, time_summary
+from blimp_learning.control.mpc import MPCTracker, time_summary
 from blimp_learning.control.mpc_params import MPCParams
 from blimp_learning.control.supervisor import Supervisor
 from blimp_sim.dynamics import BlimpHeave

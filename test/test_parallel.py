@@ -2,11 +2,14 @@
 
 The online experiment through the nodes, flown serially in this process, in a spawn-context
 process pool (``--jobs 2``) and on a Dask LocalCluster (``--backend dask``, the pip extra
-"cluster", in requirements-dev.txt): byte-identical runs.csv. Flights are short (20 s): what is
+"cluster", in requirements-dev.txt): the same runs.csv, byte for byte but for the MPC's solve
+times (wall time, in two columns). Flights are short (20 s): what is
 compared is the flights' independence, not learning. (``blimp experiment settings`` and
 bench_soak.py hand their flights to the same ``run_flights``; each worker's start-up, ~5 s
 here, is why they are not flown here as well.)
 """
+import csv
+import io
 import os
 
 import pytest
@@ -17,16 +20,28 @@ from blimp_learning.apps.experiments import parallel
 ONLINE = ['experiment', 'online', '--seeds', '2', '--rules', 'paper', '--duration', '20']
 
 
+TIMED = ('solve_ms_mean', 'solve_ms_p99')
+
+
+def without_timing(data: bytes) -> list:
+    """runs.csv's rows with the solve-time cells blanked (checked to be positive numbers)."""
+    rows = list(csv.DictReader(io.StringIO(data.decode())))
+    for row in rows:
+        assert all(float(row[k]) > 0 for k in TIMED), row
+        row.update({k: '' for k in TIMED})
+    return rows
+
+
 @pytest.fixture(scope='module')
 def serial_online(tmp_path_factory):
     out = tmp_path_factory.mktemp('online_serial')
     assert main([*ONLINE, '--out', str(out)]) == 0
-    return (out / 'runs.csv').read_bytes()
+    return without_timing((out / 'runs.csv').read_bytes())
 
 
 def test_online_with_two_jobs_writes_the_serial_runs_csv(serial_online, tmp_path, capsys):
     assert main([*ONLINE, '--jobs', '2', '--out', str(tmp_path)]) == 0
-    assert (tmp_path / 'runs.csv').read_bytes() == serial_online
+    assert without_timing((tmp_path / 'runs.csv').read_bytes()) == serial_online
     err = capsys.readouterr().err
     assert '[1/2] seed' in err and '[2/2] seed' in err     # a progress line per finished flight
 
@@ -35,7 +50,7 @@ def test_online_on_a_dask_local_cluster_writes_the_serial_runs_csv(serial_online
     pytest.importorskip('dask.distributed',
                         reason='the cluster extra: pip install -r requirements-cluster.txt')
     assert main([*ONLINE, '--jobs', '2', '--backend', 'dask', '--out', str(tmp_path)]) == 0
-    assert (tmp_path / 'runs.csv').read_bytes() == serial_online
+    assert without_timing((tmp_path / 'runs.csv').read_bytes()) == serial_online
 
 
 def _domain(_):

@@ -128,11 +128,13 @@ def test_replayed_bag_reproduces_the_recorded_learner(graph, name):
     rec = run.jacobians
     assert jac.shape[0] == len(rec.t)
     n = rec.A.shape[1]
-    M = jac[:, 4:].reshape(len(jac), n, -1)
+    M = jac[:, 6:].reshape(len(jac), n, -1)   # with the action's ends: [A | B | f* | s'(a_min) | s'(a_max)]
     np.testing.assert_array_equal(jac[:, 2], rec.model_seq)
-    np.testing.assert_allclose(M[:, :, -1], rec.f, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(M[:, :, n + 1], rec.f, rtol=0, atol=1e-6)
     np.testing.assert_allclose(M[:, :, :n], rec.A, rtol=0, atol=1e-5)
-    np.testing.assert_allclose(M[:, :, n:-1], rec.B, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(M[:, :, n:n + 1], rec.B, rtol=0, atol=1e-5)
+    np.testing.assert_allclose(M[:, :, n + 2:].transpose(0, 2, 1), rec.f_ends, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(jac[:, 4:6], rec.braking, rtol=0, atol=1e-6)
     nll_mine = [float(s['nll']) for s in got['status']]
     nll_rec = [float(s['nll']) for s in recorded]
     np.testing.assert_allclose(nll_mine, nll_rec, rtol=1e-6, atol=1e-6, equal_nan=True)

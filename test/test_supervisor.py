@@ -116,7 +116,8 @@ def feed(graph, ctrl, peer, t, s, pub):
     if pub is not None:
         n = ctrl.counts['received_jacobians']
         peer.target.publish(msgs.target_to_msg(t, pub.model_seq, pub.s_star, pub.a_star))
-        peer.jac.publish(msgs.jacobians_to_msg(t, pub.model_seq, DT, pub.A, pub.B, pub.f))
+        peer.jac.publish(msgs.jacobians_to_msg(t, pub.model_seq, DT, pub.A, pub.B, pub.f, pub.f_ends,
+                                               pub.braking))
         assert graph.spin_until(lambda: ctrl.counts['received_jacobians'] == n + 1
                                 and ctrl.counts['received_target'] == n + 1, 10)
     n = len(peer.commands)

@@ -57,7 +57,7 @@ import osqp
 import scipy.sparse as sp
 
 from blimp_learning.control.envelope import TANGENTS, stoppable, tangent_rows
-from blimp_learning.control.linear import controllable
+from blimp_learning.control.linear import controllable, min_time
 from blimp_learning.control.mpc_params import SOLVER_FIELDS, MPCParams
 
 SECANT_MIN_SPAN = 0.05   # |a_end − a*| below which the tangent B stands for the secant
@@ -80,18 +80,6 @@ class MPCModel:
     B_hi: np.ndarray     # (2, 1) secant from a* up to a_max
     f_ends: Optional[np.ndarray] = None    # (2, 2) the model's s' at (s*, a_min), (s*, a_max)
     braking: Optional[np.ndarray] = None   # (2,) [m/s²] toward the ceiling, the floor: the envelope
-
-
-def min_time(h0: float, v0: float, h1: float, v1: float, accel: float) -> float:
-    """Minimum time [s] from (h0, v0) to (h1, v1) of ḧ = u, |u| ≤ accel (bang-bang, one switch)."""
-    best = math.inf
-    for u in ((accel, -accel) if accel > 0 else ()):
-        vm2 = u * (h1 - h0) + 0.5 * (v0 * v0 + v1 * v1)   # speed² at the switch
-        for vm in ((math.sqrt(vm2), -math.sqrt(vm2)) if vm2 >= 0 else ()):
-            t1, t2 = (vm - v0) / u, (vm - v1) / u
-            if t1 >= -1e-12 and t2 >= -1e-12:
-                best = min(best, t1 + t2)
-    return best
 
 
 def time_summary(times) -> Tuple[float, float]:

@@ -4,6 +4,7 @@ from dataclasses import dataclass
 
 REFERENCES = ('arrival', 'every_step')
 #: Settings OSQP takes after setup; a change of any other field rebuilds the QP.
+MAX_HORIZON = 200   # steps (50 s at 0.25 s); the QP's matrices are built dense
 SOLVER_FIELDS = ('max_iter', 'time_limit', 'eps_abs', 'eps_rel', 'warm_start')
 
 
@@ -41,7 +42,8 @@ class MPCParams:
             return isinstance(v, (int, float)) and math.isfinite(v) and v >= 0
 
         checks = [
-            ('horizon', isinstance(self.horizon, int) and self.horizon >= 2, 'must be an integer >= 2'),
+            ('horizon', isinstance(self.horizon, int) and 2 <= self.horizon <= MAX_HORIZON,
+             f'must be an integer in [2, {MAX_HORIZON}] (the QP grows with its square)'),
             ('R_delta', non_negative(self.R_delta), 'must be finite and non-negative'),
             ('slack_weight', positive(self.slack_weight), 'must be positive and finite'),
             ('reference', self.reference in REFERENCES, f'must be one of {list(REFERENCES)}'),

@@ -106,6 +106,7 @@ class LoopRecord:
     fit_seconds: List[float] = field(default_factory=list)
     commands: List[float] = field(default_factory=list)
     h: List[float] = field(default_factory=list)               # the observed height at each step
+    hdot: List[float] = field(default_factory=list)            # and speed
     reports: List[CycleReport] = field(default_factory=list)
     publications: List[Tuple[float, Publication]] = field(default_factory=list)   # (t, what was sent)
 
@@ -172,6 +173,7 @@ class ClosedLoop:
         self.pairer.on_command(a)
         self.record.commands.append(float(a[0]))
         self.record.h.append(float(s[0]))
+        self.record.hdot.append(float(s[1]))
         self.sim.step(a)
         if self.sim.last_step_touched:
             self.pairer.on_contact(self.sim.t)
