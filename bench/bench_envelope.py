@@ -32,6 +32,13 @@ def fly(seed: int, blimp: dict, controller: str, duration: float) -> tuple:
     return (loop.summary(), *ratios, loop)
 
 
+def solve_cell(summaries) -> str:
+    """'mean / p99' [ms] of the flights' solves, the worst p99; 'none' for the LQR tracker (no solves)."""
+    mean = [x.solve_mean for x in summaries if np.isfinite(x.solve_mean)]
+    p99 = [x.solve_p99 for x in summaries if np.isfinite(x.solve_p99)]
+    return f'{np.mean(mean):.2f} / {max(p99):.2f}' if mean else 'none'
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--seeds', type=int, default=4)
@@ -71,8 +78,7 @@ def main() -> None:
                      f'{reached}/{ended} ({100 * reached / max(ended, 1):.0f} %)',
                      f'{np.nanmedian([x.median_reach for x in s]):.1f}',
                      f'{100 * np.mean([x.saturated for x in s]):.0f} %',
-                     f'{np.nanmean([x.solve_mean for x in s]):.2f} / '
-                     f'{np.nanmax([x.solve_p99 for x in s]):.2f}',
+                     solve_cell(s),
                      f'{err[:, 0].mean():.2f} ({err[:, 0].max():.2f})',
                      f'{err[:, 1].mean():.2f} ({err[:, 1].max():.2f})',
                      f'{visit[:, 0].mean():.2f} ({visit[:, 0].max():.2f})',
