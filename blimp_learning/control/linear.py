@@ -15,6 +15,7 @@ def controllable(A: np.ndarray, B: np.ndarray) -> bool:
 
 def min_time(h0: float, v0: float, h1: float, v1: float, accel: float) -> float:
     """Minimum time [s] from (h0, v0) to (h1, v1) of ḧ = u, |u| ≤ accel (bang-bang, one switch)."""
+    h0, v0, h1, v1 = (float(x) for x in (h0, v0, h1, v1))   # Python floats: a far-off state gives inf quietly
     best = math.inf
     for u in ((accel, -accel) if accel > 0 else ()):
         vm2 = u * (h1 - h0) + 0.5 * (v0 * v0 + v1 * v1)   # speed² at the switch
