@@ -256,8 +256,9 @@ def test_guard_weight_keeps_noise_out_and_lets_a_real_residual_in():
 def cross_validated_guard(learner):
     """The guard's weights, residual mix and held-out error ÷ nominal recomputed by brute force:
     each fold's GP residual from a copy of the model conditioned (exact) or downdated (sparse)
-    without that fold, then per output the candidate residual (own, matched) whose weight removes
-    more squared error, and the squared error left of the nominal model's."""
+    without that fold, then per output the matched residual unless the own one leaves less squared
+    error by guard_z standard errors of the paired differences, and the squared error left of the
+    nominal model's."""
     import copy
 
     from blimp_learning.online.guard import GUARD_FOLDS, GUARD_WINDOW, guard_weight, matched_residual
@@ -282,12 +283,25 @@ def cross_validated_guard(learner):
         for row in (np.eye(2)[i], matched_residual(learner.config.prior()[1])[i]):
             d = delta @ row
             w = guard_weight(list(zip(d, r[:, i], strict=True)), learner.config.guard_z)
-            best.append((np.sum(r[:, i] ** 2) - np.sum((r[:, i] - w * d) ** 2), w, row))
-        pick = best[1] if best[1][0] > best[0][0] else best[0]
+            best.append(((r[:, i] - w * d) ** 2, w, row))
+        diff = best[1][0] - best[0][0]        # matched's squared errors less own's, row by row
+        own_wins = diff.mean() > learner.config.guard_z * np.std(diff, ddof=1) / np.sqrt(diff.size)
+        pick = best[0] if own_wins else best[1]
         weights.append(pick[1])
         mix.append(pick[2])
         ratio.append(np.sum((r[:, i] - pick[1] * (delta @ pick[2])) ** 2) / np.sum(r[:, i] ** 2))
     return np.array(weights), np.array(mix), np.array(ratio)
+
+
+def test_the_own_residual_replaces_the_matched_one_only_on_significant_evidence():
+    from blimp_learning.online.guard import better
+    rng = np.random.default_rng(0)
+    noise = rng.normal(0.0, 0.01, 400)                 # se of the mean: 0.0005
+    assert not better(noise - noise.mean() + 0.0002, 1.0)    # own a little better: not by 1 se
+    assert better(noise - noise.mean() + 0.002, 1.0)         # by 4 se
+    assert not better(noise - noise.mean() + 0.002, 5.0)     # not by 5
+    assert not better(noise - noise.mean() - 0.002, 1.0)     # matched better
+    assert not better(np.array([1.0]), 1.0)                  # one row: no evidence
 
 
 @pytest.mark.parametrize('exact_max', [300, 60])

@@ -7,9 +7,12 @@ r = s' − (A0 s + B0 a), per output. The least-squares weight β̂ = Σδr / Σ
 data bear out; the model uses the residual scaled by w = clip(β̂ − guard_z·se(β̂), 0, 1). A weight
 w ≤ β̂ lowers the expected squared error below the nominal model's whenever β̂ > 0 (the error is
 quadratic in w with its minimum at β̂), so an output the GP does not improve stays nominal, and one
-it improves moves to the GP as the evidence grows. Each output may use instead the residual that
-enters through the actuators (``matched_residual``), whichever removes more held-out squared
-error. The current posterior is cross-validated, not each transition scored by the model of its
+it improves moves to the GP as the evidence grows. Each output uses the residual that enters
+through the actuators (``matched_residual``, the physical prior) unless its own residual leaves
+less held-out squared error by guard_z standard errors (``better``): the flight's own held-out
+rows cannot see extrapolation, and an own h residual chosen by the larger removed error was 2x
+the nominal error on the box where the matched one was 0.67x (architecture §5). The current
+posterior is cross-validated, not each transition scored by the model of its
 time: those models' errors held ḣ's weight down, at 1.2-1.3x the error of the unguarded model at
 60 and 120 s (docs/results/settings/guard).
 """
@@ -47,12 +50,6 @@ def unguarded(model):
     return model
 
 
-def error_removed(pairs, w: float) -> float:
-    """Squared error of the observed residuals r the weighted GP residual w·δ removes: w(2Σδr − wΣδ²)."""
-    d, r = np.asarray(pairs, dtype=float).T
-    return float(w * (2 * d @ r - w * d @ d))
-
-
 def matched_residual(B0: np.ndarray) -> np.ndarray:
     """The projection B0 B0⁺ (n, n) of the GP's residuals onto the nominal actuator directions.
 
@@ -78,10 +75,10 @@ def guard_weights(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray, B0: np.nd
                   gp_held_out: np.ndarray = None) -> tuple:
     """(gp_weight (n,), gp_mix (n, n)) from the blocked cross-validation of ``model``'s posterior.
 
-    Rows S, A, S1 are the posterior's newest transitions (at most GUARD_WINDOW). Per output, of
-    its own GP residual and the matched one (``matched_residual``), the one whose guard weight
-    removes more of the squared error on the held-out transitions. ``gp_held_out``: ``held_out``
-    of these rows, if already computed.
+    Rows S, A, S1 are the posterior's newest transitions (at most GUARD_WINDOW). Per output, the
+    matched GP residual (``matched_residual``) at its guard weight, or its own residual if that
+    leaves less squared error on the held-out transitions by z standard errors (``better``).
+    ``gp_held_out``: ``held_out`` of these rows, if already computed.
     """
     n = S.shape[1]
     weight, mix = np.zeros(n), np.eye(n)
@@ -92,14 +89,21 @@ def guard_weights(model, S: np.ndarray, A: np.ndarray, S1: np.ndarray, B0: np.nd
     delta, r = gp - nominal, S1 - nominal
     own, matched = np.eye(n), matched_residual(B0)
     for i in range(n):
-        removed = -np.inf
-        for row in (own[i], matched[i]):   # own first: it wins a tie
+        candidates = []
+        for row in (matched[i], own[i]):
             pairs = np.column_stack([delta @ row, r[:, i]])
             w = guard_weight(pairs, z)
-            gain = error_removed(pairs, w)
-            if gain > removed:
-                removed, weight[i], mix[i] = gain, w, row
+            candidates.append((w, row, (r[:, i] - w * (delta @ row)) ** 2))
+        (w_m, row_m, e_m), (w_o, row_o, e_o) = candidates
+        weight[i], mix[i] = (w_o, row_o) if better(e_m - e_o, z) else (w_m, row_m)
     return weight, mix
+
+
+def better(d: np.ndarray, z: float) -> bool:
+    """Whether the paired error differences d (matched − own, squared) favour own by z standard errors."""
+    if len(d) < 2:
+        return False
+    return float(d.mean() - z * d.std(ddof=1) / np.sqrt(len(d))) > 0
 
 
 def held_out_rmse(gp_held_out: np.ndarray, nominal: np.ndarray, S1: np.ndarray, weight: np.ndarray,

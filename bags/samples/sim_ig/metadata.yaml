@@ -53,7 +53,7 @@ rosbag2_bagfile_information:
       type: nav_msgs/msg/Odometry
       type_description_hash: 
         RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0
-  - message_count: 491
+  - message_count: 492
     topic_metadata:
       name: /blimp/motor_cmd
       offered_qos_profiles:
@@ -168,7 +168,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 73
+  - message_count: 72
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:

@@ -18,11 +18,11 @@ rosbag2_bagfile_information:
   files:
   - duration:
       nanoseconds: 122750000000
-    message_count: 1699
+    message_count: 1695
     path: sim_random.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1699
+  message_count: 1695
   relative_file_paths:
   - sim_random.mcap
   ros_distro: rosbags
@@ -122,7 +122,7 @@ rosbag2_bagfile_information:
       type: std_msgs/msg/Float64MultiArray
       type_description_hash: 
         RIHS01_1025ddc6b9552d191f89ef1a8d2f60f3d373e28b283d8891ddcc974e8c55397f
-  - message_count: 1
+  - message_count: 0
     topic_metadata:
       name: /blimp/contact
       offered_qos_profiles:
@@ -168,7 +168,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 75
+  - message_count: 72
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:
