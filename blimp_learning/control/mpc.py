@@ -25,7 +25,7 @@ braking (contract.jacobians_fields):
 
 Measured in the numpy loop (bench_envelope: 4 seeds x both blimps, 300 s): the ceiling contacts
 were all braking too late from ḣ = 0.3-0.45 m/s; with the ends, the envelope and the learner's
-viable test from the asked transition's end they fell from 9 to 3 per 8 flights.
+viable test from the asked transition's end they fell from 9 to 1 per 8 flights.
 
 * Target at rest (|ḣ*| ≤ ``min_speed``): W_k = Q, W_N = the discrete Riccati solution of
   (A, B, Q, R), a_ref = LQRTracker's feed-forward a* + B⁺(s* − f*): with no constraint active
