@@ -3,7 +3,7 @@ import numpy as np
 
 from blimp_learning.apps.experiments.settings import flight_loop
 from blimp_learning.online.targets import viable_mask
-from blimp_learning.online.viable import KAPPA, published_predict, viable
+from blimp_learning.online.viable import KAPPA, braking, published_predict, viable
 
 DT = 0.25
 
@@ -89,3 +89,18 @@ def test_no_target_outside_the_viable_set_is_ever_published():
             assert viable_mask(predict, learner.config, x, learner.lo, learner.hi)[0], (loop.sim.t, x)
             published += 1
     assert published > 40 and loop.learner.counts['reached'] > 5
+
+
+def test_a_weaker_alternative_mean_counts_and_braking_is_the_authority_at_the_walls():
+    predict = constant_authority(0.04, 0.04)
+    X = np.column_stack([np.linspace(-1, 1, 201), np.full(201, 0.3), np.zeros(201)])
+    strong = viable(predict, X, -1.0, 1.0, DT)
+    weak_reverse = constant_authority(0.04, 0.024)
+    predict.alternative = lambda S, A: weak_reverse(S, A)[0]   # the full GP: weaker reverse thrust
+    cautious = viable(predict, X, -1.0, 1.0, DT)
+    assert cautious.sum() < strong.sum() and not np.any(cautious & ~strong)
+    # braking from rest: toward the ceiling by a_min (the weaker, alternative, reverse), the floor by a_max
+    np.testing.assert_allclose(braking(predict, -1.0, 1.0, -1.0, 1.0, DT), [0.024 / DT, 0.04 / DT])
+    # KAPPA standard deviations come off it
+    np.testing.assert_allclose(braking(constant_authority(0.04, 0.04, sigma=0.004), -1.0, 1.0, -1.0, 1.0, DT),
+                               [(0.04 - KAPPA * 0.004) / DT] * 2)

@@ -54,9 +54,10 @@ def published_predict(model) -> Callable:
     """``predict(S, A) -> (mean, var)`` of the published model: the guard's mean, mix δ's variance.
 
     The variance is the GP residual's whatever the guard's weight w: the guard decides which mean
-    is published, not how far the blimp is known (with w², measured, a nominal-weighted model
-    early in the flight judged the realistic blimp to brake at 0.15 m/s², it brakes at 0.084).
-    Its ``alternative`` mean (``weakest``) is the model with its full GP residual.
+    is published, not how far the blimp is known. Its ``alternative`` mean (``weakest``) is the
+    model with its full GP residual. (Early in a flight neither helps much: at 24 s of seed 0 the
+    model still judged the realistic blimp to brake at 0.15 m/s², it brakes at 0.084: the one
+    contact of that flight's kind is the nominal model's optimism, which only data corrects.)
     """
     def predict(S, A):
         mean, var = model.predict(S, A)
