@@ -208,7 +208,8 @@ class MPCTracker:
         row, k = 9 * N, np.arange(N)
         if braking is None:    # no envelope: its rows stay in the pattern, empty
             return M
-        for sign, c in ((1.0, self._envelope(braking)[0]), (-1.0, self._envelope(braking)[2])):
+        c_ceiling, _, c_floor, _ = self._envelope(braking)
+        for sign, c in ((1.0, c_ceiling), (-1.0, c_floor)):
             for cj in c:
                 M[row + k, 2 * k + 1], M[row + k, 2 * k] = sign, sign * cj
                 M[row + k, 3 * N + 2 * k + 1] = -1.0
@@ -255,19 +256,20 @@ class MPCTracker:
             raise ModelRejected('model has non-finite values')
         if not controllable(A, B):
             raise ModelRejected('(A, B) is not controllable')
-        sides, B_plan = [B, B], B
+        if not all(np.all(np.isfinite(np.asarray(v, dtype=float))) for v in (f_ends, braking)
+                   if v is not None):
+            raise ModelRejected('the action\'s ends or the braking are not finite')
+        sides, B_plan, span = [B, B], B, self.a_max - self.a_min
         if f_ends is not None:   # the secants; the ends' mean slope: terminal cost, feed-forward, α
             f_ends = np.asarray(f_ends, dtype=float).reshape(2, 2)
-            B_plan = ((f_ends[1] - f_ends[0]) / (self.a_max - self.a_min)).reshape(2, 1)
+            B_plan = ((f_ends[1] - f_ends[0]) / span).reshape(2, 1)
             for i, a_end in enumerate((self.a_min, self.a_max)):
                 secant = ((f_ends[i] - f) / (a_end - a_star[0])).reshape(2, 1)
                 if abs(a_end - a_star[0]) >= SECANT_MIN_SPAN and secant[1, 0] * B[1, 0] > 0:
                     sides[i] = secant   # else B: a secant against the thrust's sign is no model to plan by
         if braking is not None:
             braking = np.asarray(braking, dtype=float).reshape(2)
-        if not all(np.all(np.isfinite(v)) for v in (*sides, braking if braking is not None else 0.0)):
-            raise ModelRejected('the action\'s ends or the braking are not finite')
-        if not controllable(A, B_plan):
+        if B_plan is not B and not controllable(A, B_plan):
             raise ModelRejected('(A, B) by the action\'s ends is not controllable')
         try:
             P = np.asarray(control.dare(A, B_plan, self.Q, np.array([[self.R]]))[0], dtype=float)
@@ -278,7 +280,6 @@ class MPCTracker:
         at_speed = abs(s_star[1]) > self.params.min_speed
         u_ff = float(a_star[0] + (np.linalg.pinv(B_plan) @ (s_star - f))[0])
         a_ref = float(np.clip(a_star[0] if at_speed else u_ff, self.a_min, self.a_max))
-        span = self.a_max - self.a_min
         accel = float(abs(B_plan[1, 0]) * span / (2 * self.dt * self.params.arrival_scale))
         law = MPCModel(A, B, f, s_star, a_star, 0.5 * (P + P.T), a_ref, at_speed, accel, *sides, f_ends,
                        braking)
