@@ -129,6 +129,12 @@ JACOBIAN_OFFSET = 4   # [stamp.sec, stamp.nanosec, model_seq, dt]
 #: With the action's ends (one action): [.., dt, braking toward the ceiling, toward the floor],
 #: then [A | B | f* | s'(a_min) | s'(a_max)] (``jacobian_ends``).
 JACOBIAN_ENDS_OFFSET = 6
+JACOBIAN_BRAKING = slice(4, JACOBIAN_ENDS_OFFSET)   # where the wider form's header holds the braking
+
+
+def jacobian_trailing_columns(offset: int) -> int:
+    """The columns after [A | B]: f*, and in the wider form (data_offset 6) the action's two ends."""
+    return 3 if offset == JACOBIAN_ENDS_OFFSET else 1
 MODEL_MAP_ENCODING = 'rgb8'
 
 Dims = Sequence[Tuple[str, int, int]]   # MultiArrayDimension (label, size, stride), outermost first
@@ -282,7 +288,7 @@ def check_jacobians_layout(dims: Dims, offset: int, size: int, n_states: int, n_
     if offset != JACOBIAN_OFFSET and not ends:
         raise ValueError(f'jacobians: data_offset {offset}, expected {JACOBIAN_OFFSET} '
                          f'(or {JACOBIAN_ENDS_OFFSET} with the action\'s ends, one action)')
-    rows, cols = n_states, n_states + n_actions + (3 if ends else 1)
+    rows, cols = n_states, n_states + n_actions + jacobian_trailing_columns(offset)
     if tuple(map(tuple, dims)) != (('rows', rows, rows * cols), ('cols', cols, cols)):
         raise ValueError(f'jacobians: layout must be rows={rows}, cols={cols} with strides')
     if size != offset + rows * cols:
@@ -308,4 +314,4 @@ def jacobian_ends(offset: int, data, n_states: int = 2):
         return None, None
     data = np.asarray(data, dtype=float)
     M = data[offset:].reshape(n_states, -1)
-    return M[:, -2:].T.copy(), data[4:6].copy()
+    return M[:, -2:].T.copy(), data[JACOBIAN_BRAKING].copy()

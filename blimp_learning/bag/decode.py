@@ -210,7 +210,7 @@ def _target_start(dims, offset: int, size: int) -> int:
 def _jacobians_start(dims, offset: int, size: int) -> int:
     if len(dims) != 2:
         raise ValueError('jacobians: layout must have rows and cols')
-    n, n_actions = dims[0][1], dims[1][1] - dims[0][1] - (3 if offset == JACOBIAN_ENDS_OFFSET else 1)
+    n, n_actions = dims[0][1], dims[1][1] - dims[0][1] - contract.jacobian_trailing_columns(offset)
     if n_actions < 1:
         raise ValueError('jacobians: too few columns')
     contract.check_jacobians_layout(dims, offset, size, n, n_actions)
@@ -256,9 +256,9 @@ def decode_jacobians(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[Jacobians, int
     data, rows = data[ok], rows[ok]
     M = data[:, offset:].reshape(-1, n, cols)
     ends = offset == JACOBIAN_ENDS_OFFSET
-    m = cols - n - (3 if ends else 1)
+    m = cols - n - contract.jacobian_trailing_columns(offset)
     f_ends = M[:, :, -2:].transpose(0, 2, 1) if ends else np.full((len(M), 2, n), np.nan)
-    braking = data[:, 4:6] if ends else np.full((len(M), 2), np.nan)
+    braking = data[:, contract.JACOBIAN_BRAKING] if ends else np.full((len(M), 2), np.nan)
     return (Jacobians(t_ns[rows] * 1e-9, data[:, 0] + data[:, 1] * 1e-9, data[:, 2].astype(np.int64),
                       data[:, 3], M[:, :, :n], M[:, :, n:n + m], M[:, :, n + m], f_ends, braking),
             bad + int((~ok).sum()))

@@ -16,8 +16,8 @@ class Publication:
     A: np.ndarray
     B: np.ndarray
     f: np.ndarray
-    f_ends: Optional[np.ndarray] = None    # (2, n) s' at (s*, a_min), (s*, a_max), pessimistic
-    braking: Optional[np.ndarray] = None   # (2,) [m/s²] from rest at the ceiling, at the floor
+    f_ends: Optional[np.ndarray] = None    # (2, n) the published mean s' at (s*, a_min), (s*, a_max)
+    braking: Optional[np.ndarray] = None   # (2,) [m/s²] from rest at the ceiling, at the floor, pessimistic
 
 
 @dataclass
