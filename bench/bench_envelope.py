@@ -16,7 +16,6 @@ import numpy as np
 from blimp_learning.apps.experiments.settings import BLIMPS, flight_loop
 from blimp_learning.evaluation.loop import held_out_set, nominal_rmse, rmse, visitable_set
 from blimp_learning.evaluation.room_figure import room_figure
-from blimp_learning.online.viable import published_predict
 
 
 def fly(seed: int, blimp: dict, controller: str, duration: float) -> tuple:
@@ -54,10 +53,9 @@ def main() -> None:
         loop = fly(0, BLIMPS[name], controller, args.duration)[-1]
         targets = np.array([np.concatenate([p.s_star, p.a_star]) for _, p in loop.record.publications])
         states = np.column_stack([loop.record.h, loop.record.hdot])
-        learner = loop.learner
         title = f'{name} blimp, {controller}, seed 0, {args.duration:g} s: the viable set of the final model'
-        print(room_figure(args.figure, published_predict(learner.model), learner.lo, learner.hi,
-                          learner.config.dt, states, targets, title=title))
+        walls = (loop.sim.model.h_min, loop.sim.model.h_max)
+        print(room_figure(args.figure, loop.learner, states, targets, walls, title=title))
         return
     if not args.no_header:
         print('| blimp | controller | outside > 5 cm (max over seeds) | max abs h | contacts (total) | '

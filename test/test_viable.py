@@ -2,8 +2,9 @@
 import numpy as np
 
 from blimp_learning.apps.experiments.settings import flight_loop
+from blimp_learning.online.linearise import model_predict
 from blimp_learning.online.targets import viable_mask
-from blimp_learning.online.viable import KAPPA, braking, published_predict, viable
+from blimp_learning.online.viable import KAPPA, braking, viable
 
 DT = 0.25
 
@@ -77,15 +78,13 @@ def test_no_target_outside_the_viable_set_is_ever_published():
     loop = flight_loop(seed=2, blimp={})
     learner, published = loop.learner, 0
 
-    def nominal(S, A):
-        return learner.config.nominal(S, A), np.zeros((len(S), 2))
     while loop.sim.t < 150.0:
         n = len(loop.record.publications)
         loop.step()
         if len(loop.record.publications) > n:
             _, pub = loop.record.publications[-1]
             x = np.concatenate([pub.s_star, pub.a_star])[None]
-            predict = published_predict(learner.model) if learner.fitted else nominal
+            predict = model_predict(learner.model, learner.fitted, learner.config)
             assert viable_mask(predict, learner.config, x, learner.lo, learner.hi)[0], (loop.sim.t, x)
             published += 1
     assert published > 40 and loop.learner.counts['reached'] > 5

@@ -186,16 +186,12 @@ def draw(values: np.ndarray, lo, hi, size: int = 128, points: Optional[np.ndarra
 
 def viable_grid(learner, a_star, n: int = VIABLE_GRID) -> np.ndarray:
     """(n, n) bool: the lattice states at which, with a*, the learner may ask for a target (online/viable)."""
+    from blimp_learning.online.linearise import model_predict
     from blimp_learning.online.targets import viable_mask
-    from blimp_learning.online.viable import published_predict
     lo, hi = learner.lo, learner.hi
     S = grid_states(lo, hi, n)
     X = np.hstack([S, np.broadcast_to(np.ravel(a_star), (S.shape[0], np.size(a_star)))])
-    if learner.fitted:
-        predict = published_predict(learner.model)
-    else:
-        def predict(S, A):
-            return learner.config.nominal(S, A), np.zeros((len(S), S.shape[1]))
+    predict = model_predict(learner.model, learner.fitted, learner.config)
     return viable_mask(predict, learner.config, X, lo, hi).reshape(n, n)
 
 
