@@ -87,12 +87,17 @@ class FlightLog:
         return True
 
     def summary(self, learner, controller, tracker) -> FlightSummary:
-        """The FlightSummary of the flight so far (``summarise_flight``).
+        """The FlightSummary of the flight so far (``loop_flight``)."""
+        return loop_flight(self.h, self.commands, self.simulation.contacts, learner, controller, tracker)
 
-        The box of the ``controller``'s settings (ControllerConfig), the sim's wall contacts, the
-        ``learner``'s (OnlineLearner) targets and the ``tracker``'s solve times.
-        """
-        c = learner.counts
-        return summarise_flight(self.h, self.commands, controller.x_lo[0], controller.x_hi[0],
-                                self.simulation.contacts, c['reached'], c['abandoned'], learner.reach_times,
-                                getattr(tracker, 'solve_times', ()))
+
+def loop_flight(h: Sequence[float], commands: Sequence[float], contacts: int, learner, controller,
+                tracker) -> FlightSummary:
+    """The FlightSummary of a simulated flight (``summarise_flight``), the numpy loop's or the nodes'.
+
+    The box of the ``controller``'s settings (ControllerConfig), the sim's wall ``contacts``, the
+    ``learner``'s (OnlineLearner) targets and the ``tracker``'s solve times (none for the LQR).
+    """
+    c = learner.counts
+    return summarise_flight(h, commands, controller.x_lo[0], controller.x_hi[0], contacts, c['reached'],
+                            c['abandoned'], learner.reach_times, getattr(tracker, 'solve_times', ()))

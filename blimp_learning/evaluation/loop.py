@@ -13,7 +13,7 @@ import numpy as np
 from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import LQRTracker
 from blimp_learning.control.supervisor import Supervisor
-from blimp_learning.evaluation.flight import FlightSummary, summarise_flight
+from blimp_learning.evaluation.flight import FlightSummary, loop_flight
 from blimp_learning.evaluation.metrics import rms_error
 from blimp_learning.online.config import LearnerConfig
 from blimp_learning.online.learner import OnlineLearner
@@ -179,11 +179,10 @@ class ClosedLoop:
             self.pairer.on_contact(self.sim.t)
 
     def summary(self) -> FlightSummary:
-        """How the flight so far went (``flight.summarise_flight``): box, walls, targets, motor, solves."""
-        c, box = self.learner.counts, self.controller
-        return summarise_flight(self.record.h, self.record.commands, box.x_lo[0], box.x_hi[0],
-                                getattr(self.sim, 'contacts', 0), c['reached'], c['abandoned'],
-                                self.learner.reach_times, getattr(self.tracker, 'solve_times', ()))
+        """How the flight so far went (``flight.loop_flight``): box, walls, targets, motor, solves."""
+        r = self.record
+        return loop_flight(r.h, r.commands, getattr(self.sim, 'contacts', 0), self.learner, self.controller,
+                           self.tracker)
 
     def run(self, duration: float) -> LoopRecord:
         """Step for ``duration`` sim seconds; return the record."""
