@@ -15,8 +15,9 @@ import time
 import numpy as np
 
 from blimp_learning.control.lqr import LQRTracker
-from blimp_learning.control.mpc import MPCTracker, time_summary
+from blimp_learning.control.mpc import MPCTracker
 from blimp_learning.control.mpc_params import MPCParams
+from blimp_learning.control.qp import time_summary
 from blimp_sim.dynamics import BlimpHeave
 
 WALL, PERIODS, N_TARGETS, SEEDS = 1.1, 40, 80, (0, 1, 2)

@@ -28,7 +28,7 @@
       nominal_authority: 0.04    # hdot change per period at a = 1 (dt*k_T/m_eff): gain of the holds
     controller: mpc           # mpc: the constrained MPC below (OSQP, blimp_learning/control/mpc.py); lqr: the tracker above
     mpc:                      # Q and R above are its stage weights; the terminal cost is their Riccati solution
-      horizon: 16                # steps (4 s at dt 0.25: the blimp needs 3 s to stop from 0.3 m/s upward)
+      horizon: 40                # steps (10 s at dt 0.25: stop, run up across the room, arrive; 16 steps put off run-ups, 61 % vs 84 % reached)
       R_delta: 0.5               # weight of the command's change per period
       slack_weight: 1000.0       # per m (or m/s) and its square the plan leaves the box [x_lo, x_hi]
       reference: arrival         # targets at speed: arrival (s* at the planned arrival) or every_step

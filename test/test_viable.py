@@ -47,15 +47,31 @@ def test_the_stopping_test_agrees_with_braking_period_by_period():
     mask = viable(predict, X, -1.0, 1.0, DT)
     run_up = X[:, 0] - np.sign(X[:, 1]) * X[:, 1] ** 2 / (2 * np.where(X[:, 1] >= 0, up, down) / DT)
     stops = np.array([stop_height(h, v, a, up, down) for h, v, a in X])
-    inside = (np.minimum(run_up, stops) >= -1.0) & (np.maximum(run_up, stops) <= 1.0)
+    from_s_star = np.array([stop_height(h, v, -np.sign(v), up, down) for h, v, _ in X])  # the MPC's envelope
+    inside = (np.minimum(run_up, stops) >= -1.0) & (np.maximum(run_up, stops) <= 1.0) \
+        & (np.abs(from_s_star) <= 1.0)
     # The continuous stopping distance against the discrete one: they differ only at the edge.
-    near_edge = (np.abs(np.abs(stops) - 1.0) < 0.05) | (np.abs(np.abs(run_up) - 1.0) < 0.05)
+    near_edge = (np.abs(np.abs(stops) - 1.0) < 0.05) | (np.abs(np.abs(run_up) - 1.0) < 0.05) \
+        | (np.abs(np.abs(from_s_star) - 1.0) < 0.05)
     assert np.all(mask[~near_edge] == inside[~near_edge])
     assert 0.2 < mask.mean() < 0.8
     # Upward targets need more room above them than downward ones need below (weaker braking).
     fast = np.abs(X[:, 1]) > 0.4
     up_high, down_low = fast & (X[:, 1] > 0) & (X[:, 0] > 0), fast & (X[:, 1] < 0) & (X[:, 0] < 0)
     assert mask[up_high].mean() < mask[down_low].mean()
+
+
+def test_a_target_the_mpc_envelope_forbids_is_not_viable_even_when_it_could_stop_where_it_is():
+    def weak_near_the_ceiling(S, A):   # the reverse thrust halves above h = 0.8: β 0.16 → 0.08 m/s²
+        mean, var = constant_authority(0.04, 0.04)(S, A)
+        mean[:, 1] -= np.where((S[:, 0] >= 0.8) & (A[:, 0] < 0), 0.02 * A[:, 0], 0.0)
+        return mean, var
+    X = np.array([[0.3, 0.4, -1.0], [0.3, 0.3, -1.0]])
+    # braking at 0.16 from s' = (0.4, 0.36) stops at 0.8: the old test passed both; the MPC's
+    # envelope (β at the ceiling, 0.08) allows 0.33 m/s at h = 0.3: it never arrives at the first
+    np.testing.assert_allclose(braking(weak_near_the_ceiling, -1.0, 1.0, -1.0, 1.0, DT), [0.08, 0.16])
+    assert viable(weak_near_the_ceiling, X, -1.0, 1.0, DT).tolist() == [False, True]
+    assert viable(constant_authority(0.04, 0.04), X, -1.0, 1.0, DT).tolist() == [True, True]
 
 
 def test_uncertainty_shrinks_the_viable_set():

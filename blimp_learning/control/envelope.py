@@ -32,12 +32,15 @@ def tangent_rows(beta: Optional[float], edge: float) -> Tuple[np.ndarray, np.nda
     return c, g / 2 + c * edge
 
 
-def stoppable(s: Sequence[float], braking: Optional[Sequence[float]], h_lo: float, h_hi: float) -> bool:
-    """Whether s = [h, ḣ] lies in [h_lo, h_hi] and in the envelope of ``braking`` (ceiling, floor)."""
-    h, v = float(s[0]), float(s[1])
-    if not h_lo <= h <= h_hi:
-        return False
-    if braking is None:
-        return True
-    beta, room = (braking[0], h_hi - h) if v > 0 else (braking[1], h - h_lo)
-    return v * v <= 2.0 * max(float(beta), MIN_BRAKING) * room
+def stoppable(s, braking: Optional[Sequence[float]], h_lo: float, h_hi: float):
+    """Whether s = [h, ḣ] lies in [h_lo, h_hi] and in the envelope of ``braking`` (ceiling, floor).
+
+    A bool, or for the rows of S (n, 2) a mask (n,).
+    """
+    S = np.asarray(s, dtype=float)
+    h, v = S[..., 0], S[..., 1]
+    ok = (h >= h_lo) & (h <= h_hi)
+    if braking is not None:
+        beta = np.maximum(np.where(v > 0, braking[0], braking[1]), MIN_BRAKING)
+        ok &= v * v <= 2.0 * beta * np.where(v > 0, h_hi - h, h - h_lo)
+    return bool(ok) if S.ndim == 1 else ok

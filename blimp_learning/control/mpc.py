@@ -4,7 +4,7 @@ The learner publishes, at its target x* = [s*, a*], the discrete model
 s' ≈ f* + A (s − s*) + B (a − a*) (state s = [h, ḣ], action a). Every period the tracker
 solves, with OSQP, over states s_1..s_N, actions a_0..a_{N−1} and slacks e_1..e_N:
 
-    min  Σ_k (s_k − s*)ᵀ W_k (s_k − s*) + R (a_k − a_ref)² + R_Δ (a_k − a_{k−1})² + ρ Σ_k 1ᵀ(e_k + e_k²)
+    min  Σ_k (s_k − s*)ᵀ W_k (s_k − s*) + R_k (a_k − a_ref)² + R_Δ (a_k − a_{k−1})² + ρ Σ_k 1ᵀ(e_k + e_k²)
     s.t. s_{k+1} = f* + A (s_k − s*) + B (a_k − a*),   a_min ≤ a_k ≤ a_max,
          lo − e_k ≤ s_k ≤ hi + e_k,   e_k ≥ 0
 
@@ -31,8 +31,11 @@ viable test from the asked transition's end they fell from 9 to 1 per 8 flights.
   (A, B, Q, R), a_ref = LQRTracker's feed-forward a* + B⁺(s* − f*): with no constraint active
   the first action is the LQR law.
 * Target at speed: s* is no fixed point. ``reference='arrival'`` weighs s* at one step only,
-  the planned arrival k_a, with ``arrival_weight``·diag(1/tolerance²); elsewhere only the box
-  and R (a − a*)² act, so the plan runs up, passes s* and brakes for the box. k_a starts at
+  the planned arrival k_a, with ``arrival_weight``·diag(1/tolerance²), and R (a − a*)² only on
+  a_{k_a}, the action asked at s*; elsewhere only R_Δ, the box and the envelope act, so the plan
+  runs up at full thrust, passes s* and brakes for the box. (R on every step made the plan put
+  off its run-up, period after period, until the target timed out: measured, numpy loop, 4
+  seeds x both blimps, horizon 40: 51-77 % of the targets reached, 84 % without it.) k_a starts at
   ⌈T/dt⌉, T the minimum time of a double integrator of acceleration
   α = |B_ḣ|(a_max − a_min)/(2·dt·``arrival_scale``) from s to s*; it counts down while the plan
   arrives within tolerance, else slips a period (to at most N: a target out of reach within the
@@ -59,6 +62,7 @@ import scipy.sparse as sp
 from blimp_learning.control.envelope import TANGENTS, stoppable, tangent_rows
 from blimp_learning.control.linear import controllable, min_time
 from blimp_learning.control.mpc_params import SOLVER_FIELDS, MPCParams
+from blimp_learning.control.qp import pattern, status_name, time_summary
 
 SECANT_MIN_SPAN = 0.05   # |a_end − a*| below which the tangent B stands for the secant
 
@@ -80,27 +84,6 @@ class MPCModel:
     B_hi: np.ndarray     # (2, 1) secant from a* up to a_max
     f_ends: Optional[np.ndarray] = None    # (2, 2) the model's s' at (s*, a_min), (s*, a_max)
     braking: Optional[np.ndarray] = None   # (2,) [m/s²] toward the ceiling, the floor: the envelope
-
-
-def time_summary(times) -> Tuple[float, float]:
-    """(mean, p99) of a sequence of durations, in their unit; (nan, nan) if empty."""
-    t = np.asarray(times, dtype=float)
-    return (float(t.mean()), float(np.percentile(t, 99))) if t.size else (math.nan, math.nan)
-
-
-def _status_name(status_val: int) -> str:
-    try:
-        return osqp.SolverStatus(status_val).name.removeprefix('OSQP_').lower()
-    except ValueError:
-        return f'status_{status_val}'
-
-
-def _pattern(mask: np.ndarray) -> tuple:
-    """(rows, cols, indptr, shape) of the CSC nonzeros of ``mask``: the fixed sparsity pattern."""
-    csc = sp.csc_matrix(mask != 0)
-    csc.sort_indices()
-    cols = np.repeat(np.arange(mask.shape[1]), np.diff(csc.indptr))
-    return csc.indices.copy(), cols, csc.indptr.copy(), mask.shape
 
 
 class MPCTracker:
@@ -163,9 +146,9 @@ class MPCTracker:
         N = self.N   # variables z = [s_1..s_N | a_0..a_{N−1} | e_1..e_N]
         self._n_rows = 9 * N + 2 * len(TANGENTS) * N
         self._iS, self._iU, self._iE = slice(0, 2 * N), slice(2 * N, 3 * N), slice(3 * N, 5 * N)
-        self._P_pattern = _pattern(np.triu(self._hessian([np.ones((2, 2))] * N, 1.0)))
+        self._P_pattern = pattern(np.triu(self._hessian([np.ones((2, 2))] * N, 1.0)))
         ones = np.ones((2, 1))
-        self._A_pattern = _pattern(self._constraint_matrix(ones @ ones.T, [ones] * N, np.ones(2)))
+        self._A_pattern = pattern(self._constraint_matrix(ones @ ones.T, [ones] * N, np.ones(2)))
         self._solver, self._weights_key, self._sides = None, None, None
         if self.plan is not None and self.plan.size != N:
             self.plan = None
@@ -175,14 +158,15 @@ class MPCTracker:
 
     # --- the QP's matrices: dense, gathered at the fixed sparsity pattern ------------------------
 
-    def _hessian(self, W, R_delta: float) -> np.ndarray:
-        """OSQP's P (twice the cost's quadratic form) for the state weights W_1..W_N."""
+    def _hessian(self, W, R_delta: float, r=None) -> np.ndarray:
+        """OSQP's P (twice the cost's quadratic form) for the state weights W_1..W_N, action weights r."""
         N = self.N
         H = np.zeros((5 * N, 5 * N))
         for k in range(N):
             H[2 * k:2 * k + 2, 2 * k:2 * k + 2] = W[k]
         iu, ie = np.arange(2 * N, 3 * N), np.arange(3 * N, 5 * N)
-        H[iu, iu] = self.R + R_delta * np.r_[np.full(N - 1, 2.0), 1.0]   # a_k in two Δ terms, a_{N−1} in one
+        r = np.full(N, self.R) if r is None else r
+        H[iu, iu] = r + R_delta * np.r_[np.full(N - 1, 2.0), 1.0]   # a_k in two Δ terms, a_{N−1} in one
         H[iu[1:], iu[:-1]] = H[iu[:-1], iu[1:]] = -R_delta
         H[ie, ie] = self.params.slack_weight
         return 2.0 * H
@@ -231,6 +215,15 @@ class MPCTracker:
             self.arrival = int(np.clip(math.ceil(T / self.dt - 1e-9), 1, N)) if math.isfinite(T) else N
         Wa = self.params.arrival_weight * np.diag(1.0 / self.tolerance ** 2)
         return [Wa if k == self.arrival else np.zeros((2, 2)) for k in range(1, N + 1)], self.arrival
+
+    def _action_weights(self, k_a: int) -> np.ndarray:
+        """R per planned action: R everywhere, or at speed (k_a > 0) only on a_{k_a}, the action at s*."""
+        if not k_a:
+            return np.full(self.N, self.R)
+        r = np.zeros(self.N)
+        if k_a < self.N:
+            r[k_a] = self.R
+        return r
 
     # --- the tracker's interface -------------------------------------------------------------------
 
@@ -335,8 +328,9 @@ class MPCTracker:
         t0 = time.perf_counter()
         W, k_a = self._state_weights(s)
         update = {}
+        r = self._action_weights(k_a)
         if k_a != self._weights_key:             # a refactorisation: only when the weights move
-            update['Px'] = self._hessian(W, p.R_delta)[self._P_pattern[0], self._P_pattern[1]]
+            update['Px'] = self._hessian(W, p.R_delta, r)[self._P_pattern[0], self._P_pattern[1]]
             self._weights_key = k_a
         sides = self._guess_sides(a_prev)
         Bs = [law.B_lo if lo else law.B_hi for lo in sides]
@@ -346,7 +340,7 @@ class MPCTracker:
             self._sides = sides
         q = np.zeros(5 * N)
         q[self._iS] = np.concatenate([-2.0 * w @ law.s_star for w in W])
-        q[self._iU] = -2.0 * self.R * law.a_ref
+        q[self._iU] = -2.0 * r * law.a_ref
         q[2 * N] -= 2.0 * p.R_delta * a_prev
         q[self._iE] = p.slack_weight
         rhs = np.concatenate([law.f - law.A @ law.s_star - b[:, 0] * law.a_star[0] for b in Bs])
@@ -361,7 +355,7 @@ class MPCTracker:
         res = self._solver.solve(raise_error=False)
         self.solve_times.append(time.perf_counter() - t0)
         self.iterations.append(res.info.iter)
-        status = _status_name(res.info.status_val)
+        status = status_name(res.info.status_val)
         x = None if res.x is None else np.asarray(res.x, dtype=float)
         if status != 'solved' or x is None or not np.all(np.isfinite(x)):
             self.counts[status if status != 'solved' else 'non_finite_result'] += 1

@@ -12,7 +12,8 @@ SOLVER_FIELDS = ('max_iter', 'time_limit', 'eps_abs', 'eps_rel', 'warm_start')
 class MPCParams:
     """The MPC's settings: the controller's parameters ``mpc.<field>`` (module docstring).
 
-    horizon : N steps, N·dt ≥ 3 s: the blimp needs 3 s to stop from 0.3 m/s upward, 4.5 s from 0.5.
+    horizon : N steps, N·dt ≥ 3 s: the blimp needs 3 s to stop from 0.3 m/s upward, 4.5 s from 0.5;
+        the default 10 s also holds a stop, a run-up across the room and the arrival.
     R_delta : weight of (a_k − a_{k−1})². slack_weight : ρ, linear and quadratic, per slack.
     reference : 'arrival' or 'every_step', for targets at speed; min_speed : |ḣ*| [m/s] up to
         which a target is at rest. arrival_scale : > 1 lengthens the predicted run.
@@ -20,7 +21,7 @@ class MPCParams:
     max_iter, time_limit [s], eps_abs, eps_rel, warm_start : OSQP's settings.
     """
 
-    horizon: int = 16
+    horizon: int = 40
     R_delta: float = 0.5
     slack_weight: float = 1000.0
     reference: str = 'arrival'

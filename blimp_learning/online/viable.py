@@ -10,8 +10,13 @@ model of the blimp,
    model's s' = [h', ḣ'] (KAPPA standard deviations further in the direction of motion), then
    full thrust against the motion, h' + sign(ḣ')·ḣ'² / (2 β) in the box; β is the braking
    deceleration at rest, where drag no longer helps. A target at speed with a* pushing on
-   ends faster than it started: measured in the numpy loop (MPC, realistic preset), a
-   test from ḣ* instead let 'reached' targets at 0.7 m carry the blimp to the ceiling.
+   ends faster than it started: measured in the numpy loop (MPC, realistic preset), a test
+   from ḣ* instead let 'reached' targets at 0.7 m carry the blimp to the ceiling;
+3. s* and that s' lie in the MPC's stopping envelope (``control.envelope.stoppable`` with the
+   ``braking`` the learner publishes, β at the walls): the MPC bounds every planned state by
+   it, so it never arrives at a target outside it, and withholds a* when s' leaves it
+   (measured, MPC, realistic, 2 seeds: 23 of 59 targets asked were ḣ* ≈ 0.45 m/s near h = 0,
+   beyond the envelope's 0.42 m/s; the MPC hovered until the timeout).
 
 α and β are the published model's change of ḣ over one period at a = ±1 (``weakest``: the
 weaker of the guarded and the full-GP mean, less KAPPA standard deviations of the GP residual),
@@ -24,6 +29,8 @@ and floor, which the learner publishes with its Jacobians for the MPC's stopping
 from typing import Callable
 
 import numpy as np
+
+from blimp_learning.control.envelope import stoppable
 
 KAPPA = 2.0   # standard deviations of the model's prediction taken off its authority
 
@@ -91,6 +98,7 @@ def viable(predict: Callable, X: np.ndarray, h_lo: float, h_hi: float, dt: float
     with np.errstate(divide='ignore', invalid='ignore'):
         stop = np.where(v1 == 0, 0.0, v1 ** 2 / (2 * beta))
     end = h1 + moving * stop
+    walls = braking(predict, h_lo, h_hi, -1.0, 1.0, dt)
     ok = ((v == 0) | (alpha > 0)) & ((v1 == 0) | (beta > 0)) & np.all(np.isfinite(mean), axis=1)
     return ok & (np.minimum(start, end) >= h_lo) & (np.maximum(start, end) <= h_hi) \
-        & (h >= h_lo) & (h <= h_hi)
+        & stoppable(X[:, :2], walls, h_lo, h_hi) & stoppable(np.column_stack([h1, v1]), walls, h_lo, h_hi)
