@@ -151,7 +151,7 @@ def test_the_online_experiment_writes_both_scores_and_the_flight_of_each_checkpo
 
     from blimp_learning.apps.cli import main
     from blimp_learning.apps.experiments.online import COLUMNS
-    assert main(['experiment', 'online', '--seeds', '1', '--rules', 'paper', '--duration', '20',
+    assert main(['experiment', 'online', '--seeds', '1', '--rules', 'paper', '--duration', '45',
                  '--out', str(tmp_path)]) == 0
     with open(tmp_path / 'runs.csv', newline='') as f:
         reader = csv.DictReader(f)
