@@ -80,10 +80,10 @@ def test_repeated_selection_failures_are_a_problem_with_the_reason_and_the_count
 
 
 def test_a_model_worse_than_the_nominal_one_on_its_held_out_check_is_a_problem():
-    # data: active conditions on the active set alone and has no guard: the model it published
-    # was 7x worse than the nominal one (issue 27). With the guard it never is.
-    loop = flight_loop(0, {}, {'data': 'active'})
-    loop.run(300.0)   # the MPC's smoother flight: first worse at 262.5 s (the LQR tracker's: before 150 s)
+    # guard: false publishes the GP's residual unchecked: in this flight worse than the nominal
+    # model from 10 s on (18 of 60 cycles to 150 s). With the guard it never is.
+    loop = flight_loop(0, {}, {'guard': False})
+    loop.run(30.0)
     worse = [r for r in loop.record.reports if r.problem]
     assert worse and worse[0].problem.startswith('the published model is worse than the nominal one on its '
                                                  'held-out check (RMSE per output')

@@ -257,8 +257,10 @@ class MPCTracker:
             f_ends = np.asarray(f_ends, dtype=float).reshape(2, 2)
             B_plan = ((f_ends[1] - f_ends[0]) / span).reshape(2, 1)
             for i, a_end in enumerate((self.a_min, self.a_max)):
+                if abs(a_end - a_star[0]) < SECANT_MIN_SPAN:
+                    continue
                 secant = ((f_ends[i] - f) / (a_end - a_star[0])).reshape(2, 1)
-                if abs(a_end - a_star[0]) >= SECANT_MIN_SPAN and secant[1, 0] * B[1, 0] > 0:
+                if secant[1, 0] * B[1, 0] > 0:
                     sides[i] = secant   # else B: a secant against the thrust's sign is no model to plan by
         if braking is not None:
             braking = np.asarray(braking, dtype=float).reshape(2)
