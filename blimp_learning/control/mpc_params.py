@@ -6,6 +6,10 @@ REFERENCES = ('arrival', 'every_step')
 #: Settings OSQP takes after setup; a change of any other field rebuilds the QP.
 MAX_HORIZON = 200   # steps (50 s at 0.25 s); the QP's matrices are built dense
 SOLVER_FIELDS = ('max_iter', 'time_limit', 'eps_abs', 'eps_rel', 'warm_start')
+#: [s] OSQP's time limit on sim time (the demo's lockstep graph, the numpy loop): there a solve past
+#: ``time_limit`` only made a run depend on the machine's load (the closed-loop test's two runs of
+#: one seed parted at a timed-out solve); iterations (``max_iter``) still bound it.
+SIM_TIME_LIMIT = 10.0
 
 
 @dataclass(frozen=True)

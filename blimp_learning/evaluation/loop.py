@@ -5,13 +5,14 @@ state → (pairing, learner, controller) → command → next state, with the le
 ``retrain_period`` of sim time. Used for fast online experiments (Fig. 4), tests of the
 learner's cycle and the soak; ``blimp demo`` runs the real nodes instead.
 """
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable, List, Optional, Tuple
 
 import numpy as np
 
 from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import LQRTracker
+from blimp_learning.control.mpc_params import SIM_TIME_LIMIT
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.evaluation.flight import FlightSummary, loop_flight
 from blimp_learning.evaluation.metrics import rms_error
@@ -125,6 +126,7 @@ class ClosedLoop:
     def __init__(self, simulation, config: LearnerConfig, controller: Optional[ControllerConfig] = None,
                  retrain_period: float = 2.5, test=None, dt_tolerance: float = 0.2):
         controller = (ControllerConfig() if controller is None else controller).validate()
+        controller = replace(controller, mpc=replace(controller.mpc, time_limit=SIM_TIME_LIMIT))
         if not controller.matches_dt(config.dt):
             raise ValueError(f'parameter dt: the controller\'s {controller.dt:g} s is not the learner\'s '
                              f'{config.dt:g} s (the controller would refuse every model)')

@@ -1,8 +1,8 @@
 """The demo's graph: sim, learner, controller (and recorder) in one process, lockstep on sim time.
 
 All four real nodes on one executor, the sim in lockstep publishing /clock as fast as the loop
-answers, the others on sim time with the learner's cycle inline: a run is reproducible from its
-seed. `blimp demo` and `blimp experiment online` fly through it.
+answers, the others on sim time with the learner's cycle inline and the MPC's OSQP time limit
+lifted (``mpc_params.SIM_TIME_LIMIT``): a run is reproducible from its seed. `blimp demo` and `blimp experiment online` fly through it.
 
 The executor is the SingleThreadedExecutor. rclpy's EventsExecutor (``executor='events'``)
 flew a 300 s flight in 16.5 instead of 19.4 s (bench/bench_demo.py) with the same targets, but a
@@ -22,6 +22,7 @@ def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overri
     """
     from rclpy.parameter import Parameter
 
+    from blimp_learning.control.mpc_params import SIM_TIME_LIMIT
     from blimp_learning.params.nodes import loop_warnings
     from blimp_learning.ros.controller_node import ControllerNode
     from blimp_learning.ros.learner_node import LearnerNode
@@ -45,7 +46,8 @@ def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overri
         'blimp_learner_node', 'learner.yaml', **learner_extra))
     # In lockstep a wall-clock pause is the learner's inline fit, not a stalled sim: no watchdog.
     controller = ControllerNode(context=context, parameter_overrides=params(
-        'blimp_controller_node', 'controller.yaml', state_timeout=1e9, **sim_time))
+        'blimp_controller_node', 'controller.yaml', state_timeout=1e9, **sim_time,
+        **{'mpc.time_limit': SIM_TIME_LIMIT}))
     for message in loop_warnings(learner.config, controller.config):   # files known only together
         controller.get_logger().warning(message)
     nodes = [sim, learner, controller]
