@@ -31,6 +31,8 @@
     model_output: residual       # residual (s', the GP on the residual of the model below), delta (s' − s) or next (s')
     previous_action: false       # true: the previous period's command is a model input too, x = [h, hdot, a_prev, a] (motor lag; fixed at start-up)
     viable_targets: true       # only targets the blimp can reach and stop from inside the box (online/viable.py)
+    learning: true               # false: publish the nominal model only, no fit (the baseline a practitioner flies without learning)
+    goal_timeout: 300.0          # s: a goal on blimp/goal ends this long after its newest message (0: never); NaN on the topic cancels
     prior_A: [1.0, 0.25, 0.0, 1.0]   # nominal discrete model s' = A0 s + B0 a (row-major)
     prior_B: [0.0049, 0.04]          # zero-order hold of k_T / m_eff = 0.3 / 1.9: [dt²/2, dt] times it
     noise_floor: 0.01            # lower bound of the fitted noise std: the sensor's noise

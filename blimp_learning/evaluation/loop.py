@@ -143,12 +143,23 @@ class ClosedLoop:
         """The supervised tracker."""
         return self.supervisor.tracker
 
+    def _send(self, t: float, pub: Publication) -> None:
+        """Hand a publication to the supervisor stamped ``t``, as the learner node's two messages."""
+        self.record.publications.append((t, pub))
+        self.supervisor.on_target(t, pub.model_seq, pub.s_star, pub.a_star)
+        self.supervisor.on_jacobians(t, pub.model_seq, pub.A, pub.B, pub.f, pub.f_ends, pub.braking)
+
+    def set_goal(self, z: float) -> str:
+        """The operator's goal height z [m] from now (NaN cancels), as on the goal topic; its warning."""
+        pub, warning = self.learner.set_goal(z, self.sim.t)
+        if pub is not None:
+            self._send(self.sim.t, pub)
+        return warning
+
     def _cycle(self, t: float) -> None:
         pub, report = self.learner.cycle(t)
         if pub is not None:
-            self.record.publications.append((t, pub))
-            self.supervisor.on_target(t, pub.model_seq, pub.s_star, pub.a_star)
-            self.supervisor.on_jacobians(t, pub.model_seq, pub.A, pub.B, pub.f, pub.f_ends, pub.braking)
+            self._send(t, pub)
         r = self.record
         r.t.append(t)
         r.active.append(report.active_set_size)

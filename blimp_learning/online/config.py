@@ -26,7 +26,8 @@ DATA = ('all', 'active')
 #: box, random source, buffer and model at construction and are fixed for its lifetime.
 RECONFIGURABLE = frozenset({'rule', 'targets_per_cycle', 'n_candidates', 'n_initial', 'refit_every',
                             'full_fit_growth', 'gain_threshold', 'reach_tolerance', 'target_timeout',
-                            'max_active', 'coverage_per_cycle', 'guard', 'guard_z', 'change_threshold'})
+                            'max_active', 'coverage_per_cycle', 'guard', 'guard_z', 'change_threshold',
+                            'learning', 'goal_timeout'})
 
 
 def renamed_settings(values: dict) -> dict:
@@ -85,6 +86,8 @@ class LearnerConfig:
     change_threshold: float = 6.0   # the change detector's CUSUM threshold, block std devs (0: off)
     previous_action: bool = False   # the previous period's command as a model input: x = [s, a_prev, a]
     viable_targets: bool = True     # ask only for targets the blimp can reach and stop from in the box
+    learning: bool = True           # False: publish the nominal model only (no fit; the baseline)
+    goal_timeout: float = 300.0     # s after a goal's newest message that it ends (0: never; online.goals)
 
     def validate(self) -> 'LearnerConfig':
         """Raise ValueError naming the first bad setting; return self.
@@ -130,6 +133,8 @@ class LearnerConfig:
              'must be true or false'),
             ('viable_targets', lambda: isinstance(self.viable_targets, (bool, np.bool_)),
              'must be true or false'),
+            ('learning', lambda: isinstance(self.learning, (bool, np.bool_)), 'must be true or false'),
+            ('goal_timeout', lambda: 0 <= self.goal_timeout < np.inf, 'must be finite, ≥ 0 (0: never)'),
             ('buffer_size', lambda: self.buffer_size >= 1, 'must be at least 1'),
             ('model_output', lambda: self.model_output in MODEL_OUTPUTS,
              f'must be one of {", ".join(MODEL_OUTPUTS)}'),

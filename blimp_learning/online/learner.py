@@ -25,8 +25,9 @@ from blimp_learning.gp import DynamicsModel
 from blimp_learning.online import active_set, persist
 from blimp_learning.online.change import ChangeDetector
 from blimp_learning.online.config import RECONFIGURABLE, LearnerConfig
+from blimp_learning.online.goals import Goal, goal_height, trim
 from blimp_learning.online.health import Health
-from blimp_learning.online.linearise import hover, publication
+from blimp_learning.online.linearise import hover, model_predict, publication
 from blimp_learning.online.model_update import CHANGE_KEEP, ModelUpdate
 from blimp_learning.online.previous_action import model_inputs
 from blimp_learning.online.reports import CycleReport, Publication
@@ -84,6 +85,8 @@ class OnlineLearner(ModelUpdate):
         self._hold_pub: Optional[Publication] = None
         self._last_state = np.zeros(self.n_states)   # where the blimp is: the newest s'
         self.held_out_vs_nominal = ()   # the guard's held-out squared error ÷ the nominal's, per output
+        self.goal: Optional[Goal] = None        # the operator's goal height, while one holds (online.goals)
+        self.trim = float('nan')                # the action holding the goal by the published model
 
     # --- data --------------------------------------------------------------------------------
 
@@ -126,11 +129,12 @@ class OnlineLearner(ModelUpdate):
             # The clock went back (a sim reset): time the target from now, not from the future.
             self.target_since = t
             self.counts['clock_backwards'] += 1
+        self._expire_goal(t, report)
         added = self._collect(t)
         if self.config.data == 'all':
             added = self._cover() or added
         fresh = self.config.data == 'all' and bool(self.pending)   # new transitions to condition on
-        if len(self.active) >= self.config.n_initial and (added or fresh):
+        if self.config.learning and len(self.active) >= self.config.n_initial and (added or fresh):
             self._update_model(report)
         if self.config.data == 'active':
             self.pending.clear()
@@ -140,6 +144,12 @@ class OnlineLearner(ModelUpdate):
         if self.guarded():
             report.set_guard(self.model.gp_weight, self.model.gp_mix)
             report.held_out_vs_nominal = tuple(float(e) for e in self.held_out_vs_nominal)
+        if self.goal is not None:   # learning goes on above; the goal, not a target, is flown
+            pub = self._goal_publication()
+            report.mode, report.goal_h, report.trim = 'goal', self.goal.h, self.trim
+            report.counts, report.problem = self.counts.copy(), self.health.problem()
+            report.held_out_rmse, report.nominal_held_out_rmse = self.health.held_out
+            return pub, report
         if self.target is not None and self.fitted and not viable_mask(
                 published_predict(self.model), self.config, self.target[None], self.lo, self.hi)[0]:
             self.counts['unviable_dropped'] += 1   # the model learned the blimp cannot stop from it
@@ -223,19 +233,66 @@ class OnlineLearner(ModelUpdate):
             self.model_inputs, self._last_state, report, self.retrain_period)
         if not targets and not self.converged:   # nothing viable: hover at the centre meanwhile
             self.counts['no_viable_target'] += 1
-            targets = [hover(self.model, self.fitted, self.config, self.lo, self.hi)]
+            targets = [hover(self.model, self.steers(), self.config, self.lo, self.hi)]
         return targets
 
     def _hold(self) -> Publication:
         """Hover at the centre of the box, at the model's trim action (``linearise.hover``)."""
         if self._hold_pub is None:
             self.model_seq += 1
-            self._hold_pub = self._publication(hover(self.model, self.fitted, self.config, self.lo, self.hi))
+            x = hover(self.model, self.steers(), self.config, self.lo, self.hi)
+            self._hold_pub = self._publication(x)
         return self._hold_pub
 
     def _publication(self, x: np.ndarray) -> Publication:
-        return publication(self.model_seq, self.model, self.fitted, self.config, x, self.lo, self.hi,
+        return publication(self.model_seq, self.model, self.steers(), self.config, x, self.lo, self.hi,
                            self.counts)
+
+    def steers(self) -> bool:
+        """Whether the learned model is published (fitted, and ``learning`` on), else the nominal one."""
+        return self.fitted and self.config.learning
+
+    # --- goals (online.goals) ----------------------------------------------------------------
+
+    def set_goal(self, z: float, t: float) -> tuple:
+        """The operator asks for height z at time t: (Publication at the goal or None, warning or '').
+
+        z is clipped to the box's h range (the warning says so); NaN cancels the goal (None). A
+        new goal drops the exploration target; the same height again only renews the goal's time
+        (``goal_timeout`` counts from its newest message).
+        """
+        h, warning = goal_height(z, float(self.lo[0]), float(self.hi[0]))
+        if h is None:
+            if self.goal is not None:
+                self.counts['goals_cancelled'] += 1
+            self.goal = None
+            return None, warning
+        if self.goal is None or self.goal.h != h:
+            self.counts['goals'] += 1
+            self.model_seq += 1   # a new target for the controller
+            self.queue, self.target, self.best = [], None, None
+            self.best_dist, self.reached_best = np.inf, False
+        self.goal = Goal(h, float(z), t)
+        return self._goal_publication(), warning
+
+    def _expire_goal(self, t: float, report: CycleReport) -> None:
+        timeout = self.config.goal_timeout
+        if self.goal is not None and timeout > 0 and t - self.goal.since >= timeout:
+            self.counts['goals_timed_out'] += 1
+            report.reason = f'goal {self.goal.h:g} m timed out ({timeout:g} s after its last message)'
+            self.goal = None
+
+    def _goal_publication(self) -> Publication:
+        """The linearisation at the goal's equilibrium [h_g, 0, trim], the trim by the published model."""
+        n = self.n_states
+        s_goal = np.zeros(n)
+        s_goal[0] = self.goal.h
+        a = trim(model_predict(self.model, self.steers(), self.config), self.goal.h, self.lo[n], self.hi[n])
+        if not np.isfinite(a):   # a non-finite prediction: the nominal model's trim
+            self.counts['trim_fallback'] += 1
+            a = trim(model_predict(None, False, self.config), self.goal.h, self.lo[n], self.hi[n])
+        self.trim = float(a)
+        return self._publication(np.concatenate([s_goal, [self.trim]]))
 
     # --- persistence -------------------------------------------------------------------------
 

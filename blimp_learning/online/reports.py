@@ -43,6 +43,9 @@ class CycleReport:
     held_out_rmse: tuple = ()            # per output, the published model's on its latest held-out check
     nominal_held_out_rmse: tuple = ()    # ...and the nominal model's, on the same transitions
     problem: str = ''                    # why the learner cannot learn ('' while it can: online.health)
+    mode: str = 'explore'                # 'goal' while the operator's goal holds (online.goals)
+    goal_h: float = float('nan')         # the goal height [m] in goal mode
+    trim: float = float('nan')           # the action holding it by the published model
 
     def set_guard(self, weight, mix) -> None:
         """The guard's weights (n,) and, per output, whether its residual is the matched one (mix (n, n))."""

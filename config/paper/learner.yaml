@@ -32,3 +32,5 @@
     load_path: ''                # resume from a saved learner state
     source_check_period: 1.0     # wall s between looks at the state's and command's publishers; > 1: pair nothing; 0: off
     viable_targets: false       # the paper asks for any state-action of the box (no walls)
+    learning: true               # false: publish the nominal model only, no fit (the baseline a practitioner flies without learning)
+    goal_timeout: 300.0          # s: a goal on blimp/goal ends this long after its newest message (0: never); NaN on the topic cancels
