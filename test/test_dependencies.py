@@ -16,6 +16,7 @@ OWN = {'blimp_learning', 'blimp_sim'}
 DEPENDENCY = {
     'rclpy': 'rclpy', 'ament_index_python': 'ament_index_python',
     'builtin_interfaces': 'builtin_interfaces', 'std_msgs': 'std_msgs', 'nav_msgs': 'nav_msgs',
+    'geometry_msgs': 'geometry_msgs',
     'diagnostic_msgs': 'diagnostic_msgs', 'rosgraph_msgs': 'rosgraph_msgs', 'sensor_msgs': 'sensor_msgs',
     'rcl_interfaces': 'rcl_interfaces', 'domain_coordinator': 'domain_coordinator',
     'numpy': 'python3-numpy', 'scipy': 'python3-scipy', 'matplotlib': 'python3-matplotlib',

@@ -9,7 +9,9 @@ cycle runs on a worker thread so state callbacks keep flowing during a fit; with
 reproducible. The learner state (active set and params) is saved to ``model_path`` on shutdown
 and every ``save_period``; ``load_path`` resumes from such a file. With more than one publisher
 on the state or the command (``source_watch``, every ``source_check_period``) it pairs nothing
-until one remains.
+until one remains. A goal height on blimp/goal (geometry_msgs/PointStamped, z in the state's frame;
+NaN cancels) puts the learner in goal mode (``OnlineLearner.set_goal``): it publishes the
+linearisation at the goal's equilibrium at once and every cycle, until a cancel or ``goal_timeout``.
 """
 import json
 import threading
@@ -20,6 +22,7 @@ from dataclasses import asdict, fields
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -96,6 +99,8 @@ class LearnerNode(Node):
                         if c.source_check_period > 0 else None)
         self._queued = 0                       # transitions ever queued
         self._queued_at_clean_check = 0        # of them, queued before the last look with one source each
+        self.create_subscription(PointStamped, 'blimp/goal', self.on_goal, STATE_QOS)
+        self.mode = 'explore'                  # of the last cycle or goal: what the log last said
         self.create_timer(c.retrain_period, self.on_timer)
         self.create_timer(1.0, self.maybe_save, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -185,6 +190,48 @@ class LearnerNode(Node):
             self.log.warn('rejected_transition', f'rejected so far: {dict(self.pairer.rejected)} '
                           f'(most: {reason})')
 
+    def on_goal(self, msg: PointStamped) -> None:
+        """A goal height (z; NaN cancels): flown from now, on the worker thread if the cycle runs there."""
+        self.received['goal'] += 1
+        if msg.header.frame_id not in ('', 'map'):
+            self.log.warn('goal_frame', f'goal in frame {msg.header.frame_id!r}: its z is read as the '
+                          f'height in the state\'s frame map')
+        t = self.get_clock().now().nanoseconds * 1e-9
+        if self._pool is None:
+            self._goal(float(msg.point.z), t)
+        else:   # after a running cycle, in order: the learner is one caller's
+            self._pool.submit(self._goal, float(msg.point.z), t)
+
+    def _goal(self, z: float, t: float) -> None:
+        try:
+            with self._lock:
+                before = self.learner.goal
+                pub, warning = self.learner.set_goal(z, t)
+                goal, trim = self.learner.goal, self.learner.trim
+        except Exception as exc:  # noqa: BLE001 -- never out of a callback (or lost in a future)
+            self.learner.counts['goal_failed'] += 1
+            self.get_logger().error(f'goal {z!r} failed: {exc!r}')
+            return
+        if warning:
+            self.log.warn('goal_clipped', warning)
+        if goal is None:
+            if before is not None:
+                self.get_logger().info(f'goal {before.h:g} m cancelled: exploring')
+            self.mode = 'explore'
+            return
+        if before is None or before.h != goal.h:
+            self.get_logger().info(f'goal {goal.h:g} m: trim {trim:.3f} by the '
+                                   f'{"learned" if self.learner.steers() else "nominal"} model')
+        self.mode = 'goal'
+        self._send(self.get_clock().now().nanoseconds * 1e-9, pub)
+
+    def _send(self, now: float, pub: Publication) -> None:
+        """Publish the target and the Jacobians of one publication (same model_seq and stamp)."""
+        self.last_publication = pub
+        self.target_pub.publish(msgs.target_to_msg(now, pub.model_seq, pub.s_star, pub.a_star))
+        self.jac_pub.publish(msgs.jacobians_to_msg(now, pub.model_seq, self.config.dt, pub.A, pub.B,
+                                                   pub.f, pub.f_ends, pub.braking))
+
     def on_timer(self) -> None:
         """Run one learner cycle, inline or on the worker thread (skipped if one is running)."""
         t = self.get_clock().now().nanoseconds * 1e-9
@@ -219,10 +266,10 @@ class LearnerNode(Node):
             self.best_gain = report.best_gain
         now = self.get_clock().now().nanoseconds * 1e-9
         if pub is not None:
-            self.last_publication = pub
-            self.target_pub.publish(msgs.target_to_msg(now, pub.model_seq, pub.s_star, pub.a_star))
-            self.jac_pub.publish(msgs.jacobians_to_msg(now, pub.model_seq, self.config.dt, pub.A, pub.B,
-                                                       pub.f, pub.f_ends, pub.braking))
+            self._send(now, pub)
+        if report.mode != self.mode:   # a goal that timed out (a new one or a cancel: on_goal says so)
+            self.get_logger().info(report.reason if report.mode == 'explore' else f'mode {report.mode}')
+            self.mode = report.mode
         line = (f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
                 f'NLL {report.nll:.2f}, best gain {gain_text(self.best_gain)}'
                 + (f', {report.reason}' if report.reason else ''))
@@ -272,13 +319,18 @@ class LearnerNode(Node):
             'model_map_prior_std': self.map_prior_std,
             'change_statistic': report.change_statistic,
             'state_period': self.pairer.measured_period,
+            # explore, or goal: its height and the trim holding it by the published model
+            'mode': report.mode, 'goal_height': report.goal_h, 'trim': report.trim,
+            'learning': self.config.learning,
             **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},
             **report.counts,
             # The settings in effect, so that a bag says how its run was configured (blimp eval).
             'config': json.dumps(asdict(self.config)),
         }
         message = (self.pairer.period_error or (report.problem and f'cannot learn: {report.problem}')
-                   or report.reason or ('converged' if report.converged else 'learning'))
+                   or report.reason or (f'goal {report.goal_h:g} m, trim {report.trim:.3f}'
+                                        if report.mode == 'goal' else None)
+                   or ('converged' if report.converged else 'learning'))
         return status('blimp_learning/learner', level, message, values)
 
     def maybe_save(self) -> None:
