@@ -40,3 +40,7 @@
       eps_abs: 0.001
       eps_rel: 0.001
       warm_start: true
+    integral:                 # integral action on the height error at targets at rest (blimp_learning/control/integral.py)
+      gain: 0.0                  # action per m of height error per s; 0: off (the default: the learned model's trim holds the goal)
+      limit: 0.5                 # |integral| at most, action units
+      min_speed: 0.1             # m/s; faster targets get none (reset)

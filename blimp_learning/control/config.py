@@ -9,6 +9,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from blimp_learning.control.integral import IntegralParams, IntegralTracker
 from blimp_learning.control.lqr import (
     DEFAULT_Q,
     DEFAULT_R,
@@ -48,6 +49,9 @@ class ControllerConfig:
     # 'lqr': LQRTracker with its run-up phases; 'mpc': the constrained MPC (control.mpc, mpc.<field>).
     controller: str = 'mpc'
     mpc: MPCParams = field(default_factory=MPCParams)
+    # Integral action on the height error at targets at rest (control.integral, integral.<field>):
+    # the nominal model made offset-free, the baseline to learning. gain 0: off.
+    integral: IntegralParams = field(default_factory=IntegralParams)
     # Wall s between looks at the publishers of the state and the learner's topics; 0: off.
     source_check_period: float = 1.0
 
@@ -56,13 +60,20 @@ class ControllerConfig:
         return weight_matrix(self.Q, N_STATES, 'Q'), weight_matrix(self.R, N_ACTIONS, 'R')
 
     def tracker(self):
-        """The tracker of these settings (LQRTracker or MPCTracker); ValueError naming a bad one."""
+        """The tracker of these settings; ValueError naming a bad one.
+
+        LQRTracker or MPCTracker, wrapped in an IntegralTracker when ``integral.gain`` > 0.
+        """
         if self.controller == 'mpc':
-            return MPCTracker(self.mpc, self.tolerance, Q=self.Q, R=self.R, dt=self.dt,
-                              box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES],
-                              safe_command=self.safe_command)
-        return LQRTracker(*self.weights(), self.tolerance, runup=self.runup, dt=self.dt,
-                          box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES])
+            tracker = MPCTracker(self.mpc, self.tolerance, Q=self.Q, R=self.R, dt=self.dt,
+                                 box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES],
+                                 safe_command=self.safe_command)
+        else:
+            tracker = LQRTracker(*self.weights(), self.tolerance, runup=self.runup, dt=self.dt,
+                                 box_lo=self.x_lo[:N_STATES], box_hi=self.x_hi[:N_STATES])
+        if self.integral.gain > 0:
+            return IntegralTracker(tracker, self.integral, self.dt, self.x_lo[N_STATES], self.x_hi[N_STATES])
+        return tracker
 
     def matches_dt(self, dt: float) -> bool:
         """Whether a model of state period ``dt`` [s] is one of this controller's ``dt``."""
@@ -103,4 +114,8 @@ class ControllerConfig:
         except ValueError as exc:
             raise ValueError(f'parameter {exc}') from exc
         self.mpc.validate()
+        try:
+            self.integral.validate()
+        except ValueError as exc:
+            raise ValueError(f'parameter {exc}') from exc
         return self
