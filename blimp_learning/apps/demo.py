@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from blimp_learning.evaluation.flight import FlightLog
+from blimp_learning.evaluation.goal_metrics import parse_goals, schedule_metrics
 from blimp_learning.evaluation.model_map import model_map, write_png
 from blimp_learning.evaluation.plots import HEAVE_OUTPUTS, learning_curve
 from blimp_learning.online.reports import gain_text
@@ -42,9 +43,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '8765; 0: any free port) with foxglove-sdk (the optional extra)')
     parser.add_argument('--pace', type=float, default=None,
                         help='simulated s per wall s at most (default: full speed; 1 with --foxglove)')
+    parser.add_argument('--goals', type=_goals, default=None, metavar='T:H,...',
+                        help='goal heights H [m] at flight times T [s] on blimp/goal (nan: cancel), e.g. '
+                             '300:0.5,360:-0.5,420:0,480:0.8; the summary gives each goal\'s rise time, '
+                             'overshoot, steady-state and RMS error')
     parser.add_argument('--visible', action='store_true',
                         help='let other processes on this host see the topics (default: in-process '
                              'only, so that two demos at once never hear each other)')
+
+
+def _goals(text: str) -> list:
+    try:
+        return parse_goals(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def plot_curve(path: Path, t, active, err, title: str) -> None:
@@ -106,6 +118,10 @@ def run(args) -> int:
               f'{learner.config.rule}, bag {bag_dir or "(none)"}', file=sys.stderr)
         last_t, last_progress = sim.sim.t, time.monotonic()
         log = FlightLog(sim.sim)
+        goals, times = list(args.goals or []), []   # (T, H) still to send; flight time of each logged h
+        if goals:
+            from blimp_learning.ros.goal_publisher import attach as goal_publisher
+            operator = goal_publisher(graph)
         while sim.sim.t < t_end + 3.0 and graph.ok():   # a little past the end
             graph.spin_once()
             while pace > 0 and sim.sim.t - t0 > pace * (time.monotonic() - wall0):
@@ -115,6 +131,9 @@ def run(args) -> int:
                 return 1
             if log.record():
                 last_t, last_progress = sim.sim.t, time.monotonic()
+                times.append(sim.sim.t - t0)
+                if goals and sim.sim.t - t0 >= goals[0][0]:
+                    operator.send(goals.pop(0)[1])
             elif time.monotonic() - last_progress > STALL_SECONDS:
                 print(f'blimp demo: simulated time stuck at {last_t:.2f} s for {STALL_SECONDS} wall s',
                       file=sys.stderr)
@@ -148,6 +167,13 @@ def run(args) -> int:
               f'rejected {dict(learner.pairer.rejected)}; controller fallbacks '
               f'{ {k: v for k, v in ctrl.counts.items() if k.startswith("fallback")} }')
         print('flight: ' + log.summary(core, ctrl.config, ctrl.tracker).line())
+        if args.goals:
+            now = f'goal, trim {core.trim:.3f}' if learner.mode == 'goal' else learner.mode
+            print(f'goals (learning {"on" if learner.config.learning else "off"}; the learner now: {now}): '
+                  f'rise time to 90 % of the step, overshoot past the goal, settling within 5 cm, '
+                  f'steady-state error over its last 10 s, RMS height error over its span')
+            for m in schedule_metrics(times, log.h, args.goals, args.duration):
+                print('  ' + m.line())
         print('learning in flight time (RMSE / nominal model\'s, h, ḣ): '
               + '; '.join(f'{t:.0f} s {h:.2f}, {hd:.2f}' if np.isfinite(h) else f'{t:.0f} s no model'
                           for t, h, hd in flight))
