@@ -64,7 +64,9 @@ def test_after_learning_the_trim_is_the_sims_hover_action():
     lp = loop(seed=0)
     lp.run(120.0)
     lp.set_goal(0.0)
+    n, refits = len(lp.learner.posterior), sum(r.refit for r in lp.record.reports)
     lp.run(120.0)                     # learning goes on at the goal, from its own transitions
+    assert len(lp.learner.posterior) >= n + 400 and sum(r.refit for r in lp.record.reports) > refits
     true = lp.sim.model.trim_action()   # the lift of now (it drifts)
     assert abs(true) > 0.08           # the nominal model's trim, 0, is off by more than the tolerance
     assert lp.learner.trim == pytest.approx(true, abs=0.04)
