@@ -60,4 +60,4 @@ def trim(predict: Callable, h: float, a_lo: float, a_hi: float) -> float:
         return float(a[int(np.argmin(np.abs(hdot)))])
     i = int(crossing[0])
     d = hdot[i + 1] - hdot[i]
-    return float(a[i] if d == 0 else a[i] - hdot[i] * (a[i + 1] - a[i]) / d)
+    return float(a[i] if d == 0 else a[i] - hdot[i] * (a[i + 1] - a[i]) / d) + 0.0   # + 0.0: no −0
