@@ -46,3 +46,10 @@ def test_spans_of_a_schedule_and_its_parsing():
         parse_goals('300')
     with pytest.raises(ValueError, match='no height observed'):
         goal_metrics(t, t, 700.0, 800.0, 0.0)
+
+
+def test_blimp_demo_refuses_a_goal_it_cannot_read(capsys):
+    from blimp_learning.apps import cli
+    with pytest.raises(SystemExit) as exc:
+        cli.main(['demo', '--goals', '300:0.5,360'])
+    assert exc.value.code == 2 and "goal '360': expected T:H" in capsys.readouterr().err
