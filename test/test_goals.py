@@ -45,6 +45,9 @@ def test_a_goal_ends_goal_timeout_after_its_newest_message():
     pub, report = learner.cycle(18.0)
     assert report.mode == 'explore' and 'timed out' in report.reason
     assert learner.counts['goals_timed_out'] == 1 and pub is not None
+    learner.set_goal(0.2, 100.0)
+    assert learner.cycle(5.0)[1].mode == 'goal'     # the clock went back: timed from now
+    assert learner.cycle(14.0)[1].mode == 'goal' and learner.cycle(15.0)[1].mode == 'explore'
 
 
 def test_the_trim_is_the_root_of_the_models_hdot():

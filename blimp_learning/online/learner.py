@@ -277,6 +277,8 @@ class OnlineLearner(ModelUpdate):
 
     def _expire_goal(self, t: float, report: CycleReport) -> None:
         timeout = self.config.goal_timeout
+        if self.goal is not None and t < self.goal.since:
+            self.goal.since = t   # the clock went back (a sim reset): time the goal from now
         if self.goal is not None and timeout > 0 and t - self.goal.since >= timeout:
             self.counts['goals_timed_out'] += 1
             report.reason = f'goal {self.goal.h:g} m timed out ({timeout:g} s after its last message)'
