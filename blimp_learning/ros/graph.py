@@ -2,7 +2,8 @@
 
 All four real nodes on one executor, the sim in lockstep publishing /clock as fast as the loop
 answers, the others on sim time with the learner's cycle inline and the MPC's OSQP time limit
-lifted (``mpc_params.SIM_TIME_LIMIT``): a run is reproducible from its seed. `blimp demo` and `blimp experiment online` fly through it.
+lifted (``mpc_params.SIM_TIME_LIMIT``): a run is reproducible from its seed. `blimp demo` and
+`blimp experiment online` fly through it.
 
 The executor is the SingleThreadedExecutor. rclpy's EventsExecutor (``executor='events'``)
 flew a 300 s flight in 16.5 instead of 19.4 s (bench/bench_demo.py) with the same targets, but a
