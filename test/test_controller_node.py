@@ -1,5 +1,6 @@
 """The controller node over real DDS: tracking, model_seq pairing and every fallback."""
 import re
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from std_msgs.msg import Float64MultiArray
 from blimp_learning.bag.settings import EvalError, controller_settings
 from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import RunupParams
+from blimp_learning.control.mpc_params import SIM_TIME_LIMIT
 from blimp_learning.evaluation.loop import ClosedLoop
 from blimp_learning.online.config import LearnerConfig
 from blimp_learning.params.params_file import ParamsFileError
@@ -224,10 +226,13 @@ def test_the_numpy_loop_reads_the_controller_yaml_as_the_node_does(graph, tmp_pa
     ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=parameter_overrides_from_yaml(
         str(path), 'blimp_controller_node')))
     loop = numpy_loop(controller_settings(path))
-    assert loop.controller == ctrl.config
+    # on sim time the loop lifts OSQP's time limit, as the demo's graph does for the node
+    sim_time = replace(ctrl.config, mpc=replace(ctrl.config.mpc, time_limit=SIM_TIME_LIMIT))
+    assert loop.controller == sim_time and ctrl.config.mpc.time_limit < SIM_TIME_LIMIT
     assert type(loop.tracker) is type(ctrl.tracker)    # the MPC by default, the LQR tracker as edited
-    for name in ('Q', 'R', 'tolerance', 'params', 'dt', 'box_lo', 'box_hi') + (('K_hold',) if edit else ()):
+    for name in ('Q', 'R', 'tolerance', 'dt', 'box_lo', 'box_hi') + (('K_hold',) if edit else ()):
         np.testing.assert_equal(getattr(loop.tracker, name), getattr(ctrl.tracker, name), err_msg=name)
+    assert loop.tracker.params == (sim_time.mpc if not edit else ctrl.tracker.params)
     for name in ('lo', 'hi', 'safe_command', 'model_timeout'):
         np.testing.assert_equal(getattr(loop.supervisor, name), getattr(ctrl.supervisor, name), err_msg=name)
     if edit:
