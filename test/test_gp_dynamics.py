@@ -149,3 +149,32 @@ def test_delta_output_is_next_output_with_identity_mean():
     s, a = np.array([-0.3, 0.4]), np.array([-0.6])
     for got, want in zip(nominal.linearize(s, a), delta.linearize(s, a), strict=True):
         np.testing.assert_allclose(got, want, atol=1e-10)
+
+
+def test_a_prediction_asked_again_is_the_same_and_every_change_of_the_gp_renews_it():
+    # The viability test asks the GP twice at the same inputs (published and full-residual mean):
+    # the second is the first's memo, until the posterior changes.
+    rng = np.random.default_rng(3)
+    S, A = box(rng, 40)
+    S_next = heave_step(S, A)
+    model = DynamicsModel(restarts=0).fit(S[:20], A[:20], S_next[:20])
+    Sq, Aq = S[:6] + 0.1, A[:6]
+    X = np.column_stack([Sq, Aq])
+
+    def fresh():
+        return model.gp.predict(X)
+    mean, var = model.predict(Sq, Aq)
+    var[:] = -1.0                                            # a caller's write is not the memo's
+    np.testing.assert_array_equal(model.predict(Sq, Aq)[1], fresh()[1])
+    np.testing.assert_array_equal(model.gp_mean(Sq, Aq), model._offset(X) + fresh()[0])
+    before = fresh()[1]
+    for change in (lambda: model.add(S[20:25], A[20:25], S_next[20:25]),
+                   lambda: model.condition(S[:30], A[:30], S_next[:30], inducing=X[:4]),
+                   lambda: model.forget(S[:2], A[:2], S_next[:2]),
+                   lambda: model.set_inducing(X[1:5], S[2:30], A[2:30], S_next[2:30]),
+                   lambda: model.fit(S, A, S_next)):
+        change()
+        _, var = model.predict(Sq, Aq)
+        np.testing.assert_array_equal(var, fresh()[1])
+        assert not np.array_equal(var, before)
+        before = var

@@ -97,10 +97,23 @@ class DynamicsModel:
         self.gp.set_inducing(inducing, *self._split(S, A, S_next))
         return self
 
+    _last = None   # (key, mean, var) of the GP's last prediction
+
+    def _gp_predict(self, X: np.ndarray, full_cov: bool):
+        """The GP's mean and variance at X; the last call's is kept.
+
+        The viability test asks twice at the same inputs (the published mean and the full
+        residual's, ``online/viable.weakest``).
+        """
+        key = (self.gp, self.gp.generation_, full_cov, X.shape, X.tobytes())
+        if self._last is None or self._last[0] != key:
+            self._last = (key, *self.gp.predict(X, full_cov=full_cov))
+        return self._last[1].copy(), self._last[2].copy()
+
     def _predict(self, s, a, weight, mix, full_cov: bool):
         single = np.ndim(s) == 1
         X, _ = self._split(s, a)
-        mean, var = self.gp.predict(X, full_cov=full_cov)
+        mean, var = self._gp_predict(X, full_cov)
         mean = (mean @ mix.T) * weight + self._offset(X)
         return (mean[0], var[0]) if single else (mean, var)
 

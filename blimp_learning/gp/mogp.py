@@ -62,6 +62,7 @@ class MOGP:
 
     _exact = None    # ExactPosterior of the last fit (add extends it while not sparse)
     sparse_ = None   # SparsePosterior of condition_sparse, or None
+    generation_ = 0  # counts the changes of the posterior: a prediction memo's key
 
     # ------------------------------------------------------------------ state helpers
     @property
@@ -172,6 +173,7 @@ class MOGP:
         exact = ExactPosterior(self.params_, Z, t, y, self.params_['noise'] ** 2 + self.jitter_)
         self.jitter_ += exact.jitter
         self._exact, self.sparse_ = exact, None
+        self.generation_ += 1
         self._update_lml()
 
     def _update_lml(self):
@@ -203,6 +205,7 @@ class MOGP:
         self._require_fitted()
         X = check_inputs(X, self.n_inputs)
         Y = check_outputs(Y, X.shape[0], self.n_outputs)
+        self.generation_ += 1
         if self.sparse_ is not None:
             self.sparse_.add(*self._pairs(X, Y))
             return self
@@ -234,12 +237,14 @@ class MOGP:
         sp = SparsePosterior(self.params_, Zu, self.params_['noise'] ** 2 + self.jitter_)
         sp.add(*self._pairs(X, Y))
         self.sparse_ = sp
+        self.generation_ += 1
         return self
 
     def _sparse_rows(self, X, Y):
         self._require_fitted()
         if self.sparse_ is None:
             raise ValueError('this MOGP has no sparse posterior: call condition_sparse first')
+        self.generation_ += 1   # forget and set_inducing change it
         X = check_inputs(X, self.n_inputs)
         return self._pairs(X, check_outputs(Y, X.shape[0], self.n_outputs))
 
