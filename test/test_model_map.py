@@ -117,6 +117,22 @@ def test_an_unfitted_learner_maps_the_prior_and_a_fitted_one_its_model():
     assert not grid[0, -1] and not grid[-1, 0]
 
 
+def test_the_viable_lattice_is_drawn_again_at_a_new_action_or_after_a_few_maps():
+    from blimp_learning.online.config import LearnerConfig
+    from blimp_learning.online.learner import OnlineLearner
+    learner = OnlineLearner(LearnerConfig())
+    learner.model, learner.fitted = fitted_model(), True
+    lattice = mm.ViableLattice()
+    first = lattice(learner, [0.9])
+    np.testing.assert_array_equal(first, mm.viable_grid(learner, [0.9]))
+    assert all(lattice(learner, [0.9]) is first for _ in range(mm.VIABLE_EVERY - 1))
+    again = lattice(learner, [0.9])                       # due: the model may have moved
+    assert again is not first
+    other = lattice(learner, [-0.9])                      # a new a*: at once
+    assert other is not again
+    np.testing.assert_array_equal(other, mm.viable_grid(learner, [-0.9]))
+
+
 def test_the_learner_node_publishes_its_model_map_after_each_cycle(graph, tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from rclpy.node import Node
@@ -142,7 +158,9 @@ def test_the_learner_node_publishes_its_model_map_after_each_cycle(graph, tmp_pa
     from rclpy.serialization import serialize_message
     _, (rgb,), bad = decode_model_maps(np.zeros(1), [serialize_message(msg)])   # as a bag reads it
     pub = learner.last_publication
-    expected, prior = mm.model_map(learner.learner, pub.a_star, pub.s_star, 48)
+    # The viable lattice hatched is the node's ViableLattice's, of this or a recent cycle.
+    assert learner.viable.shape == (mm.VIABLE_GRID, mm.VIABLE_GRID) and learner.viable.dtype == bool
+    expected, prior = mm.model_map(learner.learner, pub.a_star, pub.s_star, 48, learner.viable)
     np.testing.assert_array_equal(rgb, expected)
     values = {kv.key: kv.value for kv in statuses[-1].values}
     assert float(values['model_map_prior_std']) == pytest.approx(prior) and prior > 0

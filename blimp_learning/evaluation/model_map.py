@@ -24,13 +24,15 @@ do, and the GP's prediction, O(P²) per point on the exact posterior, is most of
 exact, 8 cells 5-9 ms).
 """
 import zlib
+from functools import lru_cache
 from pathlib import Path
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
 GRID = 8           # cells per side at which the std is evaluated
-VIABLE_GRID = 24   # cells per side of the viable set drawn (its edge is sharper than the std's)
+VIABLE_GRID = 12   # cells per side of the viable set drawn (its edge is sharper than the std's)
+VIABLE_EVERY = 4   # maps (cycles) a viable lattice is drawn on while a* stays (``ViableLattice``)
 BAR = 12           # columns of the gap (4) and colour bar (8) right of the map
 GAP = 4
 OUTPUT = 1         # the model output mapped: the next ḣ
@@ -110,6 +112,7 @@ def relative_std(gp, model_inputs, lo, hi, a_star, n: Optional[int] = None,
     return np.sqrt(var).reshape(n, n) / prior, prior
 
 
+@lru_cache(maxsize=8)
 def _interpolation(n: int, size: int) -> np.ndarray:
     """(size, n): linear interpolation from n cell centres to size pixel centres, clamped at the edges."""
     p = np.clip((np.arange(size) + 0.5) / size * n - 0.5, 0, n - 1)
@@ -123,6 +126,12 @@ def _interpolation(n: int, size: int) -> np.ndarray:
 def _upsample(grid: np.ndarray, size: int) -> np.ndarray:
     """Bilinear interpolation of a (r, c) lattice of cell centres to (size, size) pixel centres."""
     return _interpolation(grid.shape[0], size) @ grid @ _interpolation(grid.shape[1], size).T
+
+
+@lru_cache(maxsize=4)
+def _stripes(size: int) -> np.ndarray:
+    """(size, size) bool: the hatched pixels, every other diagonal pair."""
+    return (np.add.outer(np.arange(size), np.arange(size)) % 4) < 2
 
 
 def _stamp(img: np.ndarray, rows, cols, offsets: np.ndarray, rgb: np.ndarray) -> None:
@@ -170,7 +179,7 @@ def draw(values: np.ndarray, lo, hi, size: int = 128, points: Optional[np.ndarra
         viable = np.asarray(viable, dtype=bool)
         cells = np.arange(size)
         keep = viable[(cells * viable.shape[0]) // size][:, (cells * viable.shape[1]) // size]
-        stripes = (np.add.outer(np.arange(size), np.arange(size)) % 4) < 2
+        stripes = _stripes(size)
         dark = ~keep & stripes
         view[dark] = (view[dark] * HATCH_SHADE).astype(np.uint8)
     if points is not None and len(points):
@@ -184,15 +193,39 @@ def draw(values: np.ndarray, lo, hi, size: int = 128, points: Optional[np.ndarra
     return img
 
 
-def viable_grid(learner, a_star, n: int = VIABLE_GRID) -> np.ndarray:
-    """(n, n) bool: the lattice states at which, with a*, the learner may ask for a target (online/viable)."""
+def viable_grid(learner, a_star, n: Optional[int] = None) -> np.ndarray:
+    """(n, n) bool: the lattice states at which, with a*, the learner may ask for a target (online/viable).
+
+    n: VIABLE_GRID.
+    """
     from blimp_learning.online.linearise import model_predict
     from blimp_learning.online.targets import viable_mask
+    n = VIABLE_GRID if n is None else n
     lo, hi = learner.lo, learner.hi
     S = grid_states(lo, hi, n)
     X = np.hstack([S, np.broadcast_to(np.ravel(a_star), (S.shape[0], np.size(a_star)))])
     predict = model_predict(learner.model, learner.fitted, learner.config)
     return viable_mask(predict, learner.config, X, lo, hi).reshape(n, n)
+
+
+class ViableLattice:
+    """The viable lattice the learner node hatches on its maps, ``viable_grid`` when it is due.
+
+    Due at a new a*, else every VIABLE_EVERY maps. A lattice is several GP predictions of each
+    of its cells, 10-20x the rest of a map (bench/bench_model_map.py); the viable set moves with
+    the model more slowly than a cycle.
+    """
+
+    def __init__(self):
+        self.grid, self.a_star, self.age = None, None, 0
+
+    def __call__(self, learner, a_star) -> np.ndarray:
+        """The (VIABLE_GRID, VIABLE_GRID) bool lattice to draw with a*."""
+        a = np.ravel(a_star)
+        if self.grid is None or not np.array_equal(a, self.a_star) or self.age >= VIABLE_EVERY:
+            self.grid, self.a_star, self.age = viable_grid(learner, a), a.copy(), 0
+        self.age += 1
+        return self.grid
 
 
 def model_map(learner, a_star=None, s_star=None, size: int = 128,

@@ -27,7 +27,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, Header
 
 from blimp_learning.contract import contact_of
-from blimp_learning.evaluation.model_map import model_map
+from blimp_learning.evaluation.model_map import ViableLattice, model_map
 from blimp_learning.online.config import RECONFIGURABLE, RENAMED, LearnerConfig, LearnerNodeConfig
 from blimp_learning.online.learner import OnlineLearner
 from blimp_learning.online.reports import CycleReport, Publication, gain_text
@@ -77,6 +77,7 @@ class LearnerNode(Node):
         self.best_gain = float('nan')          # of the last selection
         self.map_prior_std = float('nan')      # ḣ's prior std: the top of the model map's colour bar
         self.viable = None   # a boolean grid over the (h, ḣ) box: the map hatches its False cells
+        self._viable = ViableLattice()
         self.cycles = 0
         self._lock = threading.Lock()          # one cycle (or save) at a time
         self._pool = None if c.inline_cycle else ThreadPoolExecutor(max_workers=1)
@@ -241,6 +242,8 @@ class LearnerNode(Node):
         pub = self.last_publication
         try:
             with self._lock:
+                if pub is not None:   # the viable set hatched: at a new a*, else every few cycles
+                    self.viable = self._viable(self.learner, pub.a_star)
                 rgb, self.map_prior_std = model_map(
                     self.learner, None if pub is None else pub.a_star, None if pub is None else pub.s_star,
                     self.config.model_map_size, self.viable)
