@@ -2,7 +2,6 @@
 from pathlib import Path
 
 import numpy as np
-import pytest
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
@@ -60,11 +59,7 @@ def test_closed_loop_learns_reaches_targets_and_is_reproducible(graph, tmp_path)
         np.testing.assert_array_equal(commands2[:len(commands)], commands[:len(commands2)])
     finally:
         graph2.close()
-    try:
-        maps_fall(tmp_path / 'bag', learner.config.model_map_size)
-    except AssertionError as exc:   # last, so that everything above is still asserted
-        pytest.xfail(f'open: the last model maps read the prior (1.0) over the flown cells since viable '
-                     f'targets and walls were merged: {exc}')
+    maps_fall(tmp_path / 'bag', learner.config.model_map_size)
 
 
 def _publications(executor: str, seconds: float) -> list:

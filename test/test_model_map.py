@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from blimp_learning.evaluation import model_map as mm
-from blimp_learning.gp import DynamicsModel
+from blimp_learning.gp import DynamicsModel, LinearMean
 
 LO, HI = np.array([-1.0, -0.6, -1.0]), np.array([1.0, 0.6, 1.0])
 
@@ -96,9 +96,27 @@ def test_the_relative_std_is_the_gps_own_and_falls_where_the_data_are():
     X = np.hstack([mm.grid_states(LO, HI), np.zeros((mm.GRID ** 2, 1))])
     np.testing.assert_allclose(values.ravel(), np.sqrt(model.gp.predict(X)[1][:, 1]) / prior, rtol=1e-12)
     far = model.gp.predict(np.array([[50.0, 50.0, 0.0]]))[1][0, 1]
+    assert np.sqrt(far) > model.gp.params['noise'][1]
     assert prior == pytest.approx(np.sqrt(far), rel=1e-6)     # the prior: far from all data
     n = mm.GRID // 2
     assert values[n:, :n].mean() < 0.5 * values[:n, n:].mean()     # flown (low h, low ḣ) vs not
+
+
+def test_a_residual_fitted_below_the_noise_maps_as_known_not_as_the_prior():
+    # ḣ' = nominal + a constant + noise: the standardisation's mean holds the constant, the fitted
+    # amplitude collapses, and std ÷ prior would read 1 (nothing learned) over the whole box.
+    rng = np.random.default_rng(2)
+    S = np.column_stack([rng.uniform(-1, 1, 120), rng.uniform(-0.6, 0.6, 120)])
+    A = rng.uniform(-1, 1, (120, 1))
+    A0, B0 = np.array([[1.0, 0.25], [0.0, 1.0]]), np.array([[0.0049], [0.04]])
+    S1 = S @ A0.T + A @ B0.T + [0.0, 0.01] + rng.normal(0, 0.02, (120, 2))
+    model = DynamicsModel(2, 1, output='next', mean=LinearMean(A0, B0), restarts=2, seed=0, noise_floor=0.01,
+                          length_floor=0.3 * (HI - LO)).fit(S, A, S1)   # the learner's floors
+    p = model.gp.params
+    assert np.hypot(p['v'][1], p['w'][1]) < 0.1 * p['noise'][1]       # the collapse
+    values, scale = mm.relative_std(model.gp, lambda X: X, LO, HI, [0.0])
+    assert scale == p['noise'][1]
+    assert values.max() < 0.1
 
 
 def test_an_unfitted_learner_maps_the_prior_and_a_fitted_one_its_model():
@@ -176,8 +194,11 @@ def test_the_learner_node_publishes_its_model_map_after_each_cycle(graph, tmp_pa
 
 def assert_the_demo_bag_maps_the_uncertainty_falling_where_it_flew(bag_dir, size: int) -> None:
     """A `blimp demo` bag (test_closed_loop's): a model map per cycle, as rosbags decodes it, whose
-    ḣ std over the cells flown before the last frame drops from the first frame to the last, and
-    ends below the std over the cells not flown."""
+    ḣ std over the cells flown before the last frame drops from the first frame (the prior) to the
+    last, and ends below the std over the cells not flown.
+
+    (From a fitted frame to a later one the map need not fall: each refit moves the scale.)
+    """
     from rosbags.highlevel import AnyReader
 
     from blimp_learning.bag.reader import open_bag, read_run
@@ -199,8 +220,7 @@ def assert_the_demo_bag_maps_the_uncertainty_falling_where_it_flew(bag_dir, size
     visited = np.zeros((size, size), bool)
     visited[row[inside], col[inside]] = True
     values = [mm.values_of(f) for f in frames]
-    first_model = next(v for v in values if np.nanmax(v) < 1.0)   # the first frame of a fitted GP
-    assert np.nanmin(values[0]) == 1.0                             # before it: the prior everywhere
+    assert np.nanmin(values[0]) == 1.0                             # the first: the prior everywhere
     last = np.nanmean(values[-1][visited])
-    assert last < 0.8 * np.nanmean(first_model[visited]), (last, np.nanmean(first_model[visited]))
-    assert last < np.nanmean(values[-1][~visited])
+    assert last < 0.8 * np.nanmean(values[0][visited]), last
+    assert last < np.nanmean(values[-1][~visited]), (last, np.nanmean(values[-1][~visited]))

@@ -1,10 +1,11 @@
 """The model map: where the learned model is still unsure, as an RGB image (README "Watching it learn").
 
 Over the (h, ḣ) box at the current target's action a*, the posterior standard deviation of the
-next ḣ the model predicts, divided by its prior standard deviation: 1 where nothing has been
-learned, towards 0 where the blimp has flown (the floor is set by how much of ḣ's prior variance
-the sensor noise is). The same function draws the learner's ``blimp/learner/model_map`` topic
-and the demo's PNG, with numpy alone (no matplotlib: its import costs more than a cycle).
+next ḣ the model predicts, divided by its prior standard deviation (or by the noise's, where the
+fitted prior is below it: ``relative_std``): 1 where nothing has been learned, towards 0 where the
+blimp has flown (the floor is set by how much of ḣ's prior variance the sensor noise is). The
+same function draws the learner's ``blimp/learner/model_map`` topic and the demo's PNG, with
+numpy alone (no matplotlib: its import costs more than a cycle).
 
 The image, ``size`` rows by ``size + BAR`` columns, rgb8:
 
@@ -97,19 +98,24 @@ def grid_states(lo, hi, n: Optional[int] = None) -> np.ndarray:
 
 def relative_std(gp, model_inputs, lo, hi, a_star, n: Optional[int] = None,
                  output: int = OUTPUT) -> Tuple[np.ndarray, float]:
-    """((n, n) posterior std ÷ prior std of ``output`` over the lattice at action a*, prior std).
+    """((n, n) posterior std of ``output`` over the lattice at action a* ÷ its scale, the scale).
 
     ``gp`` is the fitted MOGP, ``model_inputs`` maps state-actions [s, a] to its inputs (the
-    learner's, which holds a_prev = a). The prior std is sqrt(v² + w²) of that output (§5: the
-    latent prior variance), in the output's units.
+    learner's, which holds a_prev = a). The scale is the output's prior std sqrt(v² + w²) (§5: the
+    latent prior variance), or its noise std σ where that is larger, in the output's units. A
+    residual whose amplitude the fit puts below the noise is known as far as the sensor can
+    tell: measured (test_closed_loop's flight, seed 3), ḣ's residual over the nominal model was
+    a constant for 70 s, which the standardisation's mean holds, and its fitted amplitude 3e-6 m/s
+    against σ = 0.028 m/s; divided by the prior, that model (var 7e-12) read 1, nothing learned,
+    over the whole box.
     """
     n = GRID if n is None else n
     S = grid_states(lo, hi, n)
     X = np.hstack([S, np.broadcast_to(np.ravel(a_star), (S.shape[0], np.size(a_star)))])
     var = gp.predict(model_inputs(X))[1][:, output]
     p = gp.params
-    prior = float(np.sqrt(p['v'][output] ** 2 + p['w'][output] ** 2))
-    return np.sqrt(var).reshape(n, n) / prior, prior
+    scale = max(float(np.sqrt(p['v'][output] ** 2 + p['w'][output] ** 2)), float(p['noise'][output]))
+    return np.sqrt(var).reshape(n, n) / scale, scale
 
 
 @lru_cache(maxsize=8)
@@ -230,9 +236,9 @@ class ViableLattice:
 
 def model_map(learner, a_star=None, s_star=None, size: int = 128,
               viable: Optional[np.ndarray] = None) -> Tuple[np.ndarray, float]:
-    """(image, prior std of ḣ) of an ``OnlineLearner``'s model at the target x* = [s*, a*].
+    """(image, the std of ḣ at 1 on its scale) of an ``OnlineLearner``'s model at x* = [s*, a*].
 
-    Without a fitted model the map is 1 everywhere (the prior) and the prior std NaN; without a
+    Without a fitted model the map is 1 everywhere (the prior) and the scale NaN; without a
     target's action it is the middle of the action box, and no ring is drawn.
     """
     lo, hi, n = learner.lo, learner.hi, learner.n_states
