@@ -4,15 +4,17 @@ All four real nodes on one executor, the sim in lockstep publishing /clock as fa
 answers, the others on sim time with the learner's cycle inline: a run is reproducible from its
 seed. `blimp demo` and `blimp experiment online` fly through it.
 
-The executor is the SingleThreadedExecutor. rclpy's EventsExecutor (``executor='events'``)
-flew a 300 s flight in 16.5 instead of 19.4 s (bench/bench_demo.py) with the same targets, but a
-bag it recorded did not replay on the single-threaded executor with the same transitions per
-cycle (test_replay_learner: 9 against 10 in one cycle), so the default stays the one every
-replay and test runs on; the MultiThreadedExecutor was 1.5x slower still and not reproducible.
+The executor is rclpy's EventsExecutor (``executor='events'``, the default): the same targets
+bit for bit as the SingleThreadedExecutor's (test_closed_loop) and faster (bench/bench_demo.py).
+It may run a state stamped at a cycle's time before that cycle's timer, where the
+SingleThreadedExecutor and ``blimp replay`` run the timer first; the learner node leaves such a
+state to the next cycle on sim time (``LearnerNode._next_cycles``), so a bag recorded on either
+replays with its transitions per cycle (test_replay_learner). The MultiThreadedExecutor was 1.5x
+slower than the single-threaded one and not reproducible.
 """
 from pathlib import Path
 
-EXECUTORS = ('single', 'events')   # LockstepGraph's choices; the first is the default
+EXECUTORS = ('events', 'single')   # LockstepGraph's choices; the first is the default
 
 
 def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overridden: list = None):
