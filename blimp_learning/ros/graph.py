@@ -6,11 +6,12 @@ seed. `blimp demo` and `blimp experiment online` fly through it.
 
 The executor is rclpy's EventsExecutor (``executor='events'``, the default): the same targets
 bit for bit as the SingleThreadedExecutor's (test_closed_loop) and faster (bench/bench_demo.py).
-It may run a state stamped at a cycle's time before that cycle's timer, where the
-SingleThreadedExecutor and ``blimp replay`` run the timer first; the learner node leaves such a
-state to the next cycle on sim time (``LearnerNode._next_cycles``), so a bag recorded on either
-replays with its transitions per cycle (test_replay_learner). The MultiThreadedExecutor was 1.5x
-slower than the single-threaded one and not reproducible.
+It runs the recorder's callbacks in arrival order, /clock t before the state stamped t, where the
+SingleThreadedExecutor happened to run the state first; the recorder now writes /clock after the
+other messages of its instant (``RecorderNode._on_message``), so that a bag recorded on either
+replays with the learner's transitions per cycle (test_replay_learner; before, 9 against 10 in
+the first cycle). The MultiThreadedExecutor was 1.5x slower than the single-threaded one and not
+reproducible.
 """
 from pathlib import Path
 

@@ -80,8 +80,6 @@ class LearnerNode(Node):
         self._viable = ViableLattice()
         self.cycles = 0
         self._lock = threading.Lock()          # one cycle (or save) at a time
-        self._sim_time = bool(self.get_parameter('use_sim_time').value)
-        self._held = 0   # transitions paired already that belong to the next cycle (``_next_cycles``)
         self._pool = None if c.inline_cycle else ThreadPoolExecutor(max_workers=1)
         self._future = None
         self._last_save = time.monotonic()
@@ -201,19 +199,9 @@ class LearnerNode(Node):
 
     def _cycle(self, t: float):
         with self._lock:
-            while self.pending and not self._next_cycles(self.pending[0], t):
+            while self.pending:
                 self.learner.observe(self.pending.popleft())
-            self._held = len(self.pending)   # the next cycle's: not yet accepted, as far as it says
             return self.learner.cycle(t)
-
-    def _next_cycles(self, tr, t: float) -> bool:
-        """Whether ``tr`` was closed by the state stamped at the cycle's own time t (sim time only).
-
-        On sim time /clock reaches t before the state stamped t; the SingleThreadedExecutor and
-        ``blimp replay`` run the timer first, the EventsExecutor may queue that state before it:
-        either way the state belongs to the next cycle, so a bag replays with its transitions.
-        """
-        return self._sim_time and abs(tr.t + self.config.dt - t) < 0.5 * self.config.dt
 
     def _cycle_and_publish(self, t: float) -> None:
         try:
@@ -278,8 +266,7 @@ class LearnerNode(Node):
             'best_gain': gain_text(self.best_gain), 'converged': report.converged,
             'held_out_rmse': ' '.join(f'{e:.4g}' for e in report.held_out_rmse),
             'nominal_held_out_rmse': ' '.join(f'{e:.4g}' for e in report.nominal_held_out_rmse),
-            'transitions_accepted': self.pairer.accepted - self._held,
-            'buffer_size': len(self.learner.buffer),
+            'transitions_accepted': self.pairer.accepted, 'buffer_size': len(self.learner.buffer),
             'posterior_size': report.n_posterior, 'sparse': report.sparse,
             'gp_weight': ' '.join(f'{w:.3f}' for w in report.gp_weight),
             'gp_residual': ' '.join('matched' if m else 'own' for m in report.gp_matched),

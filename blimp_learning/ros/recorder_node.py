@@ -16,7 +16,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 from blimp_learning.bag.recorder_config import RecorderConfig
 from blimp_learning.bag.writer import BagWriteError, BagWriter
-from blimp_learning.contract import TopicSpec
+from blimp_learning.contract import CLOCK, TopicSpec
 from blimp_learning.ros.node_main import run_node
 from blimp_learning.ros.parameters import ConfigError, declare_config
 from blimp_learning.ros.source_watch import publishers
@@ -72,6 +72,7 @@ class RecorderNode(Node):
         self.writer = BagWriter(output, specs, chunk_size=config.chunk_size, fsync=config.fsync).open()
         self.failed = False
         self.received = {spec.name: 0 for spec in specs}
+        self._held_clock = None   # (node clock ns, bytes) of the last /clock, written by _on_message
         self._resolved = {}      # bag topic name -> the name the subscription resolved to
         for spec in specs:
             sub = self.create_subscription(
@@ -89,9 +90,28 @@ class RecorderNode(Node):
         self.get_logger().info(f'recording {len(specs)} topics to {self.writer.path}')
 
     def _on_message(self, topic: str, data: bytes) -> None:
+        """Write a message at the node's clock; /clock after the other messages of its instant.
+
+        Under sim time a node's cycle at t sees the state stamped t (the sim publishes both at
+        once); ``blimp replay`` publishes in recording order, so /clock t must follow that state.
+        The SingleThreadedExecutor happened to run this node's state callback first, the
+        EventsExecutor runs them in arrival order: /clock waits for the first later message.
+        """
         self.received[topic] += 1
-        if self.writer.is_open:
-            self._guard(self.writer.write, topic, self.get_clock().now().nanoseconds, data)
+        if not self.writer.is_open:
+            return
+        now = self.get_clock().now().nanoseconds
+        if topic == CLOCK or (self._held_clock is not None and self._held_clock[0] < now):
+            self._write_held_clock()
+        if topic == CLOCK:
+            self._held_clock = (now, data)
+        else:
+            self._guard(self.writer.write, topic, now, data)
+
+    def _write_held_clock(self) -> None:
+        if self._held_clock is not None and self.writer.is_open:
+            self._guard(self.writer.write, CLOCK, *self._held_clock)
+        self._held_clock = None
 
     def look_at_sources(self) -> None:
         """Log the publishers of every recorded topic now (node clock, like the bag's stamps)."""
@@ -123,6 +143,7 @@ class RecorderNode(Node):
             if self.context.ok():
                 self.look_at_sources()
             self.writer.custom_data[CUSTOM_DATA_KEY] = self.sources.to_json()
+        self._write_held_clock()
         try:
             self.writer.close()
         except BagWriteError as exc:
