@@ -62,10 +62,10 @@ def test_closed_loop_learns_reaches_targets_and_is_reproducible(graph, tmp_path)
     maps_fall(tmp_path / 'bag', learner.config.model_map_size)
 
 
-def _publications(executor: str, seconds: float) -> list:
+def _publications(executor: str, seconds: float, bag_dir=None) -> list:
     """The learner's publications (stamp, target, Jacobians) of a lockstep flight on ``executor``."""
     from blimp_learning.ros.graph import LockstepGraph
-    with LockstepGraph(CONFIG, None, 5, executor=executor) as g:
+    with LockstepGraph(CONFIG, bag_dir, 5, executor=executor) as g:
         sent = []
         publish = g.learner._publish
 
@@ -77,10 +77,31 @@ def _publications(executor: str, seconds: float) -> list:
         g.learner._publish = keep
         while g.sim.sim.t < seconds + 1.0:
             g.spin_once()
+        if g.recorder is not None:
+            g.recorder.close_bag()
         return sent
 
 
-def test_the_events_executor_flies_the_lockstep_graph_as_the_single_threaded_one_does():
-    events, single = _publications('events', 40.0), _publications('single', 40.0)
+def test_the_events_executor_flies_the_lockstep_graph_as_the_single_threaded_one_does(graph, tmp_path):
+    events, single = _publications('events', 40.0, tmp_path / 'bag'), _publications('single', 40.0)
     assert len(events) >= 15
     assert np.array_equal(np.array(events), np.array(single))   # bit for bit: the demo's figures stay
+    # Its bag replays into a fresh learner with the recorded transitions per cycle (the recorder's
+    # order of /clock and the state stamped at a cycle's time: 9 against 10 before).
+    from test_replay_learner import learner_node, learner_outputs, recorded_statuses
+
+    from blimp_learning.bag.reader import open_bag, read_run
+    from blimp_learning.contract import CLOCK, COMMAND, CONTACT, STATE
+    from blimp_learning.ros.replay import BagPlayer, spin_until_idle
+    bag = open_bag(tmp_path / 'bag')
+    learner = graph.add(learner_node(graph.context, 'paper', 5))
+    got = learner_outputs(graph)
+    player = BagPlayer(graph.add(Node('player', context=graph.context)), bag,
+                       topics=[CONTACT, STATE, COMMAND, CLOCK], clock=False,
+                       spin=lambda: spin_until_idle(graph.executor))
+    assert player.wait_for_subscribers(10.0, [CONTACT, STATE, COMMAND]) == []
+    player.play()
+    spin_until_idle(graph.executor)
+    recorded = recorded_statuses(read_run(bag))
+    assert len(recorded) >= 15 and learner.cycles == len(recorded)
+    assert [s['transitions'] for s in got['status']] == [s['transitions'] for s in recorded]
