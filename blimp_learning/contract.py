@@ -9,6 +9,7 @@ function raises ``ValueError`` with the reason when the fields break the contrac
 The QoS is what the contract's publishers offer; the recorder writes it into the bag
 (``offered_qos_profiles``) so a player re-latches the transient_local topics.
 """
+import struct
 from dataclasses import dataclass, replace
 from typing import Sequence, Tuple
 
@@ -191,6 +192,33 @@ def state_of(msg) -> Tuple[float, np.ndarray]:
     """(t, s = [h, ḣ]) of an Odometry (an rclpy message or a rosbags dataclass); ValueError if non-finite."""
     s = state_values(msg.pose.pose.position.z, msg.twist.twist.linear.z)
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9, s
+
+
+def odometry_offsets(data: bytes) -> Tuple[int, int, int]:
+    """(end of the strings, offset of position.z, offset of twist.linear.z) in a CDR Odometry."""
+    # CDR aligns relative to the end of the 4-byte encapsulation header.
+    p = 8                                            # header.stamp
+    (n,) = struct.unpack_from('<I', data, 4 + p)     # header.frame_id
+    p = _align(p + 4 + n, 4)
+    (n,) = struct.unpack_from('<I', data, 4 + p)     # child_frame_id
+    p = _align(p + 4 + n, 8)                         # pose.pose.position.x
+    # position (3), orientation (4), pose covariance (36) doubles, then twist.linear.
+    return 4 + p, 4 + p + 16, 4 + p + 8 * (3 + 4 + 36) + 16
+
+
+def _align(offset: int, n: int) -> int:
+    return (offset + n - 1) // n * n
+
+
+def state_of_cdr(data: bytes) -> Tuple[float, np.ndarray]:
+    """``state_of`` a little-endian CDR Odometry as DDS delivers it, without building the message.
+
+    ValueError if the state is not finite; the caller decodes a big-endian one itself.
+    """
+    sec, nanosec = struct.unpack_from('<iI', data, 4)
+    _, z, hdot = odometry_offsets(data)
+    s = state_values(struct.unpack_from('<d', data, z)[0], struct.unpack_from('<d', data, hdot)[0])
+    return sec + nanosec * 1e-9, s
 
 
 def contact_of(msg) -> float:

@@ -20,6 +20,25 @@ def test_state_rejects_nan():
         msgs.state_from_msg(m)
 
 
+@pytest.mark.parametrize('frame', ['map', '', 'a_frame_of_seven_plus'])
+def test_a_serialized_state_reads_as_the_message_does(frame):
+    from rclpy.serialization import serialize_message
+
+    from blimp_learning.bag.writer import TYPESTORE
+    m = msgs.state_to_msg(1234.56789, [0.3, -0.2], h_var=1e-4, hdot_var=2e-4)
+    m.header.frame_id, m.child_frame_id = frame, frame * 2
+    t, s = msgs.state_from_msg(m)
+    odometry = 'nav_msgs/msg/Odometry'
+    big = TYPESTORE.serialize_cdr(TYPESTORE.deserialize_cdr(serialize_message(m), odometry), odometry,
+                                  little_endian=False)
+    for raw in (serialize_message(m), big):   # little-endian, as DDS sends it here; big-endian
+        t2, s2 = msgs.state_from_cdr(bytes(raw))
+        assert t2 == t
+        np.testing.assert_array_equal(s2, s)
+    with pytest.raises(ValueError, match='non-finite'):
+        msgs.state_from_cdr(serialize_message(msgs.state_to_msg(1.0, [0.0, np.inf])))
+
+
 def test_command_round_trip_and_rejections():
     m = msgs.command_to_msg(0.5)
     assert m.layout.dim[0].label == 'motor'

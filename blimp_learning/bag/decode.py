@@ -75,18 +75,6 @@ def _same_prefix(block: np.ndarray, end: int) -> np.ndarray:
 
 # --- /blimp/state ------------------------------------------------------------------------------
 
-def _odometry_offsets(data: bytes) -> Tuple[int, int, int]:
-    """(end of the strings, offset of position.z, offset of twist.linear.z) in a CDR Odometry."""
-    # CDR aligns relative to the end of the 4-byte encapsulation header.
-    p = 8                                            # header.stamp
-    (n,) = struct.unpack_from('<I', data, 4 + p)     # header.frame_id
-    p = _align(p + 4 + n, 4)
-    (n,) = struct.unpack_from('<I', data, 4 + p)     # child_frame_id
-    p = _align(p + 4 + n, 8)                         # pose.pose.position.x
-    # position (3), orientation (4), pose covariance (36) doubles, then twist.linear.
-    return 4 + p, 4 + p + 16, 4 + p + 8 * (3 + 4 + 36) + 16
-
-
 def state_of(msg) -> Tuple[float, np.ndarray]:
     """(t, s) of one decoded state message; NaN if it is undecodable (None) or not finite."""
     if msg is not None:
@@ -106,7 +94,7 @@ def decode_states(t_ns: np.ndarray, raw: List[bytes]) -> Tuple[States, int]:
         first = raw[idx[0]]
         offsets = None
         if first[:2] == _CDR_LE and length >= 24 and deserialize(first, CONTRACT[STATE].msgtype) is not None:
-            offsets = _odometry_offsets(first)
+            offsets = contract.odometry_offsets(first)
         if offsets is not None:
             strings_end, z_off, w_off = offsets
             if w_off + 8 <= length:

@@ -58,7 +58,7 @@ class ControllerNode(Node):
         self._stalled = False
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'blimp/motor_cmd', STATE_QOS)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
-        self.state_sub = self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS)
+        self.state_sub = self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS, raw=True)
         learner_subs = [
             self.create_subscription(Float64MultiArray, 'blimp/learner/target', self.on_target, LATCHED_QOS),
             self.create_subscription(Float64MultiArray, 'blimp/learner/jacobians', self.on_jacobians,
@@ -136,11 +136,11 @@ class ControllerNode(Node):
             return
         self.supervisor.on_jacobians(t, seq, A, B, f, f_ends, braking)
 
-    def on_state(self, msg: Odometry) -> None:
+    def on_state(self, msg: bytes) -> None:
         """Publish one command for this state: the LQR action, or the safe command."""
         self.counts['received_state'] += 1
         try:
-            t, s = msgs.state_from_msg(msg)
+            t, s = msgs.state_from_cdr(msg)
         except ValueError as exc:
             self.supervisor.reject('state', exc)
             return

@@ -89,7 +89,7 @@ class LearnerNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # Before the state's: a contact and the state that ends its period arrive together in lockstep.
         self.create_subscription(Header, 'blimp/contact', self.on_contact, STATE_QOS)
-        subs = [self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS),
+        subs = [self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS, raw=True),
                 self.create_subscription(Float64MultiArray, 'blimp/motor_cmd', self.on_command, STATE_QOS)]
         # One state source and one commander, or the transitions would mix two vehicles: pair nothing.
         self.sources = (SourceWatch(self, subs, 'blimp_learning/learner/sources', c.source_check_period,
@@ -153,11 +153,11 @@ class LearnerNode(Node):
             self.pending.pop()
             self._queued -= 1
 
-    def on_state(self, msg: Odometry) -> None:
+    def on_state(self, msg: bytes) -> None:
         """Pair the state with the previous one; queue the transition for the next cycle."""
         self.received['state'] += 1
         try:
-            t, s = msgs.state_from_msg(msg)
+            t, s = msgs.state_from_cdr(msg)
         except ValueError as exc:
             self.pairer.rejected['non_finite'] += 1
             self.pairer.reset()
