@@ -20,8 +20,12 @@ class ParamsFileError(ValueError):
     """A params file that cannot be read; the message names the file and the parameter."""
 
 
-class _Loader(yaml.SafeLoader):
-    """SafeLoader whose floats follow YAML 1.2 (``5e-3``, ``1e6`` are floats, as in rcl)."""
+class _Loader(getattr(yaml, 'CSafeLoader', yaml.SafeLoader)):
+    """SafeLoader whose floats follow YAML 1.2 (``5e-3``, ``1e6`` are floats, as in rcl).
+
+    libyaml's parser where PyYAML has it: the pure-Python one took 27 ms per node's file (read
+    four times: checked, then loaded), as long as creating the node.
+    """
 
 
 _Loader.add_implicit_resolver(
