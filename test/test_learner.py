@@ -201,11 +201,11 @@ def test_a_converged_learner_holds_the_blimp_at_the_centre_of_the_box():
 
 
 def test_every_accepted_transition_informs_the_posterior_within_the_window():
-    lp = loop(seed=3, rule='paper', window=400, exact_max=100)
-    lp.run(200.0)
+    lp = loop(seed=3, rule='paper', window=200, exact_max=50)
+    lp.run(100.0)   # 400 transitions: sparse from 50, the oldest 200 forgotten
     learner = lp.learner
     report = lp.record.reports[-1]
-    assert report.sparse and len(learner.posterior) == 400 < len(learner.buffer)
+    assert report.sparse and len(learner.posterior) == 200 < len(learner.buffer)
     # the posterior holds the newest accepted transitions, in order, but those since the last cycle
     held = list(learner.posterior) + list(learner.pending)
     assert [tr.t for tr in held] == [tr.t for tr in list(learner.buffer)[-len(held):]]

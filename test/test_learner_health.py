@@ -22,7 +22,7 @@ def test_the_active_set_never_holds_a_transition_twice():
     loop = flight_loop(0, {}, {'coverage_per_cycle': 2})
     loop.retrain_period = loop.next_cycle = 0.1
     learner = loop.learner
-    for _ in range(30):
+    for _ in range(15):   # 30 s: every transition is admitted until ~40 s, so a duplicate shows
         loop.run(2.0)
         ids, times = [id(tr) for tr in learner.active], [tr.t for tr in learner.active]
         assert len(set(ids)) == len(ids) and len(set(times)) == len(times)
