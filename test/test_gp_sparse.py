@@ -149,3 +149,15 @@ def test_held_out_mean_of_the_exact_posterior_refuses_rows_it_does_not_hold():
     X, Y = data(40)
     with pytest.raises(ValueError, match='newest rows'):
         fixed(X, Y).held_out_mean(X[:20], Y[:20], [np.arange(20)])
+
+
+@pytest.mark.parametrize('sparse', [False, True])
+def test_one_outputs_variance_is_predicts(sparse):
+    X, Y = data(80, missing=True)
+    gp = fixed(X, Y)
+    if sparse:
+        gp.condition_sparse(X[::4], X, Y)
+    Xs = np.random.default_rng(5).uniform(-3, 3, (300, X.shape[1]))   # more than one PREDICT_BLOCK
+    var = gp.predict(Xs)[1]
+    for i in range(Y.shape[1]):
+        np.testing.assert_allclose(gp.predict_var(Xs, i), var[:, i], rtol=1e-10, atol=1e-14)

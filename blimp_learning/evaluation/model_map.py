@@ -32,7 +32,7 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 GRID = 8           # cells per side at which the std is evaluated
-VIABLE_GRID = 12   # cells per side of the viable set drawn (its edge is sharper than the std's)
+VIABLE_GRID = 8    # cells per side of the viable set drawn: the std's lattice (24 cost the node 20-50 ms)
 VIABLE_EVERY = 4   # maps (cycles) a viable lattice is drawn on while a* stays (``ViableLattice``)
 BAR = 12           # columns of the gap (4) and colour bar (8) right of the map
 GAP = 4
@@ -112,7 +112,7 @@ def relative_std(gp, model_inputs, lo, hi, a_star, n: Optional[int] = None,
     n = GRID if n is None else n
     S = grid_states(lo, hi, n)
     X = np.hstack([S, np.broadcast_to(np.ravel(a_star), (S.shape[0], np.size(a_star)))])
-    var = gp.predict(model_inputs(X))[1][:, output]
+    var = gp.predict_var(model_inputs(X), output)
     p = gp.params
     scale = max(float(np.sqrt(p['v'][output] ** 2 + p['w'][output] ** 2)), float(p['noise'][output]))
     return np.sqrt(var).reshape(n, n) / scale, scale
@@ -149,6 +149,7 @@ def _stamp(img: np.ndarray, rows, cols, offsets: np.ndarray, rgb: np.ndarray) ->
     img[r[inside], c[inside]] = rgb
 
 
+@lru_cache(maxsize=16)
 def _offsets(radius: float, inner: float = 0.0) -> np.ndarray:
     """(k, 2) pixel offsets within ``radius`` of a centre, and beyond ``inner`` if it is positive."""
     k = np.arange(-int(radius), int(radius) + 1)
@@ -158,6 +159,7 @@ def _offsets(radius: float, inner: float = 0.0) -> np.ndarray:
     return np.column_stack([dr[keep], dc[keep]])
 
 
+@lru_cache(maxsize=4)
 def _target_offsets(size: int) -> np.ndarray:
     """The target's marker: a ring and a cross inside it."""
     ring = max(3.0, size / 24)

@@ -345,6 +345,14 @@ class MOGP:
             return mean, cov * np.outer(self.y_scale_, self.y_scale_)
         return mean, np.maximum(cov, 0.0) * self.y_scale_ ** 2
 
+    def predict_var(self, Xs, output: int) -> np.ndarray:
+        """The latent variance (n,) of one output at Xs (n, D): ``predict(Xs)[1][:, output]``, cheaper."""
+        self._require_fitted()
+        Z = self._standardise(Xs)
+        var = np.concatenate([self.posterior_.variance(output, Z[s:s + PREDICT_BLOCK])
+                              for s in range(0, Z.shape[0], PREDICT_BLOCK)])
+        return np.maximum(var, 0.0) * self.y_scale_[output] ** 2
+
     def posterior_cov(self, Xa, Xb=None) -> np.ndarray:
         """Latent posterior covariance between all outputs at Xa (n_a, D) and Xb (n_b, D).
 

@@ -101,6 +101,12 @@ class ExactPosterior:
             return mean, C0[None] - np.einsum('icp,jcp->cij', V, V)
         return mean, np.diag(C0)[None] - np.einsum('icp,icp->ci', V, V)
 
+    def variance(self, i: int, Z: np.ndarray) -> np.ndarray:
+        """The variance (n,) of output i alone at Z (n, D): ``predict``'s, with 1/m of its work."""
+        k, W = self._predictor()
+        V = dtrmm(1.0, W, k.output(i, Z).T, lower=1, overwrite_b=1)   # (P, n)
+        return prior_cov(self.params)[i, i] - np.einsum('pn,pn->n', V, V)
+
     def cov(self, Za: np.ndarray, Zb: np.ndarray) -> np.ndarray:
         """Posterior covariance (m·n_a, m·n_b) between all outputs at Za and Zb, output-major."""
         m, P = self.m, self.L.shape[0]

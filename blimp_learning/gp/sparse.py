@@ -185,6 +185,12 @@ class SparsePosterior:
         var = np.diag(C0)[None] - np.einsum('iqn,iqn->ni', Vu, Vu) + np.einsum('iqn,iqn->ni', VA, VA)
         return mean, var
 
+    def variance(self, i: int, Z: np.ndarray) -> np.ndarray:
+        """The variance (n,) of output i alone at Z (n, D): ``predict``'s, with 1/m of its work."""
+        a = solve_triangular(self.Luu, self.k_u.output(i, Z).T, lower=True, check_finite=False)
+        b = solve_triangular(self._factors()[0], a, lower=True, check_finite=False)
+        return prior_cov(self.params)[i, i] - np.einsum('qn,qn->n', a, a) + np.einsum('qn,qn->n', b, b)
+
     def cov(self, Za: np.ndarray, Zb: np.ndarray) -> np.ndarray:
         """Posterior covariance (m·n_a, m·n_b) between all outputs at Za and Zb, output-major."""
         m = self.m
