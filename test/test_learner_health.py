@@ -5,22 +5,15 @@ one on its own held-out check give a ``problem`` with the reason and the count (
 its log and /diagnostics). The closest transition to a target may have been admitted for coverage
 already: it is not admitted twice.
 """
-from dataclasses import replace
-
 import numpy as np
 from test_faults_model import one_blas_thread  # noqa: F401 -- the same autouse fixture
 
 import blimp_learning.online.learner as learner_module
-from blimp_learning.apps.experiments.settings import flight_loop, learner_config
-from blimp_learning.bag.settings import controller_settings, with_changes
-from blimp_learning.evaluation.loop import ClosedLoop
+from blimp_learning.apps.experiments.settings import flight_loop
 from blimp_learning.online import active_set
 from blimp_learning.online.health import REPEATED
 from blimp_learning.online.reports import CycleReport, Publication
 from blimp_learning.online.transitions import Transition
-from blimp_learning.share import config_dir
-from blimp_sim.heave import BlimpHeave
-from blimp_sim.simulation import CommandHold, Simulation
 
 
 def test_the_active_set_never_holds_a_transition_twice():
@@ -89,11 +82,8 @@ def test_repeated_selection_failures_are_a_problem_with_the_reason_and_the_count
 def test_a_model_worse_than_the_nominal_one_on_its_held_out_check_is_a_problem():
     # data: active conditions on the active set alone and has no guard: the model it published
     # was 7x worse than the nominal one (issue 27). With the guard it never is.
-    # The LQR tracker's flight: first worse at 112.5 s (the MPC's smoother one: at 262.5 s).
-    config = with_changes(learner_config(), seed=0, data='active').validate()
-    lqr = replace(controller_settings(config_dir() / 'controller.yaml'), controller='lqr')
-    loop = ClosedLoop(Simulation(BlimpHeave.realistic(), [0.0, 0.0], 0, CommandHold([0.0], 1.0)), config, lqr)
-    loop.run(130.0)
+    loop = flight_loop(0, {}, {'data': 'active'})
+    loop.run(300.0)   # the MPC's smoother flight: first worse at 262.5 s (the LQR tracker's: before 150 s)
     worse = [r for r in loop.record.reports if r.problem]
     assert worse and worse[0].problem.startswith('the published model is worse than the nominal one on its '
                                                  'held-out check (RMSE per output')
