@@ -1,10 +1,11 @@
 """The model map: where the learned model is still unsure, as an RGB image (README "Watching it learn").
 
 Over the (h, ḣ) box at the current target's action a*, the posterior standard deviation of the
-next ḣ the model predicts, divided by its prior standard deviation: 1 where nothing has been
-learned, towards 0 where the blimp has flown (the floor is set by how much of ḣ's prior variance
-the sensor noise is). The same function draws the learner's ``blimp/learner/model_map`` topic
-and the demo's PNG, with numpy alone (no matplotlib: its import costs more than a cycle).
+next ḣ the model predicts, divided by its prior standard deviation (or by the noise's, where the
+fitted prior is below it: ``relative_std``): 1 where nothing has been learned, towards 0 where the
+blimp has flown (the floor is set by how much of ḣ's prior variance the sensor noise is). The
+same function draws the learner's ``blimp/learner/model_map`` topic and the demo's PNG, with
+numpy alone (no matplotlib: its import costs more than a cycle).
 
 The image, ``size`` rows by ``size + BAR`` columns, rgb8:
 
@@ -24,13 +25,15 @@ do, and the GP's prediction, O(P²) per point on the exact posterior, is most of
 exact, 8 cells 5-9 ms).
 """
 import zlib
+from functools import lru_cache
 from pathlib import Path
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
 GRID = 8           # cells per side at which the std is evaluated
-VIABLE_GRID = 24   # cells per side of the viable set drawn (its edge is sharper than the std's)
+VIABLE_GRID = 8    # cells per side of the viable set drawn: the std's lattice (24 cost the node 20-50 ms)
+VIABLE_EVERY = 4   # maps (cycles) a viable lattice is drawn on while a* stays (``ViableLattice``)
 BAR = 12           # columns of the gap (4) and colour bar (8) right of the map
 GAP = 4
 OUTPUT = 1         # the model output mapped: the next ḣ
@@ -95,21 +98,27 @@ def grid_states(lo, hi, n: Optional[int] = None) -> np.ndarray:
 
 def relative_std(gp, model_inputs, lo, hi, a_star, n: Optional[int] = None,
                  output: int = OUTPUT) -> Tuple[np.ndarray, float]:
-    """((n, n) posterior std ÷ prior std of ``output`` over the lattice at action a*, prior std).
+    """((n, n) posterior std of ``output`` over the lattice at action a* ÷ its scale, the scale).
 
     ``gp`` is the fitted MOGP, ``model_inputs`` maps state-actions [s, a] to its inputs (the
-    learner's, which holds a_prev = a). The prior std is sqrt(v² + w²) of that output (§5: the
-    latent prior variance), in the output's units.
+    learner's, which holds a_prev = a). The scale is the output's prior std sqrt(v² + w²) (§5: the
+    latent prior variance), or its noise std σ where that is larger, in the output's units. A
+    residual whose amplitude the fit puts below the noise is known as far as the sensor can
+    tell: measured (test_closed_loop's flight, seed 3), ḣ's residual over the nominal model was
+    a constant for 70 s, which the standardisation's mean holds, and its fitted amplitude 3e-6 m/s
+    against σ = 0.028 m/s; divided by the prior, that model (var 7e-12) read 1, nothing learned,
+    over the whole box.
     """
     n = GRID if n is None else n
     S = grid_states(lo, hi, n)
     X = np.hstack([S, np.broadcast_to(np.ravel(a_star), (S.shape[0], np.size(a_star)))])
-    var = gp.predict(model_inputs(X))[1][:, output]
+    var = gp.predict_var(model_inputs(X), output)
     p = gp.params
-    prior = float(np.sqrt(p['v'][output] ** 2 + p['w'][output] ** 2))
-    return np.sqrt(var).reshape(n, n) / prior, prior
+    scale = max(float(np.sqrt(p['v'][output] ** 2 + p['w'][output] ** 2)), float(p['noise'][output]))
+    return np.sqrt(var).reshape(n, n) / scale, scale
 
 
+@lru_cache(maxsize=8)
 def _interpolation(n: int, size: int) -> np.ndarray:
     """(size, n): linear interpolation from n cell centres to size pixel centres, clamped at the edges."""
     p = np.clip((np.arange(size) + 0.5) / size * n - 0.5, 0, n - 1)
@@ -125,6 +134,12 @@ def _upsample(grid: np.ndarray, size: int) -> np.ndarray:
     return _interpolation(grid.shape[0], size) @ grid @ _interpolation(grid.shape[1], size).T
 
 
+@lru_cache(maxsize=4)
+def _stripes(size: int) -> np.ndarray:
+    """(size, size) bool: the hatched pixels, every other diagonal pair."""
+    return (np.add.outer(np.arange(size), np.arange(size)) % 4) < 2
+
+
 def _stamp(img: np.ndarray, rows, cols, offsets: np.ndarray, rgb: np.ndarray) -> None:
     """Paint ``offsets`` (k, 2) around each (row, col) centre, rounded; pixels off the map are skipped."""
     size = img.shape[0]
@@ -134,6 +149,7 @@ def _stamp(img: np.ndarray, rows, cols, offsets: np.ndarray, rgb: np.ndarray) ->
     img[r[inside], c[inside]] = rgb
 
 
+@lru_cache(maxsize=16)
 def _offsets(radius: float, inner: float = 0.0) -> np.ndarray:
     """(k, 2) pixel offsets within ``radius`` of a centre, and beyond ``inner`` if it is positive."""
     k = np.arange(-int(radius), int(radius) + 1)
@@ -143,6 +159,7 @@ def _offsets(radius: float, inner: float = 0.0) -> np.ndarray:
     return np.column_stack([dr[keep], dc[keep]])
 
 
+@lru_cache(maxsize=4)
 def _target_offsets(size: int) -> np.ndarray:
     """The target's marker: a ring and a cross inside it."""
     ring = max(3.0, size / 24)
@@ -170,7 +187,7 @@ def draw(values: np.ndarray, lo, hi, size: int = 128, points: Optional[np.ndarra
         viable = np.asarray(viable, dtype=bool)
         cells = np.arange(size)
         keep = viable[(cells * viable.shape[0]) // size][:, (cells * viable.shape[1]) // size]
-        stripes = (np.add.outer(np.arange(size), np.arange(size)) % 4) < 2
+        stripes = _stripes(size)
         dark = ~keep & stripes
         view[dark] = (view[dark] * HATCH_SHADE).astype(np.uint8)
     if points is not None and len(points):
@@ -184,10 +201,14 @@ def draw(values: np.ndarray, lo, hi, size: int = 128, points: Optional[np.ndarra
     return img
 
 
-def viable_grid(learner, a_star, n: int = VIABLE_GRID) -> np.ndarray:
-    """(n, n) bool: the lattice states at which, with a*, the learner may ask for a target (online/viable)."""
+def viable_grid(learner, a_star, n: Optional[int] = None) -> np.ndarray:
+    """(n, n) bool: the lattice states at which, with a*, the learner may ask for a target (online/viable).
+
+    n: VIABLE_GRID.
+    """
     from blimp_learning.online.linearise import model_predict
     from blimp_learning.online.targets import viable_mask
+    n = VIABLE_GRID if n is None else n
     lo, hi = learner.lo, learner.hi
     S = grid_states(lo, hi, n)
     X = np.hstack([S, np.broadcast_to(np.ravel(a_star), (S.shape[0], np.size(a_star)))])
@@ -195,11 +216,31 @@ def viable_grid(learner, a_star, n: int = VIABLE_GRID) -> np.ndarray:
     return viable_mask(predict, learner.config, X, lo, hi).reshape(n, n)
 
 
+class ViableLattice:
+    """The viable lattice the learner node hatches on its maps, ``viable_grid`` when it is due.
+
+    Due at a new a*, else every VIABLE_EVERY maps. A lattice is several GP predictions of each
+    of its cells, 10-20x the rest of a map (bench/bench_model_map.py); the viable set moves with
+    the model more slowly than a cycle.
+    """
+
+    def __init__(self):
+        self.grid, self.a_star, self.age = None, None, 0
+
+    def __call__(self, learner, a_star) -> np.ndarray:
+        """The (VIABLE_GRID, VIABLE_GRID) bool lattice to draw with a*."""
+        a = np.ravel(a_star)
+        if self.grid is None or not np.array_equal(a, self.a_star) or self.age >= VIABLE_EVERY:
+            self.grid, self.a_star, self.age = viable_grid(learner, a), a.copy(), 0
+        self.age += 1
+        return self.grid
+
+
 def model_map(learner, a_star=None, s_star=None, size: int = 128,
               viable: Optional[np.ndarray] = None) -> Tuple[np.ndarray, float]:
-    """(image, prior std of ḣ) of an ``OnlineLearner``'s model at the target x* = [s*, a*].
+    """(image, the std of ḣ at 1 on its scale) of an ``OnlineLearner``'s model at x* = [s*, a*].
 
-    Without a fitted model the map is 1 everywhere (the prior) and the prior std NaN; without a
+    Without a fitted model the map is 1 everywhere (the prior) and the scale NaN; without a
     target's action it is the middle of the action box, and no ring is drawn.
     """
     lo, hi, n = learner.lo, learner.hi, learner.n_states

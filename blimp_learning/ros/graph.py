@@ -5,15 +5,18 @@ answers, the others on sim time with the learner's cycle inline and the MPC's OS
 lifted (``mpc_params.SIM_TIME_LIMIT``): a run is reproducible from its seed. `blimp demo` and
 `blimp experiment online` fly through it.
 
-The executor is the SingleThreadedExecutor. rclpy's EventsExecutor (``executor='events'``)
-flew a 300 s flight in 16.5 instead of 19.4 s (bench/bench_demo.py) with the same targets, but a
-bag it recorded did not replay on the single-threaded executor with the same transitions per
-cycle (test_replay_learner: 9 against 10 in one cycle), so the default stays the one every
-replay and test runs on; the MultiThreadedExecutor was 1.5x slower still and not reproducible.
+The executor is rclpy's EventsExecutor (``executor='events'``, the default): the same targets
+bit for bit as the SingleThreadedExecutor's (test_closed_loop) and faster (bench/bench_demo.py).
+It runs the recorder's callbacks in arrival order, /clock t before the state stamped t, where the
+SingleThreadedExecutor happened to run the state first; the recorder now writes /clock after the
+other messages of its instant (``RecorderNode._on_message``), so that a bag recorded on either
+replays with the learner's transitions per cycle (test_replay_learner; before, 9 against 10 in
+the first cycle). The MultiThreadedExecutor was 1.5x slower than the single-threaded one and not
+reproducible.
 """
 from pathlib import Path
 
-EXECUTORS = ('single', 'events')   # LockstepGraph's choices; the first is the default
+EXECUTORS = ('events', 'single')   # LockstepGraph's choices; the first is the default
 
 
 def build_graph(context, config_dir: Path, bag_dir, seed: int, rule=None, overridden: list = None):

@@ -30,7 +30,7 @@ from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, Header
 
 from blimp_learning.contract import contact_of
-from blimp_learning.evaluation.model_map import model_map
+from blimp_learning.evaluation.model_map import ViableLattice, model_map
 from blimp_learning.online.config import RECONFIGURABLE, RENAMED, LearnerConfig, LearnerNodeConfig
 from blimp_learning.online.learner import OnlineLearner
 from blimp_learning.online.reports import CycleReport, Publication, gain_text
@@ -80,6 +80,7 @@ class LearnerNode(Node):
         self.best_gain = float('nan')          # of the last selection
         self.map_prior_std = float('nan')      # ḣ's prior std: the top of the model map's colour bar
         self.viable = None   # a boolean grid over the (h, ḣ) box: the map hatches its False cells
+        self._viable = ViableLattice()
         self.cycles = 0
         self._lock = threading.Lock()          # one cycle (or save) at a time
         self._pool = None if c.inline_cycle else ThreadPoolExecutor(max_workers=1)
@@ -91,7 +92,7 @@ class LearnerNode(Node):
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # Before the state's: a contact and the state that ends its period arrive together in lockstep.
         self.create_subscription(Header, 'blimp/contact', self.on_contact, STATE_QOS)
-        subs = [self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS),
+        subs = [self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS, raw=True),
                 self.create_subscription(Float64MultiArray, 'blimp/motor_cmd', self.on_command, STATE_QOS)]
         # One state source and one commander, or the transitions would mix two vehicles: pair nothing.
         self.sources = (SourceWatch(self, subs, 'blimp_learning/learner/sources', c.source_check_period,
@@ -157,11 +158,11 @@ class LearnerNode(Node):
             self.pending.pop()
             self._queued -= 1
 
-    def on_state(self, msg: Odometry) -> None:
+    def on_state(self, msg: bytes) -> None:
         """Pair the state with the previous one; queue the transition for the next cycle."""
         self.received['state'] += 1
         try:
-            t, s = msgs.state_from_msg(msg)
+            t, s = msgs.state_from_cdr(msg)
         except ValueError as exc:
             self.pairer.rejected['non_finite'] += 1
             self.pairer.reset()
@@ -288,6 +289,8 @@ class LearnerNode(Node):
         pub = self.last_publication
         try:
             with self._lock:
+                if pub is not None:   # the viable set hatched: at a new a*, else every few cycles
+                    self.viable = self._viable(self.learner, pub.a_star)
                 rgb, self.map_prior_std = model_map(
                     self.learner, None if pub is None else pub.a_star, None if pub is None else pub.s_star,
                     self.config.model_map_size, self.viable)
