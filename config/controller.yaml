@@ -35,6 +35,7 @@
       min_speed: 0.1             # m/s; slower targets are regulated to (Riccati terminal cost)
       arrival_scale: 1.5         # > 1 lengthens the predicted run-up to a target at speed
       arrival_weight: 3.0        # cost of one tolerance of error at the planned arrival
+      R_away: 0.025              # R's share on a target at speed's actions other than the arrival's (1: R on every step put run-ups off)
       max_iter: 4000             # OSQP: iterations per solve
       time_limit: 0.05           # s per solve; then the last plan's next action, then safe_command
       eps_abs: 0.001

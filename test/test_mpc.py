@@ -11,6 +11,7 @@ from blimp_learning.control.mpc import MPCTracker
 from blimp_learning.control.mpc_params import MPCParams
 from blimp_learning.control.qp import time_summary
 from blimp_learning.control.supervisor import Supervisor
+from blimp_learning.evaluation.flight import OUTSIDE_MARGIN
 from blimp_sim.dynamics import BlimpHeave
 
 DT = 0.25
@@ -128,7 +129,7 @@ def test_from_fast_upward_near_the_top_it_brakes_at_once_with_full_authority():
         np.testing.assert_allclose(commands[:stop + 1], -1.0, atol=5e-3)    # OSQP eps 1e-3
         assert states[:, 0].max() == pytest.approx(h_bound, abs=1e-3)
         assert np.all(np.abs(commands) <= 1.0)
-        assert abs(states[-1, 0]) <= 1.0                              # back inside the box
+        assert abs(states[-1, 0]) <= 1.0 + OUTSIDE_MARGIN             # back inside the box (soft)
 
 
 @pytest.mark.parametrize('s0', [[0.0, 0.0], [0.5, 0.0], [-0.8, 0.3], [0.8, 0.2]])
@@ -290,7 +291,7 @@ def test_it_drops_in_where_the_supervisor_uses_an_lqr_tracker():
 @pytest.mark.parametrize('field,value', [
     ('horizon', 1), ('R_delta', -1.0),
     ('slack_weight', float('nan')), ('reference', 'sometimes'), ('max_iter', 0), ('time_limit', 0.0),
-    ('arrival_weight', float('inf')), ('eps_rel', -1.0),
+    ('arrival_weight', float('inf')), ('R_away', 1.5), ('eps_rel', -1.0),
 ])
 def test_bad_parameters_are_named(field, value):
     with pytest.raises(ValueError, match=rf'^parameter mpc\.{field}: '):

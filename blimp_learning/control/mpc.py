@@ -31,11 +31,10 @@ viable test from the asked transition's end they fell from 9 to 1 per 8 flights.
   (A, B, Q, R), a_ref = LQRTracker's feed-forward a* + B⁺(s* − f*): with no constraint active
   the first action is the LQR law.
 * Target at speed: s* is no fixed point. ``reference='arrival'`` weighs s* at one step only,
-  the planned arrival k_a, with ``arrival_weight``·diag(1/tolerance²), and R (a − a*)² only on
-  a_{k_a}, the action asked at s*; elsewhere only R_Δ, the box and the envelope act, so the plan
-  runs up at full thrust, passes s* and brakes for the box. (R on every step made the plan put
-  off its run-up, period after period, until the target timed out: measured, numpy loop, 4
-  seeds x both blimps, horizon 40: 51-77 % of the targets reached, 84 % without it.) k_a starts at
+  the planned arrival k_a, with ``arrival_weight``·diag(1/tolerance²), and R (a − a*)² on
+  a_{k_a}, the action asked at s*, ``R_away``·R on the others; so the plan runs up, passes s*
+  and brakes for the box. (R on every step made the plan put off its run-up, period after
+  period, until the target timed out; none left it flying at the envelope's edge: mpc_params.) k_a starts at
   ⌈T/dt⌉, T the minimum time of a double integrator of acceleration
   α = |B_ḣ|(a_max − a_min)/(2·dt·``arrival_scale``) from s to s*; it counts down while the plan
   arrives within tolerance, else slips a period (to at most N: a target out of reach within the
@@ -217,10 +216,10 @@ class MPCTracker:
         return [Wa if k == self.arrival else np.zeros((2, 2)) for k in range(1, N + 1)], self.arrival
 
     def _action_weights(self, k_a: int) -> np.ndarray:
-        """R per planned action: R everywhere, or at speed (k_a > 0) only on a_{k_a}, the action at s*."""
+        """R per planned action: R everywhere, or at speed (k_a > 0) R on a_{k_a}, R·R_away elsewhere."""
         if not k_a:
             return np.full(self.N, self.R)
-        r = np.zeros(self.N)
+        r = np.full(self.N, self.R * self.params.R_away)
         if k_a < self.N:
             r[k_a] = self.R
         return r
