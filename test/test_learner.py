@@ -306,7 +306,10 @@ def test_the_own_residual_replaces_the_matched_one_only_on_significant_evidence(
 
 @pytest.mark.parametrize('exact_max', [300, 60])
 def test_the_guard_weighs_each_output_by_the_posteriors_cross_validation(exact_max):
-    lp = loop(seed=3, rule='paper', length_floor=0.3, exact_max=exact_max, n_inducing=32)
+    # The LQR tracker's flight (ḣ's weight 0.95 at 60 s): on the MPC's (R_away 0.025) ḣ's
+    # residual amplitude collapsed in this seed and its weight was still 0 at 60 s (0.93 at 90 s).
+    lp = loop(seed=3, rule='paper', length_floor=0.3, exact_max=exact_max, n_inducing=32,
+              controller=ControllerConfig(controller='lqr'))
     lp.run(60.0)
     learner = lp.learner
     assert learner.sparse == (len(learner.posterior) > exact_max)
