@@ -30,6 +30,9 @@ MODEL_MAP = '/blimp/learner/model_map'   # the model's uncertainty, an image (ev
 DIAGNOSTICS = '/diagnostics'
 CLOCK = '/clock'
 GLOBAL = (DIAGNOSTICS, CLOCK)
+#: The operator's goal height (geometry_msgs/PointStamped, z in STATE_FRAME): not recorded, so not
+#: in CONTRACT (docs/architecture.md §4).
+GOAL = '/blimp/goal'
 
 
 def hardware_id(namespace: str) -> str:
@@ -136,6 +139,8 @@ JACOBIAN_BRAKING = slice(4, JACOBIAN_ENDS_OFFSET)   # where the wider form's hea
 def jacobian_trailing_columns(offset: int) -> int:
     """The columns after [A | B]: f*, and in the wider form (data_offset 6) the action's two ends."""
     return 3 if offset == JACOBIAN_ENDS_OFFSET else 1
+
+
 MODEL_MAP_ENCODING = 'rgb8'
 
 Dims = Sequence[Tuple[str, int, int]]   # MultiArrayDimension (label, size, stride), outermost first
@@ -199,14 +204,15 @@ def odometry_offsets(data: bytes) -> Tuple[int, int, int]:
     # CDR aligns relative to the end of the 4-byte encapsulation header.
     p = 8                                            # header.stamp
     (n,) = struct.unpack_from('<I', data, 4 + p)     # header.frame_id
-    p = _align(p + 4 + n, 4)
+    p = cdr_align(p + 4 + n, 4)
     (n,) = struct.unpack_from('<I', data, 4 + p)     # child_frame_id
-    p = _align(p + 4 + n, 8)                         # pose.pose.position.x
+    p = cdr_align(p + 4 + n, 8)                      # pose.pose.position.x
     # position (3), orientation (4), pose covariance (36) doubles, then twist.linear.
     return 4 + p, 4 + p + 16, 4 + p + 8 * (3 + 4 + 36) + 16
 
 
-def _align(offset: int, n: int) -> int:
+def cdr_align(offset: int, n: int) -> int:
+    """``offset`` rounded up to a multiple of ``n``: where CDR puts a field of n-byte alignment."""
     return (offset + n - 1) // n * n
 
 

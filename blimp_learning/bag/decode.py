@@ -31,6 +31,7 @@ from blimp_learning.contract import (
     STATE,
     TARGET,
     TARGET_OFFSET,
+    cdr_align,
 )
 
 _CDR_LE = b'\x00\x01'
@@ -42,10 +43,6 @@ def deserialize(data: bytes, msgtype: str):
         return TYPESTORE.deserialize_cdr(data, msgtype)
     except Exception:  # noqa: BLE001 -- rosbags raises SerdeError, struct.error, IndexError...
         return None
-
-
-def _align(offset: int, n: int) -> int:
-    return (offset + n - 1) // n * n
 
 
 def _groups(raw: List[bytes]) -> Dict[int, List[int]]:
@@ -119,9 +116,9 @@ def _data_offset(data: bytes) -> int:
     p = 4
     for _ in range(ndim):
         (n,) = struct.unpack_from('<I', data, 4 + p)      # label
-        p = _align(p + 4 + n, 4) + 8                      # size, stride
+        p = cdr_align(p + 4 + n, 4) + 8                   # size, stride
     p += 4                                                # layout.data_offset
-    return 4 + _align(p + 4, 8)                           # sequence length, then 8-aligned doubles
+    return 4 + cdr_align(p + 4, 8)                        # sequence length, then 8-aligned doubles
 
 
 #: ``start(dims, offset, size)``: the index of the first value kept; ValueError if the layout

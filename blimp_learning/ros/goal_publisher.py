@@ -7,6 +7,7 @@ from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from blimp_learning.contract import GOAL, STATE_FRAME, relative
 from blimp_learning.ros.parameters import STATE_QOS
 
 
@@ -15,12 +16,12 @@ class GoalPublisher(Node):
 
     def __init__(self, **kwargs):
         super().__init__('blimp_goal_publisher', **kwargs)
-        self.pub = self.create_publisher(PointStamped, 'blimp/goal', STATE_QOS)
+        self.pub = self.create_publisher(PointStamped, relative(GOAL), STATE_QOS)
 
     def send(self, z: float) -> None:
         """Ask for height z [m] (NaN: cancel the goal)."""
         msg = PointStamped()
-        msg.header.frame_id = 'map'
+        msg.header.frame_id = STATE_FRAME
         msg.header.stamp = self.get_clock().now().to_msg()
         msg.point.z = float(z)
         self.pub.publish(msg)

@@ -29,7 +29,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Image
 from std_msgs.msg import Float64MultiArray, Header
 
-from blimp_learning.contract import contact_of
+from blimp_learning.contract import CONTACT, GOAL, STATE_FRAME, contact_of, relative
 from blimp_learning.evaluation.model_map import ViableLattice, model_map
 from blimp_learning.online.config import RECONFIGURABLE, RENAMED, LearnerConfig, LearnerNodeConfig
 from blimp_learning.online.learner import OnlineLearner
@@ -91,7 +91,7 @@ class LearnerNode(Node):
         self.map_pub = self.create_publisher(Image, 'blimp/learner/model_map', 1)
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         # Before the state's: a contact and the state that ends its period arrive together in lockstep.
-        self.create_subscription(Header, 'blimp/contact', self.on_contact, STATE_QOS)
+        self.create_subscription(Header, relative(CONTACT), self.on_contact, STATE_QOS)
         subs = [self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS, raw=True),
                 self.create_subscription(Float64MultiArray, 'blimp/motor_cmd', self.on_command, STATE_QOS)]
         # One state source and one commander, or the transitions would mix two vehicles: pair nothing.
@@ -100,7 +100,7 @@ class LearnerNode(Node):
                         if c.source_check_period > 0 else None)
         self._queued = 0                       # transitions ever queued
         self._queued_at_clean_check = 0        # of them, queued before the last look with one source each
-        self.create_subscription(PointStamped, 'blimp/goal', self.on_goal, STATE_QOS)
+        self.create_subscription(PointStamped, relative(GOAL), self.on_goal, STATE_QOS)
         self.mode = 'explore'                  # of the last cycle or goal: what the log last said
         self.create_timer(c.retrain_period, self.on_timer)
         self.create_timer(1.0, self.maybe_save, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -194,9 +194,9 @@ class LearnerNode(Node):
     def on_goal(self, msg: PointStamped) -> None:
         """A goal height (z; NaN cancels): flown from now, on the worker thread if the cycle runs there."""
         self.received['goal'] += 1
-        if msg.header.frame_id not in ('', 'map'):
+        if msg.header.frame_id not in ('', STATE_FRAME):
             self.log.warn('goal_frame', f'goal in frame {msg.header.frame_id!r}: its z is read as the '
-                          f'height in the state\'s frame map')
+                          f'height in the state\'s frame {STATE_FRAME}')
         t = self.get_clock().now().nanoseconds * 1e-9
         if self._pool is None:
             self._goal(float(msg.point.z), t)
