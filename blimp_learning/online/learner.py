@@ -147,9 +147,15 @@ class OnlineLearner(ModelUpdate):
         if self.goal is not None:   # learning goes on above; the goal, not a target, is flown
             pub = self._goal_publication()
             report.mode, report.goal_h, report.trim = 'goal', self.goal.h, self.trim
-            report.counts, report.problem = self.counts.copy(), self.health.problem()
-            report.held_out_rmse, report.nominal_held_out_rmse = self.health.held_out
-            return pub, report
+        else:
+            pub = self._explore(t, report)
+        report.counts = self.counts.copy()
+        report.problem = self.health.problem()
+        report.held_out_rmse, report.nominal_held_out_rmse = self.health.held_out
+        return pub, report
+
+    def _explore(self, t: float, report: CycleReport) -> Optional[Publication]:
+        """The exploration target's publication (a new target if due), the hover once converged."""
         if self.target is not None and self.fitted and not viable_mask(
                 published_predict(self.model), self.config, self.target[None], self.lo, self.hi)[0]:
             self.counts['unviable_dropped'] += 1   # the model learned the blimp cannot stop from it
@@ -164,12 +170,9 @@ class OnlineLearner(ModelUpdate):
                 report.model_ok, report.reason = False, f'target selection failed: {exc!r}'
                 self.health.record('select', True, report.reason)
         report.converged = self.converged
-        report.counts = self.counts.copy()
-        report.problem = self.health.problem()
-        report.held_out_rmse, report.nominal_held_out_rmse = self.health.held_out
         if self.target is None:
-            return (self._hold() if self.converged else None), report
-        return self._publication(self.target), report
+            return self._hold() if self.converged else None
+        return self._publication(self.target)
 
     def _collect(self, t: float) -> bool:
         """Admit the transition that reached (or came closest to) the target (unless a coverage pick)."""
