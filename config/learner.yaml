@@ -37,6 +37,8 @@
     prior_B: [0.0049, 0.04]          # zero-order hold of k_T / m_eff = 0.3 / 1.9: [dt²/2, dt] times it
     noise_floor: 0.01            # lower bound of the fitted noise std: the sensor's noise
     length_floor: 0.3            # GP length scales >= 0.3 x each box side (docs/results/online); 0: none
+    action_length_ceiling: 1.0   # GP length scales of the action inputs <= 1 x the action range: reverse thrust is not forward thrust (docs/architecture.md §5); 0: none
+    amplitude_floor: 0.4         # each output's own GP amplitude >= 0.4 x its residual's std: never certain where it has not flown (docs/architecture.md); 0: none
     restarts: 2                  # seeded optimiser restarts besides warm, default and nested
     seed: 0
     model_path: ''               # learner state (.npz) written here on shutdown and every save_period

@@ -293,6 +293,50 @@ def test_length_floor_bounds_every_length_scale():
         MOGP(length_floor=[-1.0, 0.0, 0.0]).fit(X, Y)
 
 
+def test_amplitude_floor_keeps_the_model_uncertain_where_it_has_no_data():
+    """Noise about a constant, all in one corner of the box, length scales held at the learner's
+    floor: ML drives the amplitudes to their bound and the model reads certain across the box;
+    with the floor, its std far from the data is at least the floor × the output's std, and near
+    the data it is still the noise's share."""
+    rng = np.random.default_rng(25)
+    X = rng.uniform([-1, -0.6, 0.5], [-0.5, 0.0, 1.0], (40, 3))
+    Y = 0.01 + rng.normal(0, 0.03, (40, 2))
+    far = np.array([[1.0, 0.6, -1.0]])
+    kw = dict(noise_floor=0.01, restarts=1, length_floor=[0.6, 0.36, 0.6])
+    free = MOGP(**kw).fit(X, Y)
+    held = MOGP(amplitude_floor=0.3, **kw).fit(X, Y)
+    sd_free, sd_held = (np.sqrt(m.predict(far)[1][0]) for m in (free, held))
+    assert np.all(sd_free < 0.05 * Y.std(axis=0))            # the failure the floor is for
+    assert np.all(sd_held >= 0.3 * Y.std(axis=0) * (1 - 1e-6))
+    assert np.all(held.params['w'] >= 0.3 * Y.std(axis=0) * (1 - 1e-9))
+    near = np.sqrt(held.predict(X.mean(axis=0, keepdims=True))[1][0])
+    assert np.all(near < 0.5 * sd_held)
+    assert held.log_marginal_likelihood() <= free.log_marginal_likelihood() + 1e-6   # a constraint
+    with pytest.raises(ValueError, match='amplitude_floor'):
+        MOGP(amplitude_floor=1.5)
+
+
+def test_length_ceiling_bounds_the_action_length_and_keeps_its_far_end_uncertain():
+    """An output whose dependence on the action is below the noise, the action mostly forward: ML
+    makes it one smooth function across the action's range (length scale far beyond the range,
+    measured 330) and reads sure at a = −1; held at one range, the model is less sure there."""
+    rng = np.random.default_rng(28)
+    X = rng.uniform([-1, -0.6, -1], [1, 0.6, 1], (80, 3))
+    X[:70, 2] = rng.uniform(0.3, 1.0, 70)
+    Y = np.column_stack([0.002 * X[:, 2], 0.01 * np.minimum(X[:, 2], 0)]) + rng.normal(0, 0.02, (80, 2))
+    kw = dict(noise_floor=0.01, restarts=1, length_floor=[0.6, 0.36, 0.6])
+    free = MOGP(**kw).fit(X, Y)
+    held = MOGP(length_ceiling=[np.inf, np.inf, 2.0], **kw).fit(X, Y)
+    assert free.params['M'][0, 2] > 4.0                    # the failure the ceiling is for
+    for key in ('L', 'M'):
+        assert np.all(held.params[key][:, 2] <= 2.0 * (1 + 1e-9))
+    far = np.array([[0.0, 0.0, -1.0]])
+    assert held.predict(far)[1][0, 0] > 1.5 * free.predict(far)[1][0, 0]
+    assert held.log_marginal_likelihood() <= free.log_marginal_likelihood() + 1e-6   # a constraint
+    with pytest.raises(ValueError, match='length_ceiling'):
+        MOGP(length_ceiling=[1.0, 0.0, 1.0])
+
+
 def test_failed_optimisation_keeps_last_good_params(monkeypatch):
     rng = np.random.default_rng(13)
     X, Y = heterotopic(rng, 30, 2, 2)
@@ -395,7 +439,8 @@ def test_bad_params_and_queries_raise():
 def test_save_load_round_trip(tmp_path):
     rng = np.random.default_rng(15)
     X, Y = heterotopic(rng, 30, 2, 3)
-    model = MOGP(noise_floor=0.01, restarts=0, length_floor=0.3).fit(X[:25], Y[:25]).add(X[25:], Y[25:])
+    model = MOGP(noise_floor=0.01, restarts=0, length_floor=0.3, amplitude_floor=0.1,
+                 length_ceiling=[np.inf, np.inf, 2.0]).fit(X[:25], Y[:25]).add(X[25:], Y[25:])
     path = tmp_path / 'model.npz'
     model.save(path)
     loaded = MOGP.load(path)
@@ -405,6 +450,8 @@ def test_save_load_round_trip(tmp_path):
     assert loaded.noise_floor is not None and loaded.coupled and loaded.restarts == 0
     np.testing.assert_array_equal(loaded.length_floor, [0.3, 0.3, 0.3])
     np.testing.assert_array_equal(loaded.length_floor_, model.length_floor_)
+    assert loaded.amplitude_floor == 0.1
+    np.testing.assert_array_equal(loaded.length_ceiling, [np.inf, np.inf, 2.0])
     assert np.isclose(loaded.log_marginal_likelihood(), model.log_marginal_likelihood())
     loaded.fit(loaded.X_, loaded.Y_)   # still a working model
 
@@ -415,10 +462,11 @@ def test_load_reads_files_written_before_length_floor(tmp_path):
     model = MOGP(restarts=0).fit(X, Y)
     model.save(tmp_path / 'new.npz')
     with np.load(tmp_path / 'new.npz') as f:
-        old = {k: f[k] for k in f.files if k not in ('length_floor', 'statelength_floor_')}
+        old = {k: f[k] for k in f.files if k not in ('length_floor', 'statelength_floor_', 'amplitude_floor',
+                                                  'length_ceiling')}
     np.savez(tmp_path / 'old.npz', **old)
     loaded = MOGP.load(tmp_path / 'old.npz')
-    assert loaded.length_floor is None
+    assert loaded.length_floor is None and loaded.amplitude_floor is None and loaded.length_ceiling is None
     np.testing.assert_allclose(loaded.length_floor_, model.length_floor_)
     np.testing.assert_allclose(loaded.predict(X)[0], model.predict(X)[0], atol=1e-10)
 

@@ -116,6 +116,8 @@ def test_timed_out_target_takes_the_closest_transition():
     ('rule', 'best', 'parameter rule'), ('x_hi', (-2.0, 0.6, 1.0), 'parameter x_hi'),
     ('dt', -0.1, 'parameter dt'), ('model_output', 'prior', 'parameter model_output'),
     ('prior_B', (1.0,), 'parameter prior_B'), ('length_floor', -0.5, 'parameter length_floor'),
+    ('amplitude_floor', 1.0, 'parameter amplitude_floor'),
+    ('action_length_ceiling', -1.0, 'parameter action_length_ceiling'),
 ])
 def test_config_errors_name_the_parameter(field, value, match):
     with pytest.raises(ValueError, match=match):
@@ -130,6 +132,14 @@ def test_length_floor_is_a_fraction_of_each_box_side():
     gp = learner.new_model().fit(X[:, :2], X[:, 2:], S1).gp
     np.testing.assert_allclose(gp.length_floor_, 0.5 * (learner.hi - learner.lo))
     assert np.all(gp.params['M'] >= gp.length_floor_ * (1 - 1e-9))
+
+
+def test_action_length_ceiling_is_a_multiple_of_the_action_range():
+    learner = OnlineLearner(LearnerConfig(action_length_ceiling=0.8, noise_floor=0.01, n_candidates=100))
+    gp = learner.new_model().gp
+    side = learner.hi - learner.lo
+    np.testing.assert_array_equal(gp.length_ceiling, [np.inf, np.inf, 0.8 * side[2]])
+    assert OnlineLearner(LearnerConfig(action_length_ceiling=0.0)).new_model().gp.length_ceiling is None
 
 
 def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():

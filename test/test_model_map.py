@@ -224,9 +224,4 @@ def assert_the_demo_bag_maps_the_uncertainty_falling_where_it_flew(bag_dir, size
     last = np.nanmean(values[-1][visited])
     assert last < 0.8 * np.nanmean(values[0][visited]), last
     unflown = np.nanmean(values[-1][~visited])
-    if last == unflown == 0.0:
-        # A known defect, not the map's: ḣ's GP residual amplitude collapses while the residual is
-        # nearly constant (the standardisation's mean absorbs it) and the model is certain
-        # everywhere. Seen in test_closed_loop's 90 s flight with mpc.R_away 0.025 (issue 22's note).
-        pytest.xfail('the last model is certain everywhere: ḣ residual amplitude collapsed')
-    assert last < unflown, (last, unflown)
+    assert last < unflown, (last, unflown)   # never certain where it has not flown (amplitude_floor)

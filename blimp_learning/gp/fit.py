@@ -47,9 +47,14 @@ def search_bounds(model, layout: Layout, floor: np.ndarray, uy: np.ndarray) -> l
     """L-BFGS-B bounds on θ (log space): floor, the noise lower bounds; uy, output units."""
     ux = np.tile(model._unit_x, layout.m)
     lx = np.tile(model.length_floor_ / model.x_scale_, layout.m)
-    lo = {'v': AMPLITUDE_BOUNDS[0] * uy, 'w': AMPLITUDE_BOUNDS[0] * uy,
+    w_lo = max(AMPLITUDE_BOUNDS[0], model.amplitude_floor or 0.0) * uy
+    lo = {'v': AMPLITUDE_BOUNDS[0] * uy, 'w': w_lo,
           'L': lx, 'M': lx, 'noise': floor}
-    lx_hi = np.maximum(LENGTH_BOUNDS[1] * ux, lx)   # a floor above the data's 1e3 spreads wins
+    lx_hi = LENGTH_BOUNDS[1] * ux
+    if model.length_ceiling is not None:
+        ceiling = np.broadcast_to(np.asarray(model.length_ceiling, dtype=float), model.x_scale_.shape)
+        lx_hi = np.minimum(lx_hi, np.tile(ceiling / model.x_scale_, layout.m))
+    lx_hi = np.maximum(lx_hi, lx)   # a floor above the ceiling (or the data's 1e3 spreads) wins
     hi = {'v': AMPLITUDE_BOUNDS[1] * uy, 'w': AMPLITUDE_BOUNDS[1] * uy,
           'L': lx_hi, 'M': lx_hi,
           'noise': np.maximum(NOISE_MAX * uy, 10.0 * floor)}

@@ -27,6 +27,9 @@ def save(model, path) -> None:
                                       np.broadcast_to(model.noise_floor, (model.n_outputs,)), float),
               'length_floor': np.array([] if model.length_floor is None else
                                        np.broadcast_to(model.length_floor, (model.n_inputs,)), float),
+              'length_ceiling': np.array([] if model.length_ceiling is None else
+                                         np.broadcast_to(model.length_ceiling, (model.n_inputs,)), float),
+              'amplitude_floor': np.array([] if model.amplitude_floor is None else [model.amplitude_floor]),
               'jitter': np.array(model.jitter_), 'last_fit_ok': np.array(model.last_fit_ok_)}
     for k in TRANSFORM + PAIRS + ('length_floor_',):
         arrays['state' + k] = getattr(model, k)
@@ -52,9 +55,12 @@ def load(cls, path):
         n_out, normalize, coupled, restarts, seed, max_iter = (int(s) for s in data['settings'])
         floor = data['noise_floor']
         length = data.get('length_floor', np.array([]))   # a file without it: no length floor
+        amplitude = data.get('amplitude_floor', np.array([]))
+        ceiling = data.get('length_ceiling', np.array([]))
         model = cls(n_out, bool(normalize), bool(coupled), restarts, seed,
                     None if floor.size == 0 else floor, max_iter,
-                    None if length.size == 0 else length)
+                    None if length.size == 0 else length, None if amplitude.size == 0 else amplitude[0],
+                    None if ceiling.size == 0 else ceiling)
         for k in TRANSFORM:
             setattr(model, k, data['state' + k])
         model.length_floor_ = data.get('statelength_floor_', model.default_length_floor(model.X_))

@@ -42,11 +42,21 @@ class MOGP:
     means 1e-2 × each input's std. Set it to the scale below which the function is known not to
     vary: with few noisy points, maximum likelihood otherwise explains noise by length scales
     shorter than the spacing of the data, and the mean overfits.
+    length_ceiling: upper bound of the length scales in data units, scalar or (D,) (inf: none);
+    None means 1e3 × each input's std. A length scale beyond an input's range makes the output
+    one smooth function of it across the range: a blimp's thrust differs in reverse, and with the
+    action's length scale at 576 (ML on noisy data, forward thrust mostly) the model carried the
+    forward gain to a = −1 with confidence (braking 0.12 m/s² against 0.084).
+    amplitude_floor: lower bound of each output's own signal std w, as a fraction of that output's
+    std in the data; None means 1e-5. With data in one corner of the box whose output is flat
+    within the noise, maximum likelihood drives every amplitude to its bound: the model then reads
+    certain where it has never been (measured: the learner's braking 0.12 m/s² against the blimp's
+    0.084 at 15 s, and the blimp met the ceiling).
     """
 
     def __init__(self, n_outputs: int = 2, normalize: bool = True, coupled: bool = True,
                  restarts: int = 2, seed: int = 0, noise_floor=None, max_iter: int = 500,
-                 length_floor=None):
+                 length_floor=None, amplitude_floor=None, length_ceiling=None):
         if int(n_outputs) < 1:
             raise ValueError(f'n_outputs must be at least 1, got {n_outputs}')
         if int(restarts) < 0:
@@ -59,6 +69,12 @@ class MOGP:
         self.noise_floor = noise_floor
         self.max_iter = int(max_iter)
         self.length_floor = length_floor
+        if amplitude_floor is not None and not 0 <= float(amplitude_floor) < 1:
+            raise ValueError(f'amplitude_floor must be in [0, 1) (of the output\'s std), got {amplitude_floor}')
+        self.amplitude_floor = None if amplitude_floor is None else float(amplitude_floor)
+        if length_ceiling is not None and np.any(~(np.asarray(length_ceiling, dtype=float) > 0)):
+            raise ValueError(f'length_ceiling must be positive (inf: none), got {length_ceiling}')
+        self.length_ceiling = length_ceiling
 
     _exact = None    # ExactPosterior of the last fit (add extends it while not sparse)
     sparse_ = None   # SparsePosterior of condition_sparse, or None

@@ -173,8 +173,10 @@ class ModelUpdate:
         c = self.config
         side = self.model_inputs(self.hi[None])[0] - self.model_inputs(self.lo[None])[0]
         length_floor = c.length_floor * side if c.length_floor > 0 else None
+        ceiling = np.where(np.arange(side.size) >= self.n_states, c.action_length_ceiling * side, np.inf)
         gp_kwargs = dict(restarts=c.restarts, seed=c.seed, noise_floor=c.noise_floor,
-                         length_floor=length_floor)
+                         length_floor=length_floor, amplitude_floor=c.amplitude_floor or None,
+                         length_ceiling=ceiling if c.action_length_ceiling > 0 else None)
         model = PreviousActionModel if c.previous_action else DynamicsModel
         if c.model_output == 'residual':
             return model(self.n_states, c.n_actions, output='next', mean=LinearMean(*c.prior()), **gp_kwargs)
