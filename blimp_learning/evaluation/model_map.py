@@ -58,10 +58,19 @@ def image_shape(size: int) -> Tuple[int, int, int]:
     return size, size + BAR, 3
 
 
+#: VIRIDIS, then each of its colours hatched (darkened to HATCH_SHADE): one lookup draws the map.
+_SHADED = np.vstack([VIRIDIS, (VIRIDIS * HATCH_SHADE).astype(np.uint8)])
+
+
+def _index(values: np.ndarray) -> np.ndarray:
+    """VIRIDIS's entry (intp, same shape) of each value in [0, 1] (clipped; NaN is 1)."""
+    v = np.clip(np.asarray(values, dtype=float), 0.0, 1.0)
+    return (np.where(np.isnan(v), 1.0, v) * 255 + 0.5).astype(np.intp)
+
+
 def colour(values: np.ndarray) -> np.ndarray:
     """rgb8 colours (..., 3) of values in [0, 1] (clipped; NaN is drawn as 1, nothing known)."""
-    k = np.nan_to_num(np.clip(np.asarray(values, dtype=float), 0.0, 1.0), nan=1.0) * 255 + 0.5
-    return np.take(VIRIDIS, k.astype(np.intp), axis=0)
+    return np.take(VIRIDIS, _index(values), axis=0)
 
 
 def values_of(rgb: np.ndarray, tolerance: float = 8.0) -> np.ndarray:
@@ -140,6 +149,18 @@ def _stripes(size: int) -> np.ndarray:
     return (np.add.outer(np.arange(size), np.arange(size)) % 4) < 2
 
 
+@lru_cache(maxsize=4)
+def _bar(size: int) -> np.ndarray:
+    """(size, BAR, 3) uint8, read-only: the gap, the colour bar (1 in the top row, 0 in the bottom), ticks."""
+    bar = np.empty((size, BAR, 3), dtype=np.uint8)
+    bar[:, :GAP] = BACKGROUND
+    bar[:, GAP:] = colour(np.linspace(1.0, 0.0, size))[:, None]
+    for tick in TICKS:
+        bar[int(round((1 - tick) * (size - 1))), 1:GAP] = POINT_COLOUR
+    bar.flags.writeable = False
+    return bar
+
+
 def _stamp(img: np.ndarray, rows, cols, offsets: np.ndarray, rgb: np.ndarray) -> None:
     """Paint ``offsets`` (k, 2) around each (row, col) centre, rounded; pixels off the map are skipped."""
     size = img.shape[0]
@@ -180,24 +201,20 @@ def draw(values: np.ndarray, lo, hi, size: int = 128, points: Optional[np.ndarra
     if size < 16:
         raise ValueError(f'size must be at least 16 pixels, got {size}')
     img = np.empty(image_shape(size), dtype=np.uint8)
-    img[:, size:size + GAP] = BACKGROUND
     view = img[:, :size]
-    view[:] = colour(_upsample(np.asarray(values, dtype=float), size))
-    if viable is not None:
+    k = _index(_upsample(np.asarray(values, dtype=float), size))
+    if viable is not None:   # a hatched pixel takes the shaded copy of its colour (_SHADED)
         viable = np.asarray(viable, dtype=bool)
         cells = np.arange(size)
-        keep = viable[(cells * viable.shape[0]) // size][:, (cells * viable.shape[1]) // size]
-        stripes = _stripes(size)
-        dark = ~keep & stripes
-        view[dark] = (view[dark] * HATCH_SHADE).astype(np.uint8)
+        outside = ~viable[(cells * viable.shape[0]) // size][:, (cells * viable.shape[1]) // size]
+        k += (outside & _stripes(size)) * len(VIRIDIS)
+    np.take(_SHADED, k, axis=0, out=view)
     if points is not None and len(points):
         P = np.asarray(points, dtype=float)
         _stamp(view, *pixel_of(lo, hi, size, P[:, 0], P[:, 1]), _offsets(max(1.0, size / 100)), POINT_COLOUR)
     if target is not None:
         _stamp(view, *pixel_of(lo, hi, size, target[0], target[1]), _target_offsets(size), TARGET_COLOUR)
-    img[:, size + GAP:] = colour(np.linspace(1.0, 0.0, size))[:, None]   # 1 in the top row, 0 in the bottom
-    for tick in TICKS:
-        img[int(round((1 - tick) * (size - 1))), size + 1:size + GAP] = POINT_COLOUR
+    img[:, size:] = _bar(size)
     return img
 
 
