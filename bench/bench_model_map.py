@@ -14,6 +14,9 @@ on the GRID × GRID lattice, the drawing, the message. Reported per phase of the
 posterior is exact (up to exact_max transitions, the first ~75 s) and once it is sparse, beside
 the learner's own cycle in the same run (the peer; its budget is 2.5 s).
 
+Times are CPU times (time.process_time; one BLAS thread, so the process's CPU is the map's): on the
+shared 2-core machine a wall clock measures the other runs as much as the map.
+
 Run: .venv/bin/python bench/bench_model_map.py [--duration 300]
 """
 import argparse
@@ -38,12 +41,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def best_of(f, k: int = 3) -> float:
-    """The shortest of k wall times of f() [ms]."""
+    """The shortest of k CPU times of f() [ms]."""
     times = []
     for _ in range(k):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         f()
-        times.append(time.perf_counter() - t0)
+        times.append(time.process_time() - t0)
     return 1e3 * min(times)
 
 
@@ -66,17 +69,17 @@ def main() -> None:
     cycle = learner.cycle
 
     def timed_cycle(t):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         pub, report = cycle(t)
-        wall = 1e3 * (time.perf_counter() - t0)
+        wall = 1e3 * (time.process_time() - t0)
         pub_now = pub or (loop.record.publications[-1][1] if loop.record.publications else None)
         a, s = (None, None) if pub_now is None else (pub_now.a_star, pub_now.s_star)
         viable, lattice_viable, computed = None, 0.0, False
         if pub_now is not None:   # the node's viable lattice (ros/learner_node.py)
             before = lattices.grid
-            t0 = time.perf_counter()
+            t0 = time.process_time()
             viable = lattices(learner, a)
-            lattice_viable = 1e3 * (time.perf_counter() - t0)
+            lattice_viable = 1e3 * (time.process_time() - t0)
             computed = viable is not before
 
         def full():
@@ -106,7 +109,7 @@ def main() -> None:
     print(f'# bench/bench_model_map.py at {commit} ({date.today()}, 2 cores shared with other '
           f'developers\' test runs: load average {load:.1f} at the end)')
     print(f'\nmodel map of {size} x {size + mm.BAR} px, std on a {mm.GRID} x {mm.GRID} lattice, '
-          f'{args.duration:.0f} s of flight, config/learner.yaml (goal: map ≤ 5 ms per cycle)')
+          f'{args.duration:.0f} s of flight, config/learner.yaml (goal: map ≤ 5 ms per cycle; CPU ms)')
     print(f'{"phase":<34}{"cycles":>7}{"map ms":>8}{"mean":>7}{"p90":>7}{"max":>7}{"again":>7}{"lattice":>9}'
           f'{"viable":>8}{"lat.":>6}{"draw":>7}{"msg":>6}{"cycle ms":>10}{"map/cycle":>11}')
     phases = [('no model yet (prior map)', rows[:, 1] == 0),

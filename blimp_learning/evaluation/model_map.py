@@ -32,7 +32,10 @@ from typing import Optional, Sequence, Tuple
 import numpy as np
 
 GRID = 8           # cells per side at which the std is evaluated
-VIABLE_GRID = 8    # cells per side of the viable set drawn: the std's lattice (24 cost the node 20-50 ms)
+# Cells per side of the viable set drawn. A lattice is 3 GP predictions of each cell, at every new a*
+# (every 2-3 cycles while the posterior is exact): 8 x 8 put the mean map in that phase at 6.0 ms CPU,
+# 6 x 6 at 5.3 (bench_model_map.py, 80 s, load 5); 24 x 24 cost the node 20-50 ms.
+VIABLE_GRID = 6
 VIABLE_EVERY = 4   # maps (cycles) a viable lattice is drawn on while a* stays (``ViableLattice``)
 BAR = 12           # columns of the gap (4) and colour bar (8) right of the map
 GAP = 4
