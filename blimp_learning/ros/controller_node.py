@@ -57,6 +57,7 @@ class ControllerNode(Node):
         self._last_state_wall = None
         self._stalled = False
         self.cmd_pub = self.create_publisher(Float64MultiArray, 'blimp/motor_cmd', STATE_QOS)
+        self._command_msg = msgs.CommandMessage()   # one message, its data set per state
         self.diag_pub = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.state_sub = self.create_subscription(Odometry, 'blimp/state', self.on_state, STATE_QOS, raw=True)
         learner_subs = [
@@ -146,7 +147,7 @@ class ControllerNode(Node):
             return
         self._last_state_wall, self._stalled = self._steady.now(), False
         a = self.command_for(s)
-        self.cmd_pub.publish(msgs.command_to_msg(a))
+        self.cmd_pub.publish(self._command_msg(a))
         self.counts['commands'] += 1
         if self._preload:
             self._preload = False

@@ -102,6 +102,7 @@ class LearnerNode(Node):
         self._queued_at_clean_check = 0        # of them, queued before the last look with one source each
         self.create_subscription(PointStamped, relative(GOAL), self.on_goal, STATE_QOS)
         self.mode = 'explore'                  # of the last cycle or goal: what the log last said
+        self._config_text = None               # (its fields, its JSON) for the status (_config_json)
         self.create_timer(c.retrain_period, self.on_timer)
         self.create_timer(1.0, self.maybe_save, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -328,13 +329,20 @@ class LearnerNode(Node):
             **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},
             **report.counts,
             # The settings in effect, so that a bag says how its run was configured (blimp eval).
-            'config': json.dumps(asdict(self.config)),
+            'config': self._config_json(),
         }
         message = (self.pairer.period_error or (report.problem and f'cannot learn: {report.problem}')
                    or report.reason or (f'goal {report.goal_h:g} m, trim {report.trim:.3f}'
                                         if report.mode == 'goal' else None)
                    or ('converged' if report.converged else 'learning'))
         return status('blimp_learning/learner', level, message, values)
+
+    def _config_json(self) -> str:
+        """The settings in effect as JSON, built again only when a value changed (asdict copies deeply)."""
+        values = dict(vars(self.config))
+        if self._config_text is None or self._config_text[0] != values:
+            self._config_text = (values, json.dumps(asdict(self.config)))
+        return self._config_text[1]
 
     def maybe_save(self) -> None:
         """Save the learner state every save_period wall seconds (when a path is set)."""

@@ -52,6 +52,28 @@ def state_to_msg(t: float, s, h_var: float = 0.0, hdot_var: float = 0.0) -> Odom
     return msg
 
 
+class StateMessage:
+    """One Odometry reused for every state a publisher sends: ``state_to_msg``'s fields set once.
+
+    Per state only the stamp and s change (``__call__``); the frames, the orientation and the
+    covariances (h and ḣ variances) are kept. rclpy serialises a message when it is published, so
+    the next state may overwrite it. Per state, building the message anew (two 36-double
+    covariances checked and converted) was most of the sim node's publishing.
+    """
+
+    def __init__(self, h_var: float = 0.0, hdot_var: float = 0.0):
+        self.variances = (h_var, hdot_var)
+        self.msg = state_to_msg(0.0, (0.0, 0.0), h_var, hdot_var)
+
+    def __call__(self, stamp: Time, s) -> Odometry:
+        """The message carrying s = [h, ḣ], stamped ``stamp``."""
+        msg = self.msg
+        msg.header.stamp = stamp
+        msg.pose.pose.position.z = float(s[0])
+        msg.twist.twist.linear.z = float(s[1])
+        return msg
+
+
 def state_from_msg(msg: Odometry) -> Tuple[float, np.ndarray]:
     """(t, s = [h, ḣ]) of an Odometry message; ValueError if non-finite."""
     return contract.state_of(msg)
@@ -75,6 +97,26 @@ def command_to_msg(a) -> Float64MultiArray:
     """Forward-command message ``data=[a]`` with one dim labelled ``motor``."""
     a = np.atleast_1d(np.asarray(a, dtype=float))
     return _multiarray(*contract.command_layout(a.size), a.tolist())
+
+
+class CommandMessage:
+    """One motor command message reused for every command a publisher sends (``command_to_msg``'s).
+
+    Only ``data`` changes per command; the layout is built once per number of actions. rclpy
+    serialises a message when it is published, so the next command may overwrite it.
+    """
+
+    def __init__(self):
+        self.msg = None
+
+    def __call__(self, a) -> Float64MultiArray:
+        """The command message ``data=[a]``."""
+        a = np.atleast_1d(np.asarray(a, dtype=float))
+        if self.msg is None or self.msg.layout.dim[0].size != a.size:
+            self.msg = command_to_msg(a)
+        else:
+            self.msg.data = a.tolist()
+        return self.msg
 
 
 def command_from_msg(msg: Float64MultiArray, n_actions: int = 1) -> np.ndarray:

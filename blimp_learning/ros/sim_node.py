@@ -96,6 +96,8 @@ class BlimpSimNode(Node):
         self._physics_sent = False
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QoSProfile(depth=10))
                           if c.publish_clock else None)
+        self._clock_msg = ClockMsg()
+        self._state_msg = None   # the state message reused per step (msgs.StateMessage)
         command_sub = self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command,
                                                STATE_QOS)
         # One commander (docs/driver_contract.md): with more, hold the safe action.
@@ -199,10 +201,13 @@ class BlimpSimNode(Node):
     def _publish(self) -> None:
         stamp = Time(sec=self.sim.t_ns // 1_000_000_000, nanosec=self.sim.t_ns % 1_000_000_000)
         if self.clock_pub is not None:
-            self.clock_pub.publish(ClockMsg(clock=stamp))
+            self._clock_msg.clock = stamp
+            self.clock_pub.publish(self._clock_msg)
         sigma = self.sim.model.sensor_noise_std
-        msg = msgs.state_to_msg(0.0, self.sim.observed, sigma[0] ** 2, sigma[1] ** 2)
-        msg.header.stamp = stamp    # exact integer ns; a float of wall seconds would round
+        variances = (sigma[0] ** 2, sigma[1] ** 2)
+        if self._state_msg is None or self._state_msg.variances != variances:   # a new model's noise
+            self._state_msg = msgs.StateMessage(*variances)
+        msg = self._state_msg(stamp, self.sim.observed)   # exact integer ns; a float of seconds would round
         if self.sim.last_step_touched:   # before the state it ends (docs/driver_contract.md §2a)
             self.contact_pub.publish(Header(stamp=stamp, frame_id=self.sim.last_contact_wall))
             self._warn('wall_contact', f'the blimp touched the {self.sim.last_contact_wall} at '
