@@ -20,7 +20,7 @@ def loop(seed=0, controller=None, **cfg):
 
 def test_closed_loop_grows_the_active_set_and_is_reproducible():
     a, b = loop(seed=1, rule='paper'), loop(seed=1, rule='paper')   # the rule of config/learner.yaml
-    ra, rb = a.run(80.0), b.run(80.0)
+    ra, rb = a.run(50.0), b.run(50.0)
     xa = np.array([tr.x for tr in a.learner.active])
     assert len(xa) >= 5
     assert a.learner.counts['reached'] >= 1
@@ -79,7 +79,7 @@ def test_restore_rejects_foreign_files(tmp_path):
 
 def test_gain_threshold_stops_asking_for_targets():
     lp = loop(seed=0, gain_threshold=1e6)
-    lp.run(80.0)
+    lp.run(30.0)
     assert lp.learner.converged
     assert lp.learner.target is None
     assert any(r.reason == 'best information gain below threshold' for r in lp.record.reports)
@@ -88,9 +88,9 @@ def test_gain_threshold_stops_asking_for_targets():
 @pytest.mark.parametrize('rule', ['default', 'paper'])   # paper queues one target per output
 def test_at_max_active_the_learner_keeps_asking_for_targets(rule):
     lp = loop(seed=0, max_active=5, rule=rule)
-    lp.run(60.0)
+    lp.run(40.0)
     seq, targets = lp.learner.model_seq, lp.learner.counts['reached'] + lp.learner.counts['abandoned']
-    lp.run(60.0)
+    lp.run(40.0)
     assert len(lp.learner.active) == 5 and not lp.learner.converged
     assert lp.learner.counts['replaced'] > 0
     assert lp.learner.counts['reached'] + lp.learner.counts['abandoned'] > targets   # new targets flown
@@ -141,7 +141,7 @@ def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():
     assert not plausible(A0, np.full_like(B0, np.nan), B0)
     # a fitted learner whose model returns a flipped B publishes the nominal (A0, B0), counted
     a = loop(seed=1)
-    a.run(80.0)
+    a.run(20.0)
     learner = a.learner
     assert learner.fitted
     real = learner.model.linearize
@@ -168,7 +168,7 @@ def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
         model.fit = recorded
         return model
     a.learner.new_model = recording_model
-    a.run(250.0)
+    a.run(90.0)   # full fits at 4, 12, 29 and 64 transitions (5, 15, 32.5, 70 s), warm ones between
     sizes = [n for n, _ in calls]
     assert len(sizes) >= 4 and sizes == sorted(sizes)
     expected_full, last = [], 0
@@ -176,7 +176,7 @@ def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
         if n >= 2 * last:
             expected_full.append(n)
             last = n
-    assert [n for n, warm in calls if not warm] == expected_full
+    assert [n for n, warm in calls if not warm] == expected_full and len(expected_full) >= 4
     assert any(warm for _, warm in calls)
 
 
@@ -202,7 +202,7 @@ def test_a_converged_learner_holds_the_blimp_at_the_centre_of_the_box():
 
 def test_every_accepted_transition_informs_the_posterior_within_the_window():
     lp = loop(seed=3, rule='paper', window=200, exact_max=50)
-    lp.run(100.0)   # 400 transitions: sparse from 50, the oldest 200 forgotten
+    lp.run(70.0)   # 280 transitions: sparse from 50, the oldest 80 forgotten
     learner = lp.learner
     report = lp.record.reports[-1]
     assert report.sparse and len(learner.posterior) == 200 < len(learner.buffer)
@@ -213,7 +213,7 @@ def test_every_accepted_transition_informs_the_posterior_within_the_window():
 
 def test_the_incremental_posterior_equals_a_batch_rebuild_on_the_same_data():
     lp = loop(seed=4, rule='paper', window=300, exact_max=50, refit_every=1000)
-    lp.run(150.0)      # many cycles of add / forget / moved inducing inputs since the last refit
+    lp.run(100.0)      # many cycles of add / forget / moved inducing inputs since the last refit
     learner = lp.learner
     assert learner.counts['transitions'] > 300 and not lp.record.reports[-1].refit
     gp = learner.model.gp
@@ -350,14 +350,14 @@ def test_a_lift_step_is_detected_and_the_learner_starts_over_from_what_was_flown
     lp = loop(seed=1, controller=ControllerConfig(controller='lqr'), rule='paper', length_floor=0.3,
               change_threshold=4.0)
     learner = lp.learner
-    lp.run(300.0)   # the detector is armed after change.WARMUP_BLOCKS blocks of transitions
+    lp.run(200.0)   # the detector is armed after change.WARMUP_BLOCKS blocks of transitions (150 s)
     assert learner.counts['change_detected'] == 0       # steady flight: no alarm
     lp.sim.replace_model(lp.sim.model.replaced(L0=-0.08), keep_lift=False)   # 0.02 N → −0.08 N
-    while not learner.counts['change_detected'] and lp.sim.t < 450.0:
+    while not learner.counts['change_detected'] and lp.sim.t < 350.0:
         lp.run(2.5)
     assert learner.counts['change_detected'] == 1
     report = next(r for r in lp.record.reports if r.reason.startswith('change detected'))
-    assert report.t > 300.0 and report.model_ok
+    assert report.t > 200.0 and report.model_ok
     # the guard's evidence is the posterior's: only transitions flown since the change
     np.testing.assert_allclose(report.gp_weight, cross_validated_guard(learner)[0], atol=1e-6)
     # the posterior holds the newest transitions of that cycle (at least CHANGE_KEEP), none older

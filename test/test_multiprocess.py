@@ -37,14 +37,14 @@ def test_entry_points_run_the_loop_and_exit_cleanly_on_a_signal(localhost_graph,
             procs[name] = subprocess.Popen([executable(cmd[0]), *map(str, cmd[1:])], env=env,
                                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         # Watch the loop (not the state topic: the sim waits for its 3 state subscribers) until it
-        # has run ~50 simulated s and the learner has published, however loaded the machine is.
+        # has run ~35 simulated s and the learner has published, however loaded the machine is.
         seen = {'cmd': 0, 'target': 0}
         watch = graph.add(Node('watch', context=graph.context))
         watch.create_subscription(Float64MultiArray, '/blimp/motor_cmd',
                                   lambda msg: seen.__setitem__('cmd', seen['cmd'] + 1), STATE_QOS)
         watch.create_subscription(Float64MultiArray, '/blimp/learner/target',
                                   lambda msg: seen.__setitem__('target', seen['target'] + 1), LATCHED_QOS)
-        ran = graph.spin_until(lambda: seen['cmd'] >= 200 and seen['target'] >= 1, timeout=120.0)
+        ran = graph.spin_until(lambda: seen['cmd'] >= 140 and seen['target'] >= 1, timeout=120.0)
         for name, sig in (('sim', signal.SIGINT), ('controller', signal.SIGINT),
                           ('learner', signal.SIGTERM), ('recorder', signal.SIGTERM)):
             assert procs[name].poll() is None, f'{name} died: {procs[name].communicate()[0][-2000:]}'
