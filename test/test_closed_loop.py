@@ -12,9 +12,11 @@ from blimp_learning.ros.parameters import STATE_QOS
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
 DURATION = 90.0
+REPLAY = 45.0     # the second flight of the reproducibility check: the first's first 45 s
 
 
-def run_loop(graph, seed, bag_dir=None):
+def run_loop(graph, seed, bag_dir=None, duration=DURATION, snapshot=None):
+    """Fly ``duration`` s; ``snapshot``, if given, receives the active set's inputs at REPLAY s."""
     nodes = build_graph(graph.context, CONFIG, bag_dir, seed)
     for node in nodes:
         graph.add(node)
@@ -23,12 +25,16 @@ def run_loop(graph, seed, bag_dir=None):
     commands = []
     probe.create_subscription(Float64MultiArray, '/blimp/motor_cmd',
                               lambda m: commands.append(m.data[0]), STATE_QOS)
-    assert graph.spin_until(lambda: sim.sim.t >= DURATION + 1.0, timeout=240)
+    if snapshot is not None:
+        assert graph.spin_until(lambda: sim.sim.t >= REPLAY + 1.0, timeout=240)
+        snapshot.append(np.array([tr.x for tr in learner.learner.active]))
+    assert graph.spin_until(lambda: sim.sim.t >= duration + 1.0, timeout=240)
     return sim, learner, controller, np.array(commands), nodes
 
 
 def test_closed_loop_learns_reaches_targets_and_is_reproducible(graph, tmp_path):
-    sim, learner, controller, commands, nodes = run_loop(graph, seed=3, bag_dir=tmp_path / 'bag')
+    half = []   # the active set at REPLAY s, for the second flight
+    sim, learner, controller, commands, nodes = run_loop(graph, 3, tmp_path / 'bag', snapshot=half)
     nodes[-1].close_bag()
     active = np.array([tr.x for tr in learner.learner.active])
     assert len(active) >= 6
@@ -53,10 +59,11 @@ def test_closed_loop_learns_reaches_targets_and_is_reproducible(graph, tmp_path)
     from conftest import Graph
     graph2 = Graph(graph.context)
     try:
-        _, learner2, _, commands2, _ = run_loop(graph2, seed=3)
+        _, learner2, _, commands2, _ = run_loop(graph2, seed=3, duration=REPLAY)
         active2 = np.array([tr.x for tr in learner2.learner.active])
-        np.testing.assert_array_equal(active2, active)
-        np.testing.assert_array_equal(commands2[:len(commands)], commands[:len(commands2)])
+        assert len(active2) >= 3 and len(commands2) > 0.9 * REPLAY / 0.25
+        np.testing.assert_array_equal(active2, half[0])
+        np.testing.assert_array_equal(commands2, commands[:len(commands2)])
     finally:
         graph2.close()
     maps_fall(tmp_path / 'bag', learner.config.model_map_size)

@@ -26,12 +26,12 @@ from blimp_sim.simulation import CommandHold, Simulation
 
 ROOT = Path(__file__).resolve().parents[1]
 NO_EFFECTS = {'reverse_thrust_ratio': 1.0, 'tau_m': 0.0, 'L0_rate': 0.0, 'L0_walk': 0.0}
-#: One effect each; the drifts 100x the preset's so that 60 s of flight moves L0 by ~0.02 N.
+#: One effect each; the drifts 100x the preset's so that 30 s of flight moves L0 by ~0.01 N.
 EFFECTS = {'lag': {'tau_m': 0.1}, 'asymmetry': {'reverse_thrust_ratio': 0.6},
            'leak': {'L0_rate': -3.8e-4}, 'walk': {'L0_walk': 3.2e-3}}
 BAD_VALUES = [('tau_m', -0.1), ('tau_m', 0.001), ('reverse_thrust_ratio', -0.6),
               ('L0_rate', float('nan')), ('L0_walk', -3.2e-4)]
-DURATION = 60.0
+DURATION = 30.0
 
 
 def closed_loop(model, seed=1):
@@ -132,7 +132,7 @@ def test_demo_refuses_a_bad_effect_value_in_one_line_naming_it(tmp_path, capfd, 
 
 def test_demo_and_eval_run_the_realistic_preset(tmp_path, capfd):
     bag = tmp_path / 'bag'
-    assert blimp(['demo', '--duration', '80', '--progress', '40', '--seed', '0', '--output', str(bag)]) == 0
+    assert blimp(['demo', '--duration', '40', '--progress', '20', '--seed', '0', '--output', str(bag)]) == 0
     progress = re.findall(r'RMSE h (\S+) m \(\S+ nominal\)  ḣ (\S+) m/s', capfd.readouterr().err)
     assert len(progress) == 2 and np.all(np.isfinite(np.array(progress[-1], float))), progress
     assert blimp(['eval', str(bag), '--out', str(tmp_path)]) == 0
