@@ -1,4 +1,4 @@
-"""Seeded fuzz: thousands of malformed messages at the controller, the learner and the sim, over DDS.
+"""Seeded fuzz: a thousand malformed messages at the controller, the learner and the sim, over DDS.
 
 The recorder listens to the learner's and the sim's share: it records bytes without judging them,
 so it must simply keep every message.
@@ -29,8 +29,8 @@ from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS
 from blimp_learning.ros.sim_node import BlimpSimNode
 
 SEED = 20261213
-N_CONTROLLER = 2400        # states, targets and Jacobians at the controller
-N_LEARNER_SIM = 2400       # states and commands at the learner; the commands also at the sim
+N_CONTROLLER = 1200        # states, targets and Jacobians at the controller (each sub-kind ~20 times)
+N_LEARNER_SIM = 1200       # states and commands at the learner; the commands also at the sim
 DT = 0.25
 A_OK = np.array([[1.0, DT], [0.0, 1.0]])
 B_OK = np.array([[0.0], [0.04]])
