@@ -427,7 +427,7 @@ def test_eval_reproduces_a_flight_in_which_the_change_detector_fired(tmp_path, m
     config = edited_config(tmp_path, {'learner.yaml': {'change_threshold': 2.0},
                                       'sim.yaml': {'L0_rate': -3e-4}})
     bag = tmp_path / 'bag'
-    assert blimp(['demo', '--config-dir', str(config), '--duration', '240', '--progress', '240',
+    assert blimp(['demo', '--config-dir', str(config), '--duration', '150', '--progress', '150',
                   '--output', str(bag)]) == 0
     rec = recorded(bag)
     assert int(rec['status'].get('change_detected', 0)) >= 1, rec['status']
