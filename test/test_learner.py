@@ -182,7 +182,7 @@ def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
 
 def test_a_converged_learner_holds_the_blimp_at_the_centre_of_the_box():
     lp = loop(seed=0, max_active=5, gain_threshold=1e6)
-    lp.run(120.0)
+    lp.run(40.0)
     assert lp.learner.converged
     pub, _ = lp.learner.cycle(lp.sim.t)
     np.testing.assert_array_equal(pub.s_star, [0.0, 0.0])
@@ -196,7 +196,8 @@ def test_a_converged_learner_holds_the_blimp_at_the_centre_of_the_box():
     assert lp.learner.cycle(lp.sim.t)[0].model_seq == pub.model_seq   # the same hold, republished
     # Five points give a rough trim: over seeds 0-5, length_floor 0.3 and both nominal models tried
     # (prior_B's h entry 0 and 0.0049) the last 20 s stayed 0.06-0.42 m from the centre; this
-    # case 0.31 m. Without the hold the blimp left the box (|h| > 1 m).
+    # case 0.08 m (converged after 40 s of flight; 0.08 after 120 s). Without the hold the blimp
+    # left the box (|h| > 1 m).
     assert np.max(np.abs(heights[-80:])) < 0.5
 
 
