@@ -11,6 +11,11 @@ from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 
 
+#: The tracker of the flights whose subject is the learner, not the controller: the LQR's law costs a
+#: fraction of the MPC's solves (38 % of a 120 s numpy-loop flight's CPU).
+LQR = ControllerConfig(controller='lqr')
+
+
 def loop(seed=0, controller=None, **cfg):
     model = BlimpHeave.realistic()
     sim = Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0))
@@ -19,7 +24,8 @@ def loop(seed=0, controller=None, **cfg):
 
 
 def test_closed_loop_grows_the_active_set_and_is_reproducible():
-    a, b = loop(seed=1, rule='paper'), loop(seed=1, rule='paper')   # the rule of config/learner.yaml
+    # the rule of config/learner.yaml
+    a, b = loop(controller=LQR, seed=1, rule='paper'), loop(controller=LQR, seed=1, rule='paper')
     ra, rb = a.run(50.0), b.run(50.0)
     xa = np.array([tr.x for tr in a.learner.active])
     assert len(xa) >= 5
@@ -33,7 +39,7 @@ def test_closed_loop_grows_the_active_set_and_is_reproducible():
 
 
 def test_save_and_restore_give_the_same_model(tmp_path):
-    a = loop(seed=2)
+    a = loop(controller=LQR, seed=2)
     a.run(60.0)
     path = tmp_path / 'learner.npz'
     a.learner.save(path)
@@ -78,7 +84,7 @@ def test_restore_rejects_foreign_files(tmp_path):
 
 
 def test_gain_threshold_stops_asking_for_targets():
-    lp = loop(seed=0, gain_threshold=1e6)
+    lp = loop(controller=LQR, seed=0, gain_threshold=1e6)
     lp.run(30.0)
     assert lp.learner.converged
     assert lp.learner.target is None
@@ -87,7 +93,7 @@ def test_gain_threshold_stops_asking_for_targets():
 
 @pytest.mark.parametrize('rule', ['default', 'paper'])   # paper queues one target per output
 def test_at_max_active_the_learner_keeps_asking_for_targets(rule):
-    lp = loop(seed=0, max_active=5, rule=rule)
+    lp = loop(controller=LQR, seed=0, max_active=5, rule=rule)
     lp.run(40.0)
     seq, targets = lp.learner.model_seq, lp.learner.counts['reached'] + lp.learner.counts['abandoned']
     lp.run(40.0)
@@ -140,7 +146,7 @@ def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():
     assert not plausible(3.0 * A0, B0, B0)                 # explosive per-step growth
     assert not plausible(A0, np.full_like(B0, np.nan), B0)
     # a fitted learner whose model returns a flipped B publishes the nominal (A0, B0), counted
-    a = loop(seed=1)
+    a = loop(controller=LQR, seed=1)
     a.run(20.0)
     learner = a.learner
     assert learner.fitted
@@ -154,7 +160,7 @@ def test_jacobians_of_the_wrong_sign_fall_back_to_the_nominal_model():
 
 
 def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
-    a = loop(seed=1, change_threshold=0.0)   # a detected change would prune the active set
+    a = loop(controller=LQR, seed=1, change_threshold=0.0)   # a detected change would prune the active set
     calls = []
     make = a.learner.new_model
 
@@ -168,7 +174,7 @@ def test_restarts_only_when_the_active_set_doubled_warm_refits_between():
         model.fit = recorded
         return model
     a.learner.new_model = recording_model
-    a.run(90.0)   # full fits at 4, 12, 29 and 64 transitions (5, 15, 32.5, 70 s), warm ones between
+    a.run(90.0)   # at least four full fits (doublings), warm ones between
     sizes = [n for n, _ in calls]
     assert len(sizes) >= 4 and sizes == sorted(sizes)
     expected_full, last = [], 0
@@ -202,7 +208,7 @@ def test_a_converged_learner_holds_the_blimp_at_the_centre_of_the_box():
 
 
 def test_every_accepted_transition_informs_the_posterior_within_the_window():
-    lp = loop(seed=3, rule='paper', window=200, exact_max=50)
+    lp = loop(controller=LQR, seed=3, rule='paper', window=200, exact_max=50)
     lp.run(70.0)   # 280 transitions: sparse from 50, the oldest 80 forgotten
     learner = lp.learner
     report = lp.record.reports[-1]
@@ -213,7 +219,7 @@ def test_every_accepted_transition_informs_the_posterior_within_the_window():
 
 
 def test_the_incremental_posterior_equals_a_batch_rebuild_on_the_same_data():
-    lp = loop(seed=4, rule='paper', window=300, exact_max=50, refit_every=1000)
+    lp = loop(controller=LQR, seed=4, rule='paper', window=300, exact_max=50, refit_every=1000)
     lp.run(100.0)      # many cycles of add / forget / moved inducing inputs since the last refit
     learner = lp.learner
     assert learner.counts['transitions'] > 300 and not lp.record.reports[-1].refit
@@ -228,7 +234,7 @@ def test_the_incremental_posterior_equals_a_batch_rebuild_on_the_same_data():
 
 
 def test_bad_numbers_in_a_transition_are_counted_and_never_enter_the_model():
-    lp = loop(seed=5, rule='paper', exact_max=50)
+    lp = loop(controller=LQR, seed=5, rule='paper', exact_max=50)
     lp.run(60.0)
     learner = lp.learner
     n_post = len(learner.posterior) + len(learner.pending)
