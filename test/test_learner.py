@@ -10,7 +10,6 @@ from blimp_learning.online.transitions import Transition
 from blimp_sim.heave import BlimpHeave
 from blimp_sim.simulation import CommandHold, Simulation
 
-
 #: The tracker of the flights whose subject is the learner, not the controller: the LQR's law costs a
 #: fraction of the MPC's solves (38 % of a 120 s numpy-loop flight's CPU).
 LQR = ControllerConfig(controller='lqr')
