@@ -18,6 +18,7 @@ from config_copy import edited_config
 from rclpy.parameter import Parameter
 
 from blimp_learning.apps.cli import main as blimp
+from blimp_learning.control.config import ControllerConfig
 from blimp_learning.evaluation.loop import ClosedLoop, held_out_set, rmse
 from blimp_learning.online.config import LearnerConfig
 from blimp_learning.ros.sim_node import BlimpSimNode, SimConfigError
@@ -35,9 +36,10 @@ DURATION = 30.0
 
 
 def closed_loop(model, seed=1):
+    """The numpy loop over ``model``, tracked by the LQR (the effects' subject is the sim and the learner)."""
     sim = Simulation(model, [0.0, 0.0], seed, CommandHold([0.0], 1.0))
     config = LearnerConfig(seed=seed, noise_floor=0.01, n_candidates=300)
-    return ClosedLoop(sim, config)
+    return ClosedLoop(sim, config, ControllerConfig(controller='lqr'))
 
 
 @pytest.mark.parametrize('effect', EFFECTS)
