@@ -8,7 +8,8 @@ fresh process of its checkout (PYTHONPATH and cwd = the checkout):
 * the numpy closed loop of the same flight (``experiments.settings.flight_loop``: the same sim,
   learner and LQR without ROS), python-control imported before the clock starts.
 
-Printed: per round and as medians, demo ÷ numpy loop (target ≤ 1.2, issue 24) and, with
+Printed: per round and as medians, demo ÷ numpy loop (target ≤ 1.2, issue 24; also in CPU seconds,
+the process's over the flight, which the other runs on a shared machine disturb less) and, with
 ``--base DIR`` (a worktree of the previous main), that demo's wall ÷ this one's (target ≥ 2) and
 whether the two print the same summary figures (the wall-clock parts removed).
 Run: .venv/bin/python bench/bench_demo.py [--duration 300] [--rounds 3] [--base /tmp/speed-base]
@@ -26,7 +27,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-WALL = re.compile(r'in ([\d.]+) wall s \(([\d.]+)x real time\), config \S+;')
+# The flight's CPU seconds (an older checkout, as a base, prints none).
+WALL = re.compile(r'in ([\d.]+) wall s \(([\d.]+)x real time(?:, ([\d.]+) CPU s)?\), config \S+;')
 
 
 def environment(tree: Path) -> dict:
@@ -46,7 +48,8 @@ def demo(tree: Path, duration: float, seed: int) -> dict:
     if found is None:
         raise RuntimeError(f'{tree}: blimp demo printed no summary: {done.stderr[-2000:]}')
     figures = [WALL.sub('', line) for line in lines]
-    return {'wall': float(found.group(1)), 'process': process, 'figures': figures}
+    cpu = float(found.group(3)) if found.group(3) else float('nan')
+    return {'wall': float(found.group(1)), 'cpu': cpu, 'process': process, 'figures': figures}
 
 
 def numpy_loop(tree: Path, duration: float, seed: int) -> dict:
@@ -62,12 +65,12 @@ def child(duration: float, seed: int) -> None:
 
     from blimp_learning.apps.experiments.settings import flight_loop
     loop = flight_loop(seed, {})
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     loop.run(duration)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     rows = np.array([(t, p.model_seq, *p.s_star, *p.a_star, *np.ravel(p.A), *np.ravel(p.B), *p.f)
                      for t, p in loop.record.publications])
-    print(json.dumps({'wall': wall, 'targets': hashlib.sha256(rows.tobytes()).hexdigest()[:16]}))
+    print(json.dumps({'wall': wall, 'cpu': cpu, 'targets': hashlib.sha256(rows.tobytes()).hexdigest()[:16]}))
 
 
 def main() -> None:
@@ -93,7 +96,8 @@ def main() -> None:
         runs.append(r)
         line = (f'round {k + 1}: numpy loop {r["numpy"]["wall"]:.1f} s, demo {r["demo"]["wall"]:.1f} s '
                 f'(process {r["demo"]["process"]:.1f} s): demo / numpy '
-                f'{r["demo"]["wall"] / r["numpy"]["wall"]:.2f}')
+                f'{r["demo"]["wall"] / r["numpy"]["wall"]:.2f} (CPU {r["demo"]["cpu"]:.1f} / '
+                f'{r["numpy"]["cpu"]:.1f} s: {r["demo"]["cpu"] / r["numpy"]["cpu"]:.2f})')
         if base:
             line += (f'; base demo {r["base demo"]["wall"]:.1f} s '
                      f'(process {r["base demo"]["process"]:.1f} s), '
@@ -109,7 +113,8 @@ def main() -> None:
     print(f'\nmedians over {args.rounds} rounds (wall s):')
     print(f'  numpy loop {median("numpy"):.1f}, demo flight {median("demo"):.1f}, '
           f'demo process {median("demo", "process"):.1f}')
-    print(f'  demo / numpy loop (same flight, seed): {ratio("demo", "numpy"):.2f}   (target ≤ 1.2)')
+    print(f'  demo / numpy loop (same flight, seed): {ratio("demo", "numpy"):.2f}   (target ≤ 1.2); '
+          f'in CPU s {ratio("demo", "numpy", "cpu"):.2f}')
     same_targets = len({r['numpy']['targets'] for r in runs}) == 1
     print(f'  numpy loop targets identical in every round: {same_targets}')
     if base:

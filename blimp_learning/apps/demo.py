@@ -112,7 +112,7 @@ def run(args) -> int:
         t0 = sim.sim.t
         t_end = sim.sim.t + args.duration
         next_print = sim.sim.t + args.progress
-        wall0 = time.monotonic()
+        wall0, cpu0 = time.monotonic(), time.process_time()
         curve = []
         print(f'blimp demo: {args.duration:.0f} simulated s, config {config_dir}, rule '
               f'{learner.config.rule}, bag {bag_dir or "(none)"}', file=sys.stderr)
@@ -158,9 +158,9 @@ def run(args) -> int:
                           f'{scores}  best gain {gain_text(learner.best_gain)}', file=sys.stderr)
                 if at_checkpoint:
                     flight.append((checkpoints.pop(0), *(err / nominal)))
-        wall = time.monotonic() - wall0
+        wall, cpu = time.monotonic() - wall0, time.process_time() - cpu0
         print(f'summary: {args.duration:.0f} simulated s in {wall:.1f} wall s '
-              f'({args.duration / wall:.1f}x real time), config {config_dir}; '
+              f'({args.duration / wall:.1f}x real time, {cpu:.1f} CPU s), config {config_dir}; '
               f'active set {len(learner.learner.active)}; '
               f'targets reached {learner.learner.counts["reached"]}, abandoned '
               f'{learner.learner.counts["abandoned"]}; transitions {learner.pairer.accepted}, '
