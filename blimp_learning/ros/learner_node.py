@@ -272,18 +272,20 @@ class LearnerNode(Node):
         if report.mode != self.mode:   # a goal that timed out (a new one or a cancel: on_goal says so)
             self.get_logger().info(report.reason if report.mode == 'explore' else f'mode {report.mode}')
             self.mode = report.mode
-        line = (f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
-                f'NLL {report.nll:.2f}, best gain {gain_text(self.best_gain)}'
-                + (f', {report.reason}' if report.reason else ''))
         if report.problem:   # no INFO-only failures: a learner that cannot learn says so at ERROR
             self.log.error('cannot learn', report.problem)
         elif not report.model_ok:
-            self.log.warn('model', line)
-        elif report.refit or report.converged:
-            self.get_logger().info(line)
+            self.log.warn('model', self._cycle_line(report))
+        elif report.refit or report.converged:   # the line only for a cycle that says it
+            self.get_logger().info(self._cycle_line(report))
         if self.config.model_map:
             self._publish_model_map(now)
         self.diag_pub.publish(diagnostic_array(self, self._status(report)))
+
+    def _cycle_line(self, report: CycleReport) -> str:
+        return (f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
+                f'NLL {report.nll:.2f}, best gain {gain_text(self.best_gain)}'
+                + (f', {report.reason}' if report.reason else ''))
 
     def _publish_model_map(self, now: float) -> None:
         """The model's uncertainty over the box at the published target's action (``model_map``)."""
