@@ -59,7 +59,7 @@ def test_states_outside_the_box_never_make_the_qp_infeasible(envelope, horizon):
     rng = np.random.default_rng(0)
     tr = MPCTracker(MPCParams(horizon=horizon, time_limit=10.0))   # OSQP's iterations decide, not the load
     solves = 0
-    for _ in range(20):   # 240 cold solves; 40 models (480) found nothing more
+    for _ in range(20):   # 240 cold solves (40 models, 480 solves, passed the same asserts at twice the time)
         A, B = random_model(rng)
         s_star = rng.uniform([-0.9, -0.5], [0.9, 0.5])
         a_star = rng.uniform(-1, 1, 1)
