@@ -102,6 +102,7 @@ class LearnerNode(Node):
         self._queued_at_clean_check = 0        # of them, queued before the last look with one source each
         self.create_subscription(PointStamped, relative(GOAL), self.on_goal, STATE_QOS)
         self.mode = 'explore'                  # of the last cycle or goal: what the log last said
+        self._config_text = None               # (its fields, its JSON) for the status (_config_json)
         self.create_timer(c.retrain_period, self.on_timer)
         self.create_timer(1.0, self.maybe_save, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -271,18 +272,20 @@ class LearnerNode(Node):
         if report.mode != self.mode:   # a goal that timed out (a new one or a cancel: on_goal says so)
             self.get_logger().info(report.reason if report.mode == 'explore' else f'mode {report.mode}')
             self.mode = report.mode
-        line = (f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
-                f'NLL {report.nll:.2f}, best gain {gain_text(self.best_gain)}'
-                + (f', {report.reason}' if report.reason else ''))
         if report.problem:   # no INFO-only failures: a learner that cannot learn says so at ERROR
             self.log.error('cannot learn', report.problem)
         elif not report.model_ok:
-            self.log.warn('model', line)
-        elif report.refit or report.converged:
-            self.get_logger().info(line)
+            self.log.warn('model', self._cycle_line(report))
+        elif report.refit or report.converged:   # the line only for a cycle that says it
+            self.get_logger().info(self._cycle_line(report))
         if self.config.model_map:
             self._publish_model_map(now)
         self.diag_pub.publish(diagnostic_array(self, self._status(report)))
+
+    def _cycle_line(self, report: CycleReport) -> str:
+        return (f'active set {report.active_set_size}, fit {report.fit_seconds * 1e3:.0f} ms, '
+                f'NLL {report.nll:.2f}, best gain {gain_text(self.best_gain)}'
+                + (f', {report.reason}' if report.reason else ''))
 
     def _publish_model_map(self, now: float) -> None:
         """The model's uncertainty over the box at the published target's action (``model_map``)."""
@@ -328,13 +331,20 @@ class LearnerNode(Node):
             **{f'rejected_{k}': v for k, v in self.pairer.rejected.items()},
             **report.counts,
             # The settings in effect, so that a bag says how its run was configured (blimp eval).
-            'config': json.dumps(asdict(self.config)),
+            'config': self._config_json(),
         }
         message = (self.pairer.period_error or (report.problem and f'cannot learn: {report.problem}')
                    or report.reason or (f'goal {report.goal_h:g} m, trim {report.trim:.3f}'
                                         if report.mode == 'goal' else None)
                    or ('converged' if report.converged else 'learning'))
         return status('blimp_learning/learner', level, message, values)
+
+    def _config_json(self) -> str:
+        """The settings in effect as JSON, built again only when a value changed (asdict copies deeply)."""
+        values = dict(vars(self.config))
+        if self._config_text is None or self._config_text[0] != values:
+            self._config_text = (values, json.dumps(asdict(self.config)))
+        return self._config_text[1]
 
     def maybe_save(self) -> None:
         """Save the learner state every save_period wall seconds (when a path is set)."""
