@@ -6,6 +6,13 @@ x* = [h_g, 0, a_trim] instead of an exploration target: the trim a_trim is the a
 the blimp at rest at h_g by the published model, ḣ'(h_g, 0, a_trim) = 0 (with no learned model
 the nominal one's, 0 for a nominal double integrator; with one, the action against the lift the
 model has learned). The goal ends at a cancel or ``goal_timeout`` after its newest message.
+
+A goal streamed (a joystick, a profile: a new height every period) moves: its rate, from its
+two newest messages (``goal_rate``), makes the published target a steady motion
+x* = [h_g, ḣ_g, a_g], a_g the action holding ḣ = ḣ_g at h_g by the model (``trim`` at ḣ_g), and
+the MPC tracks it as a moving reference (control/mpc.py). Without it the regulator to a point at
+rest lagged a 30 s sine of ±0.5 m by 2.3-2.6 s, a perfect model's flight as much as the nominal's
+(docs/results/goals/analysis.txt).
 """
 import math
 from dataclasses import dataclass
@@ -15,16 +22,43 @@ import numpy as np
 
 #: Actions the trim is searched over (a grid over [a_min, a_max], then the sign change interpolated).
 TRIM_GRID = 101
+#: [s] two goal messages further apart than this are two goals, not one goal moving (the rate is 0).
+GOAL_RATE_GAP = 1.0
+#: [m/s] a rate above this between two messages is a jump (a step), not a motion (the rate is 0):
+#: half the box's speed limit.
+GOAL_MAX_RATE = 0.3
 MODES = ('explore', 'goal')
 
 
 @dataclass
 class Goal:
-    """A goal in force: its height h [m] (clipped to the box), the height asked, its newest message's time."""
+    """A goal in force: its height h [m] (clipped to the box), the height asked, its newest message's time.
+
+    ``rate`` [m/s]: how fast the goal moves (``goal_rate``), 0 for a goal standing still.
+    """
 
     h: float
     asked: float
     since: float
+    rate: float = 0.0
+
+    def at(self, t: float) -> Tuple[float, float]:
+        """(height, rate) of the goal at time t: moved on at its rate for up to GOAL_RATE_GAP, then still."""
+        if self.rate == 0.0 or not 0.0 <= t - self.since <= GOAL_RATE_GAP:
+            return self.h, 0.0
+        return self.h + self.rate * (t - self.since), self.rate
+
+
+def goal_rate(previous: Optional[Goal], h: float, t: float) -> float:
+    """The rate [m/s] of a goal h asked at t after ``previous``: 0 unless it is a goal moving.
+
+    A goal moves when its messages come at most GOAL_RATE_GAP apart and change by at most
+    GOAL_MAX_RATE per second (a larger change is a step to a new height, not a motion).
+    """
+    if previous is None or not 0.0 < t - previous.since <= GOAL_RATE_GAP:
+        return 0.0
+    rate = (h - previous.h) / (t - previous.since)
+    return float(rate) if abs(rate) <= GOAL_MAX_RATE else 0.0
 
 
 def goal_height(z: float, h_lo: float, h_hi: float) -> Tuple[Optional[float], str]:
@@ -42,22 +76,31 @@ def goal_height(z: float, h_lo: float, h_hi: float) -> Tuple[Optional[float], st
     return h, ''
 
 
-def trim(predict: Callable, h: float, a_lo: float, a_hi: float) -> float:
-    """The action holding s = [h, 0] at rest by the model ``predict(S, A) -> (mean, var)``.
+def trim(predict: Callable, h: float, a_lo: float, a_hi: float, hdot: float = 0.0) -> float:
+    """The action holding s = [h, ḣ] (at rest by default) by the model ``predict(S, A) -> (mean, var)``.
 
-    The root of ḣ'(h, 0, a) over [a_lo, a_hi]: on a grid of TRIM_GRID actions, the first sign
-    change of ḣ' interpolated linearly; where ḣ' has none (no action holds h by the model), the
-    action of the smallest |ḣ'|. A monotonic model has one root; the grid's spacing (0.02 over
-    [−1, 1]) bounds how far the interpolation can be off where it is not.
+    The root of ḣ'(h, ḣ, a) − ḣ over [a_lo, a_hi]: on a grid of TRIM_GRID actions, the first sign
+    change interpolated linearly, then one secant step on the model itself (so that the model's
+    ḣ' at the trim is ḣ within 1e-4 m/s: the MPC tracks such a target as a steady motion); where
+    there is none (no action holds it by the model), the action of the smallest |ḣ' − ḣ|. A
+    monotonic model has one root; the grid's spacing (0.02 over [−1, 1]) bounds how far the
+    interpolation can be off where it is not.
     """
     a = np.linspace(a_lo, a_hi, TRIM_GRID)
-    S = np.tile([float(h), 0.0], (TRIM_GRID, 1))
-    hdot = np.asarray(predict(S, a[:, None])[0], dtype=float)[:, 1]
-    if not np.all(np.isfinite(hdot)):
+    S = np.tile([float(h), float(hdot)], (TRIM_GRID, 1))
+    miss = np.asarray(predict(S, a[:, None])[0], dtype=float)[:, 1] - float(hdot)   # ḣ' − ḣ
+    if not np.all(np.isfinite(miss)):
         return float('nan')
-    crossing = np.flatnonzero(np.sign(hdot[:-1]) * np.sign(hdot[1:]) <= 0)
+    crossing = np.flatnonzero(np.sign(miss[:-1]) * np.sign(miss[1:]) <= 0)
     if crossing.size == 0:
-        return float(a[int(np.argmin(np.abs(hdot)))])
+        return float(a[int(np.argmin(np.abs(miss)))])
     i = int(crossing[0])
-    d = hdot[i + 1] - hdot[i]
-    return float(a[i] if d == 0 else a[i] - hdot[i] * (a[i + 1] - a[i]) / d) + 0.0   # + 0.0: no −0
+    d = miss[i + 1] - miss[i]
+    root = float(a[i] if d == 0 else a[i] - miss[i] * (a[i + 1] - a[i]) / d)
+    if d != 0 and a[i] < root < a[i + 1]:   # a secant step from the nearer grid end: the model's ḣ' at root
+        near = i if root - a[i] <= a[i + 1] - root else i + 1
+        at_root = float(np.asarray(predict(S[:1], np.array([[root]]))[0], dtype=float)[0, 1]) - float(hdot)
+        if np.isfinite(at_root) and at_root != miss[near]:
+            step = root - at_root * (root - a[near]) / (at_root - miss[near])
+            root = float(np.clip(step, a[i], a[i + 1]))
+    return root + 0.0   # + 0.0: no −0

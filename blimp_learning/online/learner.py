@@ -25,7 +25,7 @@ from blimp_learning.gp import DynamicsModel
 from blimp_learning.online import active_set, persist
 from blimp_learning.online.change import ChangeDetector
 from blimp_learning.online.config import RECONFIGURABLE, LearnerConfig
-from blimp_learning.online.goals import Goal, goal_height, trim
+from blimp_learning.online.goals import Goal, goal_height, goal_rate, trim
 from blimp_learning.online.health import Health
 from blimp_learning.online.linearise import hover, model_predict, publication
 from blimp_learning.online.model_update import CHANGE_KEEP, ModelUpdate
@@ -145,7 +145,7 @@ class OnlineLearner(ModelUpdate):
             report.set_guard(self.model.gp_weight, self.model.gp_mix)
             report.held_out_vs_nominal = tuple(float(e) for e in self.held_out_vs_nominal)
         if self.goal is not None:   # learning goes on above; the goal, not a target, is flown
-            pub = self._goal_publication()
+            pub = self._goal_publication(t)
             report.mode, report.goal_h, report.trim = 'goal', self.goal.h, self.trim
         else:
             pub = self._explore(t, report)
@@ -262,7 +262,8 @@ class OnlineLearner(ModelUpdate):
 
         z is clipped to the box's h range (the warning says so); NaN cancels the goal (None). A
         new goal drops the exploration target; the same height again only renews the goal's time
-        (``goal_timeout`` counts from its newest message).
+        (``goal_timeout`` counts from its newest message). A goal streamed (messages at most
+        ``goals.GOAL_RATE_GAP`` apart, moving at most ``GOAL_MAX_RATE``) is a goal moving at its rate.
         """
         h, warning = goal_height(z, float(self.lo[0]), float(self.hi[0]))
         if h is None:
@@ -275,8 +276,8 @@ class OnlineLearner(ModelUpdate):
             self.model_seq += 1   # a new target for the controller
             self.queue, self.target, self.best = [], None, None
             self.best_dist, self.reached_best = np.inf, False
-        self.goal = Goal(h, float(z), t)
-        return self._goal_publication(), warning
+        self.goal = Goal(h, float(z), t, goal_rate(self.goal, h, t))
+        return self._goal_publication(t), warning
 
     def _expire_goal(self, t: float, report: CycleReport) -> None:
         timeout = self.config.goal_timeout
@@ -287,15 +288,21 @@ class OnlineLearner(ModelUpdate):
             report.reason = f'goal {self.goal.h:g} m timed out ({timeout:g} s after its last message)'
             self.goal = None
 
-    def _goal_publication(self) -> Publication:
-        """The linearisation at the goal's equilibrium [h_g, 0, trim], the trim by the published model."""
+    def _goal_publication(self, t: float) -> Publication:
+        """The linearisation at the goal's steady motion [h_g, ḣ_g, trim] at t (at rest: ḣ_g = 0).
+
+        The trim holds ḣ_g at h_g by the published model (``goals.trim``).
+        """
         n = self.n_states
+        h, rate = self.goal.at(t)
         s_goal = np.zeros(n)
-        s_goal[0] = self.goal.h
-        a = trim(model_predict(self.model, self.steers(), self.config), self.goal.h, self.lo[n], self.hi[n])
+        s_goal[0] = min(max(h, float(self.lo[0])), float(self.hi[0]))
+        s_goal[1] = rate if s_goal[0] == h else 0.0   # a goal moved to the box's edge stops there
+        a = trim(model_predict(self.model, self.steers(), self.config), s_goal[0], self.lo[n], self.hi[n],
+                 s_goal[1])
         if not np.isfinite(a):   # a non-finite prediction: the nominal model's trim
             self.counts['trim_fallback'] += 1
-            a = trim(model_predict(None, False, self.config), self.goal.h, self.lo[n], self.hi[n])
+            a = trim(model_predict(None, False, self.config), s_goal[0], self.lo[n], self.hi[n], s_goal[1])
         self.trim = float(a)
         return self._publication(np.concatenate([s_goal, [self.trim]]))
 
