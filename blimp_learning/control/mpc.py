@@ -44,6 +44,8 @@ viable test from the asked transition's end they fell from 9 to 1 per 8 flights.
   'arrival' reached 117, 'every_step' 45, LQRTracker 78, past |h| = 1.1 m in 2.8 %, 0.5 %
   and 15 % of the periods.
 
+* Steady motion (|ḣ'(x*) − ḣ*| ≤ STEADY_TOL, a goal's: online/goals.py): as at rest at any ḣ*, a_ref = a*,
+  step k's reference s* + (j + k)·[ḣ* dt, 0] (j: commands since set_model), no a* within tolerance.
 Within ``tolerance`` of s* the tracker applies a* (LQRTracker's rule, see above). A failed solve (status
 other than solved, or a non-finite result) applies the last solved plan's action for this
 period, then, with no plan left, ``safe_command``; ``counts`` tallies each outcome and status.
@@ -64,6 +66,7 @@ from blimp_learning.control.mpc_params import SOLVER_FIELDS, MPCParams
 from blimp_learning.control.qp import pattern, status_name, time_summary
 
 SECANT_MIN_SPAN = 0.05   # |a_end − a*| below which the tangent B stands for the secant
+STEADY_TOL = 1e-4   # m/s: |ḣ'(x*) − ḣ*| of a steady motion (goals.trim's roots: 1e-12)
 
 
 @dataclass
@@ -83,6 +86,7 @@ class MPCModel:
     B_hi: np.ndarray     # (2, 1) secant from a* up to a_max
     f_ends: Optional[np.ndarray] = None    # (2, 2) the model's s' at (s*, a_min), (s*, a_max)
     braking: Optional[np.ndarray] = None   # (2,) [m/s²] toward the ceiling, the floor: the envelope
+    drift: Optional[np.ndarray] = None     # (2,) a steady motion's reference per period, [ḣ* dt, 0]
 
 
 class MPCTracker:
@@ -271,12 +275,13 @@ class MPCTracker:
             raise ModelRejected(f'dare failed: {exc}') from exc
         if not np.all(np.isfinite(P)):
             raise ModelRejected('dare returned a non-finite solution')
-        at_speed = abs(s_star[1]) > self.params.min_speed
+        drift = np.array([s_star[1] * self.dt, 0.0]) if abs(f[1] - s_star[1]) <= STEADY_TOL else None
+        at_speed = abs(s_star[1]) > self.params.min_speed and drift is None
         u_ff = float(a_star[0] + (np.linalg.pinv(B_plan) @ (s_star - f))[0])
-        a_ref = float(np.clip(a_star[0] if at_speed else u_ff, self.a_min, self.a_max))
+        a_ref = float(np.clip(a_star[0] if at_speed or drift is not None else u_ff, self.a_min, self.a_max))
         accel = float(abs(B_plan[1, 0]) * span / (2 * self.dt * self.params.arrival_scale))
         law = MPCModel(A, B, f, s_star, a_star, 0.5 * (P + P.T), a_ref, at_speed, accel, *sides, f_ends,
-                       braking)
+                       braking, drift)
         if self._solver is None:   # set up once: later models reach it by update(Px, Ax) in _solve
             Ax = self._constraint_matrix(A, [B] * self.N, braking)[self._A_pattern[0], self._A_pattern[1]]
             rows, _, indptr, shape = self._P_pattern
@@ -292,7 +297,7 @@ class MPCTracker:
                                     and np.array_equal(previous.a_star, a_star)):
             self.arrival = 0
         self.phase = self.params.reference if at_speed else 'direct'
-        self.law = law
+        self.law, self.law_age = law, 0
         return law
 
     def reached(self, s) -> bool:
@@ -312,8 +317,8 @@ class MPCTracker:
         self.phase_counts[self.phase] += 1
         self.plan_age += 1
         self.arrival -= 1
-        if self.reached(s):
-            law = self.law
+        law, age, self.law_age = self.law, self.law_age, self.law_age + 1   # age: a steady motion's j
+        if law.drift is None and self.reached(s):
             if stoppable(law.f + law.A @ (s - law.s_star), law.braking, self.box_lo[0], self.box_hi[0]):
                 return self._out(float(np.clip(law.a_star[0], self.a_min, self.a_max))), True
             self.counts['a_star_withheld'] += 1
@@ -321,10 +326,10 @@ class MPCTracker:
             self.counts['non_finite_state'] += 1
             return self._fallback(), False
         a_prev = self.last_command if a_prev is None else float(a_prev)
-        a = self._solve(s, self.law.a_ref if a_prev is None or not math.isfinite(a_prev) else a_prev)
+        a = self._solve(s, self.law.a_ref if a_prev is None or not math.isfinite(a_prev) else a_prev, age)
         return (self._fallback() if a is None else self._out(a)), False
 
-    def _solve(self, s: np.ndarray, a_prev: float) -> Optional[float]:
+    def _solve(self, s: np.ndarray, a_prev: float, j: int = 0) -> Optional[float]:
         law, p, N = self.law, self.params, self.N
         t0 = time.perf_counter()
         W, k_a = self._state_weights(s)
@@ -340,7 +345,8 @@ class MPCTracker:
             update['Ax'] = Ax[self._A_pattern[0], self._A_pattern[1]]
             self._sides = sides
         q = np.zeros(5 * N)
-        q[self._iS] = np.concatenate([-2.0 * w @ law.s_star for w in W])
+        d = np.zeros(2) if law.drift is None else law.drift   # a steady motion's reference moves
+        q[self._iS] = np.concatenate([-2.0 * w @ (law.s_star + (j + k) * d) for k, w in enumerate(W, 1)])
         q[self._iU] = -2.0 * r * law.a_ref
         q[2 * N] -= 2.0 * p.R_delta * a_prev
         q[self._iE] = p.slack_weight
