@@ -27,7 +27,9 @@ def test_the_integral_removes_the_nominal_models_steady_state_error():
     _, plain = hold(0.0)
     lp, integral = hold(0.1)
     assert isinstance(lp.tracker, IntegralTracker)
-    assert plain.mean() - 0.3 > 0.04                  # the lift the nominal model does not know
+    # the lift the nominal model does not know (measured: 0.031 m regulated at the goal; 0.04-0.07
+    # with a* applied within the tolerance, before goals were regulated there)
+    assert plain.mean() - 0.3 > 0.02
     assert abs(integral.mean() - 0.3) < 0.02
     true_trim = lp.sim.model.trim_action()
     assert lp.tracker.i == pytest.approx(true_trim, abs=0.05)   # the integral is the missing trim

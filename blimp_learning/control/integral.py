@@ -6,11 +6,12 @@ with an integral of the height error added to its command while the target is at
     i_k = clip(i_{k−1} + k_i·dt·(h* − h_k), ±limit),    a_k = sat(a_tracker(s_k) + i_k),
 
 frozen while a_k saturates in the direction i would grow (anti-windup) and reset while the
-target is at speed (exploration's run-ups). It is kept from one target at rest to the next: the
-force it stands for does not change with the height asked (a goal streamed at 4 Hz, the sine of
-bench/bench_goals.py, is a new s* every period). At a constant force the nominal model misses
-(lift, a weaker reverse thrust at the trim), h − h* → 0: the integral becomes the trim the
-nominal model does not know.
+target is at speed (exploration's run-ups; not a goal moving, which the MPC tracks as a steady
+motion, control/mpc.py: the sine's peaks of 0.105 m/s reset it twice a period). It is kept
+from one target at rest to the next: the force it stands for does not change with the height
+asked (a goal streamed at 4 Hz, the sine of bench/bench_goals.py, is a new s* every period).
+At a constant force the nominal model misses (lift, a weaker reverse thrust at the trim),
+h − h* → 0: the integral becomes the trim the nominal model does not know.
 
 Why an integral of h and not a disturbance observer (offset-free MPC's usual estimate): an
 observer estimates the missing force from one-step innovations of ḣ, and with the realistic
@@ -71,7 +72,9 @@ class IntegralTracker:
         """(a + i saturated, reached) with i integrated from this state's height error."""
         a, reached = self.inner.command(s, a_prev)
         s = np.asarray(s, dtype=float)
-        if self._s_star is None or abs(self._s_star[1]) > self.params.min_speed or not np.all(np.isfinite(s)):
+        steady = getattr(getattr(self.inner, 'law', None), 'drift', None) is not None   # a goal moving
+        if (self._s_star is None or (abs(self._s_star[1]) > self.params.min_speed and not steady)
+                or not np.all(np.isfinite(s))):
             self.i = 0.0
             return a, reached
         step = self.params.gain * self.dt * float(self._s_star[0] - s[0])
