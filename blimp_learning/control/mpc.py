@@ -66,7 +66,7 @@ from blimp_learning.control.mpc_params import SOLVER_FIELDS, MPCParams
 from blimp_learning.control.qp import pattern, status_name, time_summary
 
 SECANT_MIN_SPAN = 0.05   # |a_end − a*| below which the tangent B stands for the secant
-STEADY_TOL = 1e-4   # m/s: |ḣ'(x*) − ḣ*| of a steady motion (goals.trim's roots: 1e-12)
+STEADY_TOL = 1e-9   # m/s: |ḣ'(x*) − ḣ*| of a steady motion (goals.trim's roots: 1e-12)
 
 
 @dataclass

@@ -22,6 +22,7 @@ import numpy as np
 
 #: Actions the trim is searched over (a grid over [a_min, a_max], then the sign change interpolated).
 TRIM_GRID = 101
+TRIM_SECANTS = 4   # secant steps refining the interpolated root (measured: 1e-12 m/s after 1-2 on the GP)
 #: [s] two goal messages further apart than this are two goals, not one goal moving (the rate is 0).
 GOAL_RATE_GAP = 1.0
 #: [m/s] a rate above this between two messages is a jump (a step), not a motion (the rate is 0):
@@ -80,8 +81,9 @@ def trim(predict: Callable, h: float, a_lo: float, a_hi: float, hdot: float = 0.
     """The action holding s = [h, ḣ] (at rest by default) by the model ``predict(S, A) -> (mean, var)``.
 
     The root of ḣ'(h, ḣ, a) − ḣ over [a_lo, a_hi]: on a grid of TRIM_GRID actions, the first sign
-    change interpolated linearly, then one secant step on the model itself (so that the model's
-    ḣ' at the trim is ḣ within 1e-4 m/s: the MPC tracks such a target as a steady motion); where
+    change interpolated linearly, then up to TRIM_SECANTS secant steps on the model itself until
+    its ḣ' at the trim is ḣ within 1e-12 m/s (the MPC tracks such a target as a steady motion,
+    control/mpc.py STEADY_TOL; an exploration target's a* is no such root); where
     there is none (no action holds it by the model), the action of the smallest |ḣ' − ḣ|. A
     monotonic model has one root; the grid's spacing (0.02 over [−1, 1]) bounds how far the
     interpolation can be off where it is not.
@@ -97,10 +99,10 @@ def trim(predict: Callable, h: float, a_lo: float, a_hi: float, hdot: float = 0.
     i = int(crossing[0])
     d = miss[i + 1] - miss[i]
     root = float(a[i] if d == 0 else a[i] - miss[i] * (a[i + 1] - a[i]) / d)
-    if d != 0 and a[i] < root < a[i + 1]:   # a secant step from the nearer grid end: the model's ḣ' at root
-        near = i if root - a[i] <= a[i + 1] - root else i + 1
-        at_root = float(np.asarray(predict(S[:1], np.array([[root]]))[0], dtype=float)[0, 1]) - float(hdot)
-        if np.isfinite(at_root) and at_root != miss[near]:
-            step = root - at_root * (root - a[near]) / (at_root - miss[near])
-            root = float(np.clip(step, a[i], a[i + 1]))
+    x0, m0 = (a[i], miss[i]) if root - a[i] <= a[i + 1] - root else (a[i + 1], miss[i + 1])
+    for _ in range(TRIM_SECANTS if d != 0 else 0):   # secant steps on the model itself
+        m1 = float(np.asarray(predict(S[:1], np.array([[root]]))[0], dtype=float)[0, 1]) - float(hdot)
+        if not np.isfinite(m1) or abs(m1) <= 1e-12 or m1 == m0:
+            break
+        x0, m0, root = root, m1, float(np.clip(root - m1 * (root - x0) / (m1 - m0), a[i], a[i + 1]))
     return root + 0.0   # + 0.0: no −0
