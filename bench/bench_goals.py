@@ -20,10 +20,13 @@ seeds within the issue's ratio).
 What bounds the steps' RMS: a step's RMS over its whole span is nearly all its first seconds (the
 flight across the room, at most the thrust; 96-98 % of the squared error lies in each step's first
 10 s, measured), which every model shares. Beside the flights the table gives, per seed, the steps'
-RMS of a time-optimal flight (``time_optimal``: full thrust toward the goal, full thrust back to
-stop on it, then no error at all; the sim's own noise-free dynamics at the lift of that moment,
-from the flight's starting state, each later step from rest at the goal before) and its ratio to
-the nominal flight's: no model's steps can do better. The RMS of the steps after each step's first
+RMS of a time-optimal flight that stops on each goal (``time_optimal``: full thrust toward the goal,
+full thrust back to stop on it, then no error at all; the sim's own noise-free dynamics at the lift
+of that moment, from the flight's starting state, each later step from rest at the goal before) and
+its ratio to the nominal flight's. It is no strict bound (a flight that overshoots arrives sooner:
+the learned flights match it); a strict one, full thrust until the goal is first crossed and no
+error after, is 0.237 m (realistic) and 0.242 m (held-out) from rest at each goal before
+(docs/results/goals/analysis.txt). The RMS of the steps after each step's first
 STEP_TRANSIENT seconds (over the whole span's length, so that the two parts' squares add up to the
 steps' RMS) is what a model can change.
 
@@ -162,9 +165,9 @@ def table(results: dict, seeds: int) -> list:
                          f'{r["steady"].mean():.3f} ({r["steady"].max():.3f}) | {r["contacts"].sum()} | '
                          f'{100 * r["outside"].mean():.2f} % ({100 * r["outside"].max():.2f} %) | '
                          f'{r["trim_error"].mean():+.3f} ({np.abs(r["trim_error"]).max():.3f}) |')
-    lines += ['', 'The steps\' RMS of a time-optimal flight (full thrust there and back, no error after the '
-              'stop; mean, worst seed) and its ratio to the nominal flight\'s, the best learned ÷ nominal '
-              'any model can reach on the steps (mean of the per-seed ratios; range):', '',
+    lines += ['', 'The steps\' RMS of a time-optimal flight stopping on each goal (full thrust there and '
+              'back, no error after the stop; mean, worst seed) and its ratio to the baselines\' (mean of '
+              'the per-seed ratios; range): no strict bound, a flight overshooting arrives sooner', '',
               '| blimp | time-optimal steps RMS [m] | ÷ nominal | ÷ nominal+integral |', '|---|---|---|---|']
     for blimp, runs in results.items():
         bound = np.array([run['learned']['bound_rms'] for run in runs])
