@@ -70,7 +70,8 @@ class MOGP:
         self.max_iter = int(max_iter)
         self.length_floor = length_floor
         if amplitude_floor is not None and not 0 <= float(amplitude_floor) < 1:
-            raise ValueError(f'amplitude_floor must be in [0, 1) (of the output\'s std), got {amplitude_floor}')
+            raise ValueError(f"amplitude_floor must be in [0, 1) (of the output's std), "
+                             f'got {amplitude_floor}')
         self.amplitude_floor = None if amplitude_floor is None else float(amplitude_floor)
         if length_ceiling is not None and np.any(~(np.asarray(length_ceiling, dtype=float) > 0)):
             raise ValueError(f'length_ceiling must be positive (inf: none), got {length_ceiling}')

@@ -73,7 +73,7 @@ class LearnerConfig:
     noise_floor: float = 0.01   # lower bound of the fitted noise std: the sensor's noise
     length_floor: float = 0.3   # GP length scales ≥ this fraction of each box side (0: the GP's own)
     amplitude_floor: float = 0.4   # each output's own GP amplitude ≥ this fraction of its residual's std
-    action_length_ceiling: float = 1.0   # GP length scales of the action inputs ≤ this × their range (0: none)
+    action_length_ceiling: float = 1.0   # action inputs' GP length scales ≤ this × their range (0: none)
     restarts: int = 2
     seed: int = 0
     prior_A: tuple = (1.0, 0.25, 0.0, 1.0)   # row-major n×n
@@ -144,7 +144,8 @@ class LearnerConfig:
             ('length_floor', lambda: 0 <= self.length_floor <= 10, 'must be in [0, 10] (of a box side)'),
             ('action_length_ceiling', lambda: 0 <= self.action_length_ceiling < np.inf,
              'must be finite, ≥ 0 (× the action range; 0: none)'),
-            ('amplitude_floor', lambda: 0 <= self.amplitude_floor < 1, "must be in [0, 1) (of the residual's std)"),
+            ('amplitude_floor', lambda: 0 <= self.amplitude_floor < 1,
+             "must be in [0, 1) (of the residual's std)"),
             ('restarts', lambda: self.restarts >= 0, 'must be non-negative'),
             ('seed', lambda: self.seed >= 0, 'must be non-negative'),
             ('prior_A', lambda: A0.size == n * n, f'must have {n * n} values (row-major {n}x{n})'),
