@@ -52,6 +52,7 @@ def soak(cfg: Path, hours: float, record, seed: int) -> dict:
     from rclpy.executors import SingleThreadedExecutor
     from std_msgs.msg import Float64MultiArray
 
+    from blimp_learning.evaluation.flight import FlightLog
     from blimp_learning.evaluation.loop import held_out_set, nominal_rmse, rmse
     from blimp_learning.ros.graph import build_graph
 
@@ -79,13 +80,14 @@ def soak(cfg: Path, hours: float, record, seed: int) -> dict:
         executor.add_node(node)
     duration = hours * 3600.0
     wall0, next_report, next_score = time.monotonic(), 0.0, SCORE_S
-    memory, errors = [], []
+    memory, errors, log = [], [], FlightLog(sim.sim)
     print(f'soak: {duration:.0f} simulated s, rule {learner.config.rule}, window {core.config.window}, '
           f'caps: active {core.config.max_active}, buffer {core.config.buffer_size}, lift drift '
           f'{sim.sim.model.L0_rate:g} N/s', flush=True)
     try:
         while sim.sim.t < duration:
             executor.spin_once(timeout_sec=0.05)
+            log.record()
             if sim.sim.t >= next_score:
                 next_score += SCORE_S
                 test = held_out_set(sim.sim.model, 300, seed=4321)   # the dynamics of this moment
@@ -108,7 +110,8 @@ def soak(cfg: Path, hours: float, record, seed: int) -> dict:
             node.destroy_node()
         context.try_shutdown()
     memory.append((sim.sim.t, rss_mib()))
-    return dict(t=sim.sim.t, wall=wall, memory=memory,
+    flight = log.summary(core, controller.config, controller.tracker)
+    return dict(t=sim.sim.t, flight=flight, wall=wall, memory=memory,
                 peak=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,   # of this process
                 cycles=np.array(cycle_wall), errors=np.array(errors),
                 counts=dict(core.counts), rejected=dict(learner.pairer.rejected),
@@ -142,6 +145,7 @@ def report(r: dict, label: str) -> list:
             windows.append((lo, *m))
             print(f'{lo / 60:5.0f}-{(lo + WINDOW_S) / 60:<7.0f} {m[0]:8.2f} {m[2]:8.2f} {m[0] / m[2]:6.2f} '
                   f'{m[1]:9.2f} {m[3]:8.2f} {m[1] / m[3]:6.2f}')
+    print(f'flight: {r["flight"].line()}')
     print(f'learner counts {r["counts"]}; pairing rejected {r["rejected"]}')
     print(f'controller counts {r["controller"]}')
     cmd = r['commands']
