@@ -43,15 +43,10 @@ class MOGP:
     vary: with few noisy points, maximum likelihood otherwise explains noise by length scales
     shorter than the spacing of the data, and the mean overfits.
     length_ceiling: upper bound of the length scales in data units, scalar or (D,) (inf: none);
-    None means 1e3 × each input's std. A length scale beyond an input's range makes the output
-    one smooth function of it across the range: a blimp's thrust differs in reverse, and with the
-    action's length scale at 576 (ML on noisy data, forward thrust mostly) the model carried the
-    forward gain to a = −1 with confidence (braking 0.12 m/s² against 0.084).
-    amplitude_floor: lower bound of each output's own signal std w, as a fraction of that output's
-    std in the data; None means 1e-5. With data in one corner of the box whose output is flat
-    within the noise, maximum likelihood drives every amplitude to its bound: the model then reads
-    certain where it has never been (measured: the learner's braking 0.12 m/s² against the blimp's
-    0.084 at 15 s, and the blimp met the ceiling).
+    None means 1e3 × each input's std. Beyond an input's range the output is one smooth function
+    of it: from mostly forward thrust ML carried the forward gain to a = −1 with confidence.
+    amplitude_floor: lower bound of each output's own signal std w, a fraction of its std in the
+    data (None: 1e-5); else data flat within the noise read certain everywhere (architecture §5).
     """
 
     def __init__(self, n_outputs: int = 2, normalize: bool = True, coupled: bool = True,
@@ -70,8 +65,7 @@ class MOGP:
         self.max_iter = int(max_iter)
         self.length_floor = length_floor
         if amplitude_floor is not None and not 0 <= float(amplitude_floor) < 1:
-            raise ValueError(f"amplitude_floor must be in [0, 1) (of the output's std), "
-                             f'got {amplitude_floor}')
+            raise ValueError(f'amplitude_floor must be in [0, 1), got {amplitude_floor}')
         self.amplitude_floor = None if amplitude_floor is None else float(amplitude_floor)
         if length_ceiling is not None and np.any(~(np.asarray(length_ceiling, dtype=float) > 0)):
             raise ValueError(f'length_ceiling must be positive (inf: none), got {length_ceiling}')
