@@ -340,14 +340,18 @@ def test_eval_cli_is_wired(tmp_path):
 NS = '/blimp2'
 
 
-def record_in_namespace(graph, bag_dir, duration=12.0):
+def record_in_namespace(graph, bag_dir, duration=15.0):
     """The demo's loop (lockstep sim time) in NS, recorded there; another blimp's learner status
     (hardware_id blimp1, other rule and seed) on the global /diagnostics, last before the bag closes.
 
-    12 s, not 15: ending at 15 s, on a cycle with a full refit, the re-run missed that last cycle's
-    target in 1 of 3 flights (8 of 8 reproduced at 12 s; 5 of 5 at 15 s before the GP's amplitude
-    floor and action length ceiling). An open defect of the re-run at a flight's last cycle, in
-    the session note; the subject here is the namespace.
+    The flight ends once the learner's cycle at ``duration`` has run (at 15 s, a refit), not as
+    soon as the sim has stepped there. A SingleThreadedExecutor runs the ready callbacks of one
+    wait in turn, the nodes in its set's order, which changes from run to run; stopping after the
+    sim's step and spinning on with another timeout dropped the rest of that wait, so a learner or
+    recorder after the sim handled the command the sim had just applied only after the state it
+    made (the learner paired that state with the command before; the bag recorded them in that
+    order). When one of the two was after the sim and the other not (1 flight in 3), the learner's
+    last transition was not the bag's, and the re-run missed the target of the cycle at 15 s.
     """
     import json
     from dataclasses import asdict
@@ -356,6 +360,7 @@ def record_in_namespace(graph, bag_dir, duration=12.0):
     from rclpy.node import Node
     from rclpy.parameter import Parameter
 
+    from blimp_learning.control.mpc_params import SIM_TIME_LIMIT
     from blimp_learning.online.config import LearnerConfig
     from blimp_learning.ros.controller_node import ControllerNode
     from blimp_learning.ros.learner_node import LearnerNode
@@ -370,10 +375,12 @@ def record_in_namespace(graph, bag_dir, duration=12.0):
     sim = graph.add(BlimpSimNode(context=ctx, namespace=NS, parameter_overrides=params(
         'sim.yaml', 'blimp_sim_node', publish_clock=True, lockstep=True, lockstep_timeout=0.0,
         real_time_factor=0.0, seed=3, wait_for_subscribers=2)))
-    graph.add(LearnerNode(context=ctx, namespace=NS, parameter_overrides=params(
+    learner = graph.add(LearnerNode(context=ctx, namespace=NS, parameter_overrides=params(
         'learner.yaml', 'blimp_learner_node', inline_cycle=True, seed=3, **sim_time)))
+    # The MPC's OSQP time limit lifted, as in the demo: the flight does not depend on the load.
     graph.add(ControllerNode(context=ctx, namespace=NS, parameter_overrides=params(
-        'controller.yaml', 'blimp_controller_node', state_timeout=1e9, **sim_time)))
+        'controller.yaml', 'blimp_controller_node', state_timeout=1e9, **sim_time,
+        **{'mpc.time_limit': SIM_TIME_LIMIT})))
     recorder = graph.add(RecorderNode(context=ctx, namespace=NS, parameter_overrides=params(
         'recorder.yaml', 'blimp_recorder_node', output_dir=str(bag_dir), **sim_time)))
     other = graph.add(Node('blimp_learner_node', namespace='/blimp1', context=ctx))
@@ -385,17 +392,29 @@ def record_in_namespace(graph, bag_dir, duration=12.0):
             name=LEARNER_STATUS, hardware_id='blimp1',
             values=[KeyValue(key='transitions', value='999'), KeyValue(key='config', value=config)])]))
     other.create_timer(0.05, other_status)
-    assert graph.spin_until(lambda: sim.sim.t >= duration, timeout=240.0, step=0.0)
+    assert graph.spin_until(lambda: learner.last_report.t >= duration, timeout=240.0, step=0.0)
     # No more clock, so no more cycles of this blimp's learner: the other status stays the last.
     graph.executor.remove_node(sim)
     other_status()
     graph.spin_until(lambda: False, timeout=0.5)
     recorder.close_bag()
+    return learner
 
 
 def test_eval_reads_a_loop_recorded_in_a_namespace_with_its_own_diagnostics(graph, tmp_path):
+    from blimp_learning.bag.reader import loop_view, read_run
+    from blimp_learning.bag.rerun import rebuild_transitions
+    from blimp_learning.bag.settings import load_settings, recorded_config
     bag = tmp_path / 'bag'
-    record_in_namespace(graph, bag)
+    learner = record_in_namespace(graph, bag)
+    # The bag's order of states and commands pairs every transition the learner paired, the last too.
+    view = loop_view(open_bag(bag))
+    run = read_run(view)
+    paired = rebuild_transitions(view, run, load_settings(None, recorded=recorded_config(run))).items
+    live = list(learner.learner.buffer)
+    assert len(live) == learner.learner.counts['transitions'] <= len(paired)
+    for ours, theirs in zip(live, paired, strict=False):
+        assert (ours.t, *ours.x, *ours.s_next) == (theirs.t, *theirs.x, *theirs.s_next)
     targets, hardware, last_learner = 0, {}, None
     with AnyReader([bag], default_typestore=TYPESTORE) as reader:
         assert {f'{NS}/blimp/state', f'{NS}/blimp/motor_cmd', f'{NS}/blimp/learner/target',
@@ -418,6 +437,10 @@ def test_eval_reads_a_loop_recorded_in_a_namespace_with_its_own_diagnostics(grap
     left_out = hardware['blimp1']
     assert f'/diagnostics: the statuses of hardware_id blimp2 only; left out blimp1 {left_out}' in out
     assert f'one publisher per loop topic ({NS}/blimp/state {NS}/blimp_sim_node' in out
+    with open(tmp_path / 'bag_eval.csv', newline='') as f:
+        last = list(csv.DictReader(f))[-1]
+    # The flight's last cycle, the one that was missed, refits the hyperparameters.
+    assert float(last['t']) == pytest.approx(15.0, abs=0.3) and last['refit'] == '1'
 
 
 def test_eval_reproduces_a_flight_in_which_the_change_detector_fired(tmp_path, monkeypatch):
