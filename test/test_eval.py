@@ -236,6 +236,30 @@ def test_settings_recorded_under_the_old_name_target_are_read_as_model_output():
         load_settings(None, recorded={**old, 'target': 'prior', 'model_output': 'residual'})
 
 
+def test_eval_says_at_which_cycle_the_re_runs_fit_first_differs_from_the_recorded_one(monkeypatch, tmp_path):
+    """The learner's NLL in each status is compared with the re-run's: a differing one is named, so a
+    missed target can be told from a learner that conditioned on other data (none in the samples)."""
+    from dataclasses import replace
+
+    from blimp_learning.bag import rerun
+    code, out = eval_cli(sample(RANDOM), '--no-plot', '--no-sim', '--out', tmp_path)
+    assert code == 0 and 'fit first differs' not in out, out
+    cycles = rerun.recorded_cycles
+
+    def one_off(bag):
+        out = cycles(bag)
+        k = [i for i, c in enumerate(out) if c.nll is not None and np.isfinite(c.nll)][3]
+        out[k] = replace(out[k], nll=out[k].nll + 0.5)
+        seen.append(out[k])
+        return out
+    seen = []
+    monkeypatch.setattr(rerun, 'recorded_cycles', one_off)
+    code, out = eval_cli(sample(RANDOM), '--no-plot', '--no-sim', '--out', tmp_path)
+    assert code == 0 and len(seen) == 1, out
+    assert (f"the re-run's fit first differs from the recorded learner's at t={seen[0].t:.2f} s "
+            f'(NLL {seen[0].nll - 0.5:.6g}, recorded {seen[0].nll:.6g})') in out, out
+
+
 # --- bad input -------------------------------------------------------------------------------
 
 def write_bag(path, topics, state_msg=state_of, n=20):

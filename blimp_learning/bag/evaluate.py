@@ -216,6 +216,10 @@ def print_report(r: dict, out) -> None:
       + (f', first mismatch at t={rep.first_mismatch:.2f} s' if rep.first_mismatch is not None else '')
       + f'; final active set {len(rep.learner.active)}'
       + (f' (recorded {r["counts"]["active_set_size"]})' if 'active_set_size' in r['counts'] else '') + '\n')
+    if rep.nll_differs is not None:
+        t, recorded, ours = rep.nll_differs
+        w(f'  the re-run\'s fit first differs from the recorded learner\'s at t={t:.2f} s (NLL {ours:.6g}, '
+          f'recorded {recorded:.6g}): they conditioned on other transitions or settings there\n')
     sim = r['sim_path'] is not None
     w(f'learning curve in flight time: RMSE of the next state on the transitions of the {rerun.AHEAD:.0f} s '
       'after each checkpoint (not yet seen by the model)'

@@ -101,6 +101,7 @@ class Cycle:
 
     t: float
     observed: Optional[int]   # None: unknown, take every transition closed by t
+    nll: Optional[float] = None   # the learner's reported NLL (NaN before a fit), None if not recorded
 
 
 def recorded_cycles(bag: Bag) -> List[Cycle]:
@@ -122,8 +123,16 @@ def recorded_cycles(bag: Bag) -> List[Cycle]:
                 observed = int(values.get('transitions', 0))
             except ValueError:
                 observed = None
-            cycles.append(Cycle(ns * 1e-9, observed))
+            cycles.append(Cycle(ns * 1e-9, observed, _float(values.get('nll'))))
     return cycles
+
+
+def _float(text: Optional[str]) -> Optional[float]:
+    """A status value as the float it was written from (str of a float round-trips), else None."""
+    try:
+        return None if text is None else float(text)
+    except ValueError:
+        return None
 
 
 def periodic_cycles(tr: Transitions, period: float, t_end: float) -> List[Cycle]:
@@ -167,6 +176,9 @@ class Reproduction:
     curve: List[CurvePoint] = field(default_factory=list)
     prior_error: Optional[Tuple[np.ndarray, Optional[np.ndarray]]] = None
     before_mismatch: Optional[OnlineLearner] = None   # stopped early: the learner just before it
+    # (t, recorded, re-run) NLL at the first cycle whose fit is not the recorded learner's: the two
+    # conditioned on other data (or settings) there, which a mismatch of targets alone does not say.
+    nll_differs: Optional[Tuple[float, float, float]] = None
 
     @property
     def complete(self) -> bool:
@@ -226,6 +238,8 @@ def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: 
         before = snapshot(learner) if stop_at_mismatch and i is not None else None
         pub, report = learner.cycle(cyc.t)
         out.cycles += 1
+        if out.nll_differs is None and cyc.nll is not None and not _same(cyc.nll, report.nll):
+            out.nll_differs = (cyc.t, cyc.nll, float(report.nll))
         if pub is not None:
             out.publications.append((cyc.t, pub))
         if i is not None:
@@ -250,6 +264,11 @@ def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: 
             sim = rms_error(c.nominal(X[:, :n], X[:, n:]), S1)
         out.prior_error = (rms_error(c.nominal(X_all[:, :n], X_all[:, n:]), S1_all), sim)
     return out
+
+def _same(a: float, b: float) -> bool:
+    """Equal floats, NaN equal to NaN (no fit on either side)."""
+    return a == b or (np.isnan(a) and np.isnan(b))
+
 
 def _curve_point(learner, tr, X_all, S1_all, t, flown, refit, sim_test) -> CurvePoint:
     """The learner's model at cycle time t: next-AHEAD-s, sim and exact-reference errors."""
