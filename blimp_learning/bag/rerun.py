@@ -265,6 +265,7 @@ def rerun(tr: Transitions, cycles: Sequence[Cycle], settings: RunSettings, run: 
         out.prior_error = (rms_error(c.nominal(X_all[:, :n], X_all[:, n:]), S1_all), sim)
     return out
 
+
 def _same(a: float, b: float) -> bool:
     """Equal floats, NaN equal to NaN (no fit on either side)."""
     return a == b or (np.isnan(a) and np.isnan(b))
