@@ -36,6 +36,7 @@
       arrival_scale: 1.5         # > 1 lengthens the predicted run-up to a target at speed
       arrival_weight: 3.0        # cost of one tolerance of error at the planned arrival
       R_away: 0.025              # R's share on a target at speed's actions other than the arrival's (1: R on every step put run-ups off)
+      motor_lag: 0.25            # s, the motor's time constant the plan allows for (0: none); the default, one period, for a motor not measured
       max_iter: 4000             # OSQP: iterations per solve
       time_limit: 0.05           # s per solve; then the last plan's next action, then safe_command
       eps_abs: 0.001

@@ -24,3 +24,12 @@ def min_time(h0: float, v0: float, h1: float, v1: float, accel: float) -> float:
             if t1 >= -1e-12 and t2 >= -1e-12:
                 best = min(best, t1 + t2)
     return best
+
+
+def lag_share(tau: float, dt: float) -> float:
+    """κ = (τ/dt)(1 − e^{−dt/τ}): the share of a command change a first-order lag τ holds back.
+
+    Over the period after a change from a_{k−1} to a_k the mean thrust is (1 − κ) a_k + κ a_{k−1}:
+    0.37 at τ = 0.1 s, 0.57 at 0.2 s, 0.63 at τ = dt (dt 0.25 s); 0 without a lag.
+    """
+    return 0.0 if tau <= 0 else (tau / dt) * -math.expm1(-dt / tau)

@@ -5,13 +5,16 @@ s' ≈ f* + A (s − s*) + B (a − a*) (state s = [h, ḣ], action a). Every pe
 solves, with OSQP, over states s_1..s_N, actions a_0..a_{N−1} and slacks e_1..e_N:
 
     min  Σ_k (s_k − s*)ᵀ W_k (s_k − s*) + R_k (a_k − a_ref)² + R_Δ (a_k − a_{k−1})² + ρ Σ_k 1ᵀ(e_k + e_k²)
-    s.t. s_{k+1} = f* + A (s_k − s*) + B (a_k − a*),   a_min ≤ a_k ≤ a_max,
+    s.t. s_{k+1} = f* + A (s_k − s*) + B (m_k − a*),   a_min ≤ a_k ≤ a_max,
          lo − e_k ≤ s_k ≤ hi + e_k,   e_k ≥ 0
 
-with s_0 the measured state (never bounded) and a_{−1} the previous command. The state box is
-soft (ρ = ``slack_weight``): a hard bound on s_1 would be infeasible for any measured state too
-fast to be brought inside in one period. The QP is built once; each period only ``update``s
-q, l, u (Px and Ax on a new model or weights), warm-started, with the sparsity pattern kept.
+with s_0 the measured state (never bounded) and a_{−1} the previous command. m_k = (1 − κ) a_k +
+κ a_{k−1} is the thrust a motor lag of time constant ``motor_lag`` gives over step k
+(κ = linear.lag_share): with a lag of 0.2 s a lag-free plan braked a period late after a run-up at
+full thrust and met the held-out blimp's ceiling (node flights, seed 5). The state box is soft
+(ρ = ``slack_weight``): a hard bound on s_1 would be infeasible for any measured state too fast to
+be brought inside in one period. The QP is built once; each period only ``update``s q, l, u (Px
+and Ax on a new model or weights), warm-started, with the sparsity pattern kept.
 
 Where the learner publishes the action's ends (s' at (s*, a_min) and (s*, a_max)) and its
 braking (contract.jacobians_fields):
@@ -20,8 +23,9 @@ braking (contract.jacobians_fields):
   plan (the asymmetric thrust: a tangent at a* = 0.9 promised 1.7x the reverse thrust's braking);
   the Riccati cost, the feed-forward and α use the ends' mean slope;
 * every planned state is bounded, softly, by the stopping envelope (control/envelope.py);
-* a* is applied on reaching s* only if the state it leads to (f* + A (s − s*)) can still stop
-  inside the box; else the plan is solved (``counts['a_star_withheld']``).
+* a* is applied on reaching s* only if the state it leads to, and the state a period of braking
+  after that leads to (both with the lag), can still stop inside the box; else the plan is solved
+  (``counts['a_star_withheld']``).
 
 Measured in the numpy loop (bench_envelope: 4 seeds x both blimps, 300 s): the ceiling contacts
 were all braking too late from ḣ = 0.3-0.45 m/s; with the ends, the envelope and the learner's
@@ -29,21 +33,18 @@ viable test from the asked transition's end they fell from 9 to 1 per 8 flights.
 
 * Target at rest (|ḣ*| ≤ ``min_speed``): W_k = Q, W_N = the discrete Riccati solution of
   (A, B, Q, R), a_ref = LQRTracker's feed-forward a* + B⁺(s* − f*): with no constraint active
-  the first action is the LQR law.
+  and no lag the first action is the LQR law.
 * Target at speed: s* is no fixed point. ``reference='arrival'`` weighs s* at one step only,
   the planned arrival k_a, with ``arrival_weight``·diag(1/tolerance²), and R (a − a*)² on
   a_{k_a}, the action asked at s*, ``R_away``·R on the others; so the plan runs up, passes s*
-  and brakes for the box. (R on every step made the plan put off its run-up, period after
-  period, until the target timed out; none left it flying at the envelope's edge: mpc_params.) k_a starts at
-  ⌈T/dt⌉, T the minimum time of a double integrator of acceleration
+  and brakes for the box (R on every step put the run-up off until the target timed out:
+  mpc_params). k_a starts at ⌈T/dt⌉, T the minimum time of a double integrator of acceleration
   α = |B_ḣ|(a_max − a_min)/(2·dt·``arrival_scale``) from s to s*; it counts down while the plan
-  arrives within tolerance, else slips a period (to at most N: a target out of reach within the
-  horizon is waited for at the plan's best start), and is predicted again after a miss.
-  ``'every_step'`` weighs s* at every step (W_N = Riccati), the LQR's cost. Measured
+  arrives within tolerance, else slips a period (to at most N), and is predicted again after a
+  miss. ``'every_step'`` weighs s* at every step (W_N = Riccati), the LQR's cost. Measured
   (bench/bench_control.py, BlimpHeave.realistic on its own linearisation at 240 targets):
   'arrival' reached 117, 'every_step' 45, LQRTracker 78, past |h| = 1.1 m in 2.8 %, 0.5 %
   and 15 % of the periods.
-
 * Steady motion (|ḣ'(x*) − ḣ*| ≤ STEADY_TOL, a goal's: online/goals.py): as at rest at any ḣ*, a_ref = a*,
   step k's reference s* + (j + k)·[ḣ* dt, 0] (j: commands since set_model), no a* within tolerance.
 Within ``tolerance`` of s* the tracker applies a* (LQRTracker's rule, see above). A failed solve (status
@@ -61,9 +62,9 @@ import osqp
 import scipy.sparse as sp
 
 from blimp_learning.control.envelope import TANGENTS, stoppable, tangent_rows
-from blimp_learning.control.linear import controllable, min_time
+from blimp_learning.control.linear import controllable, lag_share, min_time
 from blimp_learning.control.mpc_params import SOLVER_FIELDS, MPCParams
-from blimp_learning.control.qp import pattern, status_name, time_summary
+from blimp_learning.control.qp import constraint_matrix, hessian, pattern, status_name, time_summary
 
 SECANT_MIN_SPAN = 0.05   # |a_end − a*| below which the tangent B stands for the secant
 STEADY_TOL = 1e-9   # m/s: |ḣ'(x*) − ḣ*| of a steady motion (goals.trim's roots: 1e-12)
@@ -87,6 +88,7 @@ class MPCModel:
     f_ends: Optional[np.ndarray] = None    # (2, 2) the model's s' at (s*, a_min), (s*, a_max)
     braking: Optional[np.ndarray] = None   # (2,) [m/s²] toward the ceiling, the floor: the envelope
     drift: Optional[np.ndarray] = None     # (2,) a steady motion's reference per period, [ḣ* dt, 0]
+    lag: float = 0.0                       # κ (linear.lag_share): step k plans with (1 − κ) a_k + κ a_{k−1}
 
 
 class MPCTracker:
@@ -147,11 +149,10 @@ class MPCTracker:
             return
         self.N = params.horizon
         N = self.N   # variables z = [s_1..s_N | a_0..a_{N−1} | e_1..e_N]
-        self._n_rows = 9 * N + 2 * len(TANGENTS) * N
         self._iS, self._iU, self._iE = slice(0, 2 * N), slice(2 * N, 3 * N), slice(3 * N, 5 * N)
         self._P_pattern = pattern(np.triu(self._hessian([np.ones((2, 2))] * N, 1.0)))
-        ones = np.ones((2, 1))
-        self._A_pattern = pattern(self._constraint_matrix(ones @ ones.T, [ones] * N, np.ones(2)))
+        ones, c = np.ones((2, 1)), np.ones(len(TANGENTS))
+        self._A_pattern = pattern(constraint_matrix(ones @ ones.T, [ones] * N, 0.5, (c, c)))
         self._solver, self._weights_key, self._sides = None, None, None
         if self.plan is not None and self.plan.size != N:
             self.plan = None
@@ -162,46 +163,11 @@ class MPCTracker:
     # --- the QP's matrices: dense, gathered at the fixed sparsity pattern ------------------------
 
     def _hessian(self, W, R_delta: float, r=None) -> np.ndarray:
-        """OSQP's P (twice the cost's quadratic form) for the state weights W_1..W_N, action weights r."""
-        N = self.N
-        H = np.zeros((5 * N, 5 * N))
-        for k in range(N):
-            H[2 * k:2 * k + 2, 2 * k:2 * k + 2] = W[k]
-        iu, ie = np.arange(2 * N, 3 * N), np.arange(3 * N, 5 * N)
-        r = np.full(N, self.R) if r is None else r
-        H[iu, iu] = r + R_delta * np.r_[np.full(N - 1, 2.0), 1.0]   # a_k in two Δ terms, a_{N−1} in one
-        H[iu[1:], iu[:-1]] = H[iu[:-1], iu[1:]] = -R_delta
-        H[ie, ie] = self.params.slack_weight
-        return 2.0 * H
+        return hessian(W, np.full(self.N, self.R) if r is None else r, R_delta, self.params.slack_weight)
 
-    def _constraint_matrix(self, A: np.ndarray, Bs, braking) -> np.ndarray:
-        """The constraint rows: dynamics, soft box, slack, action limits, stopping envelope.
-
-        s_{k+1} − A s_k − B_k a_k; s + e (≥ lo); s − e (≤ hi); e (≥ 0); a (in limits); then the
-        envelope's tangents (``envelope``), ceiling then floor, per tangent and step:
-        ±ḣ_k ± c_j h_k − e_k^ḣ ≤ b_j, relaxed by ḣ's slack.
-        """
-        N, eye = self.N, np.eye(2 * self.N)
-        M = np.zeros((self._n_rows, 5 * N))
-        for k in range(N):
-            M[2 * k:2 * k + 2, 2 * k:2 * k + 2] = np.eye(2)
-            if k:
-                M[2 * k:2 * k + 2, 2 * k - 2:2 * k] = -A
-            M[2 * k:2 * k + 2, 2 * N + k] = -Bs[k][:, 0]
-        M[2 * N:4 * N, self._iS], M[2 * N:4 * N, self._iE] = eye, eye
-        M[4 * N:6 * N, self._iS], M[4 * N:6 * N, self._iE] = eye, -eye
-        M[6 * N:8 * N, self._iE] = eye
-        M[8 * N:9 * N, self._iU] = np.eye(N)
-        row, k = 9 * N, np.arange(N)
-        if braking is None:    # no envelope: its rows stay in the pattern, empty
-            return M
-        c_ceiling, _, c_floor, _ = self._envelope(braking)
-        for sign, c in ((1.0, c_ceiling), (-1.0, c_floor)):
-            for cj in c:
-                M[row + k, 2 * k + 1], M[row + k, 2 * k] = sign, sign * cj
-                M[row + k, 3 * N + 2 * k + 1] = -1.0
-                row += N
-        return M
+    def _constraint_matrix(self, A: np.ndarray, Bs, braking, lag: float) -> np.ndarray:
+        env = None if braking is None else self._envelope(braking)[::2]   # the ceiling's and floor's c
+        return constraint_matrix(A, Bs, lag, env)
 
     def _envelope(self, braking) -> tuple:
         """(c, b) of the ceiling's and (c, b) of the floor's tangent rows (``envelope.tangent_rows``)."""
@@ -281,15 +247,16 @@ class MPCTracker:
         a_ref = float(np.clip(a_star[0] if at_speed or drift is not None else u_ff, self.a_min, self.a_max))
         accel = float(abs(B_plan[1, 0]) * span / (2 * self.dt * self.params.arrival_scale))
         law = MPCModel(A, B, f, s_star, a_star, 0.5 * (P + P.T), a_ref, at_speed, accel, *sides, f_ends,
-                       braking, drift)
+                       braking, drift, lag_share(self.params.motor_lag, self.dt))
         if self._solver is None:   # set up once: later models reach it by update(Px, Ax) in _solve
-            Ax = self._constraint_matrix(A, [B] * self.N, braking)[self._A_pattern[0], self._A_pattern[1]]
+            Ax = self._constraint_matrix(A, [B] * self.N, braking, law.lag)[self._A_pattern[0],
+                                                                            self._A_pattern[1]]
             rows, _, indptr, shape = self._P_pattern
             Px = self._hessian([law.P] * self.N, self.params.R_delta)[rows, self._P_pattern[1]]
             P_csc = sp.csc_matrix((Px, rows, indptr), shape=shape)
             A_csc = sp.csc_matrix((Ax, self._A_pattern[0], self._A_pattern[2]), shape=self._A_pattern[3])
             self._solver = osqp.OSQP()
-            inf = np.full(self._n_rows, np.inf)
+            inf = np.full(self._A_pattern[3][0], np.inf)
             self._solver.setup(P_csc, np.zeros(5 * self.N), A_csc, -inf, inf, verbose=False, polishing=False,
                                **self.params.solver_settings())
         self._weights_key, self._sides = None, None   # P (Riccati) changed: Px, Ax at the next solve
@@ -318,16 +285,27 @@ class MPCTracker:
         self.plan_age += 1
         self.arrival -= 1
         law, age, self.law_age = self.law, self.law_age, self.law_age + 1   # age: a steady motion's j
+        a_prev = self.last_command if a_prev is None else float(a_prev)
+        held = a_prev if a_prev is not None and math.isfinite(a_prev) else None
         if law.drift is None and self.reached(s):
-            if stoppable(law.f + law.A @ (s - law.s_star), law.braking, self.box_lo[0], self.box_hi[0]):
-                return self._out(float(np.clip(law.a_star[0], self.a_min, self.a_max))), True
+            a_star = float(np.clip(law.a_star[0], self.a_min, self.a_max))
+            s1 = self._next(s, a_star, held)   # and a period of braking after it, held back by the lag
+            s2 = self._next(s1, self.a_min if s1[1] > 0 else self.a_max, a_star)
+            if all(stoppable(x, law.braking, self.box_lo[0], self.box_hi[0]) for x in (s1, s2)):
+                return self._out(a_star), True
             self.counts['a_star_withheld'] += 1
         if not np.all(np.isfinite(s)):
             self.counts['non_finite_state'] += 1
             return self._fallback(), False
-        a_prev = self.last_command if a_prev is None else float(a_prev)
-        a = self._solve(s, self.law.a_ref if a_prev is None or not math.isfinite(a_prev) else a_prev, age)
+        a = self._solve(s, law.a_ref if held is None else held, age)
         return (self._fallback() if a is None else self._out(a)), False
+
+    def _next(self, s: np.ndarray, a: float, held: Optional[float]) -> np.ndarray:
+        """The model's s' after command a at s, the command ``held`` before it mixed in by κ."""
+        law = self.law
+        b = (law.B_lo if a < law.a_star[0] else law.B_hi)[:, 0]
+        mixed = a if held is None else (1.0 - law.lag) * a + law.lag * held
+        return law.f + law.A @ (s - law.s_star) + b * (mixed - law.a_star[0])
 
     def _solve(self, s: np.ndarray, a_prev: float, j: int = 0) -> Optional[float]:
         law, p, N = self.law, self.params, self.N
@@ -341,7 +319,7 @@ class MPCTracker:
         sides = self._guess_sides(a_prev)
         Bs = [law.B_lo if lo else law.B_hi for lo in sides]
         if sides != self._sides:
-            Ax = self._constraint_matrix(law.A, Bs, law.braking)
+            Ax = self._constraint_matrix(law.A, Bs, law.braking, law.lag)
             update['Ax'] = Ax[self._A_pattern[0], self._A_pattern[1]]
             self._sides = sides
         q = np.zeros(5 * N)
@@ -351,7 +329,7 @@ class MPCTracker:
         q[2 * N] -= 2.0 * p.R_delta * a_prev
         q[self._iE] = p.slack_weight
         rhs = np.concatenate([law.f - law.A @ law.s_star - b[:, 0] * law.a_star[0] for b in Bs])
-        rhs[:2] += law.A @ s
+        rhs[:2] += law.A @ s + law.lag * Bs[0][:, 0] * a_prev
         inf = np.full(2 * N, np.inf)
         lo = np.r_[rhs, np.tile(self.box_lo, N), -inf, np.zeros(2 * N), np.full(N, self.a_min)]
         env = self._envelope(law.braking)

@@ -23,6 +23,8 @@ class MPCParams:
         which a target is at rest. arrival_scale : > 1 lengthens the predicted run.
     arrival_weight : the cost of one tolerance of error at the planned arrival.
     R_away : R's share on a target at speed's actions other than the arrival's (R on the arrival's).
+    motor_lag : the motor's time constant τ [s] the plan allows for (step k's thrust (1 − κ) a_k + κ a_{k−1},
+        κ = linear.lag_share(τ, dt)); 0: none. The default, one period, is for a motor not measured.
     max_iter, time_limit [s], eps_abs, eps_rel, warm_start : OSQP's settings.
     """
 
@@ -37,6 +39,7 @@ class MPCParams:
     # put the run-up off period after period; 0 reached 79-80 % of the targets with 1 contact per
     # blimp and up to 2.2 % outside; 0.025 reached 90 %, 0 contacts, at most 0.83 % outside; 0.1: 83 %, 2.
     R_away: float = 0.025
+    motor_lag: float = 0.25
     max_iter: int = 4000
     time_limit: float = 0.05
     eps_abs: float = 1e-3   # OSQP's default; 1e-4 reached no more targets at 3x the p99 iterations
@@ -61,6 +64,7 @@ class MPCParams:
             ('arrival_scale', positive(self.arrival_scale), 'must be positive and finite'),
             ('arrival_weight', positive(self.arrival_weight), 'must be positive and finite'),
             ('R_away', non_negative(self.R_away) and self.R_away <= 1, 'must be in [0, 1]'),
+            ('motor_lag', non_negative(self.motor_lag), 'must be finite and non-negative [s]'),
             ('max_iter', isinstance(self.max_iter, int) and self.max_iter >= 1, 'must be an integer >= 1'),
             ('time_limit', positive(self.time_limit), 'must be positive and finite [s]'),
             ('eps_abs', non_negative(self.eps_abs), 'must be finite and non-negative'),
