@@ -469,7 +469,7 @@ def test_eval_reads_a_loop_recorded_in_a_namespace_with_its_own_diagnostics(grap
 
 def test_eval_reproduces_a_flight_in_which_the_change_detector_fired(tmp_path, monkeypatch):
     """The re-run replays the detector's alarms too: every target of a flight with alarms is reproduced."""
-    # A fast leak (80x the preset's), a low threshold and the detector armed after 10 blocks, not
+    # A fast leak (160x the preset's), a low threshold and the detector armed after 10 blocks, not
     # 30 (in the demo and in eval's re-run alike, one process): it fires within this short flight
     # (at 375 s of 450 when armed after 30; the one alarm of -3e-5 N/s was a chance one, gone once
     # the active set stopped admitting duplicates).
@@ -478,7 +478,7 @@ def test_eval_reproduces_a_flight_in_which_the_change_detector_fired(tmp_path, m
     defaults[ChangeDetector.__init__.__code__.co_varnames.index('warmup_blocks') - 3] = 10
     monkeypatch.setattr(ChangeDetector.__init__, '__defaults__', tuple(defaults))
     config = edited_config(tmp_path, {'learner.yaml': {'change_threshold': 2.0},
-                                      'sim.yaml': {'L0_rate': -3e-4}})
+                                      'sim.yaml': {'L0_rate': -6e-4}})
     bag = tmp_path / 'bag'
     assert blimp(['demo', '--config-dir', str(config), '--duration', '150', '--progress', '150',
                   '--output', str(bag)]) == 0

@@ -118,3 +118,27 @@ def test_the_node_says_it_cannot_learn_at_error_on_its_log_and_diagnostics(graph
     assert values['best_gain'] == '-'                 # never 'nan'
     err = capfd.readouterr().err
     assert '[ERROR]' in err and 'cannot learn: the last 3 model updates failed' in err
+
+
+def test_the_first_fit_waits_until_every_input_varies_and_is_no_failure():
+    # The first transitions of a flight may all carry one command (the safe command before any
+    # model, or a saturated run-up): a GP cannot scale a constant input.
+    from blimp_learning.online.config import LearnerConfig
+    from blimp_learning.online.learner import OnlineLearner
+    learner = OnlineLearner(LearnerConfig(coverage_per_cycle=4, n_initial=4))
+    rng = np.random.default_rng(0)
+
+    def flown(t, a):
+        s = rng.uniform(-0.5, 0.5, 2)
+        return Transition(t, s, np.array([a]), s + [0.25 * s[1], 0.01 * a])
+
+    for k in range(6):
+        learner.observe(flown(0.25 * k, 0.0))
+    _, report = learner.cycle(2.5)
+    assert not learner.fitted and report.model_ok and 'constant' in report.reason
+    assert learner.counts['waiting_varied_inputs'] == 1 and learner.counts['fit_failed'] == 0
+    assert learner.health.problem() == ''
+    for k in range(6):
+        learner.observe(flown(2.5 + 0.25 * k, 0.3 * (k - 2)))
+    _, report = learner.cycle(5.0)
+    assert learner.fitted and report.refit and report.model_ok

@@ -134,7 +134,8 @@ class OnlineLearner(ModelUpdate):
         if self.config.data == 'all':
             added = self._cover() or added
         fresh = self.config.data == 'all' and bool(self.pending)   # new transitions to condition on
-        if self.config.learning and len(self.active) >= self.config.n_initial and (added or fresh):
+        if self.config.learning and len(self.active) >= self.config.n_initial and (added or fresh) \
+                and (self.fitted or self._inputs_vary(report)):
             self._update_model(report)
         if self.config.data == 'active':
             self.pending.clear()
@@ -153,6 +154,19 @@ class OnlineLearner(ModelUpdate):
         report.problem = self.health.problem()
         report.held_out_rmse, report.nominal_held_out_rmse = self.health.held_out
         return pub, report
+
+    def _inputs_vary(self, report: CycleReport) -> bool:
+        """Whether every input varies over the active set, which a first fit needs (else: why not, counted).
+
+        A flight's first transitions may all have one command (the safe command before any model,
+        or a saturated run-up): the GP cannot scale a constant input, so the first fit waits.
+        """
+        S, A, _ = self.rows(self.active)
+        const = np.flatnonzero(np.ptp(np.hstack([S, A]), axis=0) == 0)
+        if const.size:
+            self.counts['waiting_varied_inputs'] += 1
+            report.reason = f'first fit waits: input column(s) {const.tolist()} constant in the active set'
+        return not const.size
 
     def _explore(self, t: float, report: CycleReport) -> Optional[Publication]:
         """The exploration target's publication (a new target if due), the hover once converged."""
