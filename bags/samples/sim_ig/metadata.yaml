@@ -12,17 +12,17 @@ rosbag2_bagfile_information:
       "most_at_once": 1, "more_than_one": []}, "/clock": {"nodes": ["/blimp_sim_node"],
       "most_at_once": 1, "more_than_one": []}, "/diagnostics": {"nodes": ["/blimp_controller_node",
       "/blimp_learner_node", "/blimp_sim_node"], "most_at_once": 3, "more_than_one":
-      [[5.25, 122.75000000000001]]}}'
+      [[5.75, 122.75000000000001]]}}'
   duration:
     nanoseconds: 122750000000
   files:
   - duration:
       nanoseconds: 122750000000
-    message_count: 1714
+    message_count: 1700
     path: sim_ig.mcap
     starting_time:
       nanoseconds_since_epoch: 0
-  message_count: 1714
+  message_count: 1700
   relative_file_paths:
   - sim_ig.mcap
   ros_distro: rosbags
@@ -168,7 +168,7 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/Image
       type_description_hash: 
         RIHS01_d31d41a9a4c4bc8eae9be757b0beed306564f7526c88ea6a4588fb9582527d47
-  - message_count: 92
+  - message_count: 78
     topic_metadata:
       name: /diagnostics
       offered_qos_profiles:
