@@ -8,7 +8,7 @@ import pytest
 from blimp_learning.control.linear import min_time
 from blimp_learning.control.lqr import ModelRejected
 from blimp_learning.control.mpc import MPCTracker
-from blimp_learning.control.mpc_params import MPCParams
+from blimp_learning.control.mpc_params import SIM_TIME_LIMIT, MPCParams
 from blimp_learning.control.qp import time_summary
 from blimp_learning.control.supervisor import Supervisor
 from blimp_learning.evaluation.flight import OUTSIDE_MARGIN
@@ -17,6 +17,17 @@ from blimp_sim.dynamics import BlimpHeave
 DT = 0.25
 A0 = np.array([[1.0, DT], [0.0, 1.0]])   # the nominal prior model (config/learner.yaml)
 B0 = np.array([[0.0049], [0.04]])
+
+
+def sim_tracker(params=None, **kwargs):
+    """The tracker with OSQP's wall-clock limit lifted to SIM_TIME_LIMIT, as on sim time.
+
+    These plants run on simulated time: a solve past the default 50 ms, which a loaded machine
+    (two test workers on two cores) gives a cold solve, would only swap the plan for the fallback
+    and make the result depend on the load. Iterations (max_iter) still bound every solve.
+    """
+    params = MPCParams() if params is None else params
+    return MPCTracker(replace(params, time_limit=SIM_TIME_LIMIT), **kwargs)
 
 
 def random_model(rng):
@@ -57,7 +68,7 @@ def fly(tracker, s0, a0, s_star, a_star, periods, rng=None, republish=10):
 @pytest.mark.parametrize('horizon', [16, MPCParams().horizon])
 def test_states_outside_the_box_never_make_the_qp_infeasible(envelope, horizon):
     rng = np.random.default_rng(0)
-    tr = MPCTracker(MPCParams(horizon=horizon, time_limit=10.0))   # OSQP's iterations decide, not the load
+    tr = sim_tracker(MPCParams(horizon=horizon))   # OSQP's iterations decide, not the load
     solves = 0
     for _ in range(20):   # 240 cold solves (40 models, 480 solves, passed the same asserts at twice the time)
         A, B = random_model(rng)
@@ -92,7 +103,7 @@ def test_unconstrained_first_action_is_the_lqr_law(horizon, offset):
     A, B = np.array([[1.0, DT], [0.0, 0.97]]), np.array([[0.0049], [0.04]])
     Q, R = np.diag([10.0, 1.0]), np.array([[1.0]])
     params = MPCParams(horizon=horizon, R_delta=0.0, eps_abs=1e-9, eps_rel=1e-9)
-    tr = MPCTracker(params, box_lo=(-10, -10), box_hi=(10, 10))
+    tr = sim_tracker(params, box_lo=(-10, -10), box_hi=(10, 10))
     s_star, a_star = np.array([0.1, 0.0]), np.array([0.05])
     tr.set_model(A, B, s_star + B[:, 0] * offset, s_star, a_star)
     K = control.dlqr(A, B, Q, R)[0]
@@ -104,10 +115,10 @@ def test_unconstrained_first_action_is_the_lqr_law(horizon, offset):
 
 
 def test_with_a_previous_command_the_change_is_penalised():
-    tr = MPCTracker(MPCParams(R_delta=0.0))
+    tr = sim_tracker(MPCParams(R_delta=0.0))
     tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
     a_free = tr.command([0.3, 0.0], a_prev=0.5)[0][0]
-    tr = MPCTracker(MPCParams(R_delta=5.0))
+    tr = sim_tracker(MPCParams(R_delta=5.0))
     tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
     a_smooth = tr.command([0.3, 0.0], a_prev=0.5)[0][0]
     assert a_free < a_smooth < 0.5
@@ -124,7 +135,7 @@ def test_from_fast_upward_near_the_top_it_brakes_at_once_with_full_authority():
         full = model.step(full, np.array([-1.0]), noise_free=True)
         h_bound = max(h_bound, full[0])
     for s_star, a_star in (([0.5, 0.0], [-0.11]), ([0.95, 0.55], [0.75])):
-        states, commands = fly(MPCTracker(), [0.9, 0.5], 0.5, s_star, a_star, 80)
+        states, commands = fly(sim_tracker(), [0.9, 0.5], 0.5, s_star, a_star, 80)
         stop = int(np.argmax(states[:, 1] <= 0))                    # the first period at rest
         np.testing.assert_allclose(commands[:stop + 1], -1.0, atol=5e-3)    # OSQP eps 1e-3
         assert states[:, 0].max() == pytest.approx(h_bound, abs=1e-3)
@@ -136,7 +147,7 @@ def test_from_fast_upward_near_the_top_it_brakes_at_once_with_full_authority():
 def test_an_edge_target_at_full_speed_never_takes_the_blimp_past_the_wall(s0):
     # h* = 0.95 m at 0.55 m/s upward cannot be reached without coasting to ≈ 2 m: the soft box
     # keeps the blimp below the wall at 1.1 m while the target is asked for 50 s.
-    states, commands = fly(MPCTracker(), s0, 0.0, [0.95, 0.55], [0.75], 200, rng=np.random.default_rng(0))
+    states, commands = fly(sim_tracker(), s0, 0.0, [0.95, 0.55], [0.75], 200, rng=np.random.default_rng(0))
     assert states[:, 0].max() <= 1.1
     assert np.all(np.abs(commands) <= 1.0)
 
@@ -147,7 +158,7 @@ def test_an_edge_target_at_full_speed_never_takes_the_blimp_past_the_wall(s0):
     ([0.0, -0.3], [-0.5], [0.6, 0.0]),
 ])
 def test_arrival_plans_the_run_up_and_reaches_a_target_at_speed(s_star, a_star, s0):
-    tr = MPCTracker()
+    tr = sim_tracker()
     model = BlimpHeave.realistic()
     tr.set_model(*plant_linearisation(model, s_star, a_star), s_star, a_star)
     full = model.full_state(np.array(s0), 0.0)
@@ -162,7 +173,7 @@ def test_arrival_plans_the_run_up_and_reaches_a_target_at_speed(s_star, a_star, 
 
 
 def test_at_the_target_it_applies_a_star():
-    tr = MPCTracker()
+    tr = sim_tracker()
     tr.set_model(A0, B0, A0 @ [0.2, 0.0] + B0[:, 0] * 0.1, [0.2, 0.0], [0.1])
     assert tr.reached([0.23, 0.04]) and not tr.reached([0.26, 0.0])
     a, reached = tr.command([0.23, 0.04])
@@ -205,7 +216,7 @@ def test_with_the_action_ends_it_stops_inside_the_box_where_the_tangent_overshoo
     for name in ('tangent', 'ends'):
         for s0 in ([0.2, 0.35], [0.0, 0.45], [0.5, 0.3]):
             A, B, f, ends, braking = published(s_star, a_star)
-            tr = MPCTracker()
+            tr = sim_tracker()
             tr.set_model(A, B, f, s_star, [a_star], *((ends, braking) if name == 'ends' else (None, None)))
             tops.setdefault(name, []).append(highest(tr, s0))
     assert max(tops['ends']) <= 1.01                # the box's 1 m, within OSQP's tolerance
@@ -215,7 +226,7 @@ def test_with_the_action_ends_it_stops_inside_the_box_where_the_tangent_overshoo
 def test_a_star_is_withheld_where_it_would_leave_the_stopping_envelope():
     s_star, a_star = [0.75, 0.2], 0.95              # reached, a* carries the blimp on at ~0.24 m/s
     A, B, f, ends, braking = published(s_star, a_star)
-    tr = MPCTracker()
+    tr = sim_tracker()
     tr.set_model(A, B, f, s_star, [a_star], ends, braking)
     a, reached = tr.command([0.76, 0.22])
     assert not reached and a[0] < a_star and tr.counts['a_star_withheld'] == 1
@@ -227,7 +238,7 @@ def test_a_star_is_withheld_where_it_would_leave_the_stopping_envelope():
 def test_a_secant_against_the_thrust_is_not_planned_by():
     A, B, f, ends, braking = published([0.0, 0.3], -0.6)
     ends[0, 1] = f[1] + 0.01                          # "more reverse thrust lifts": a broken end
-    law = MPCTracker().set_model(A, B, f, [0.0, 0.3], [-0.6], ends, braking)
+    law = sim_tracker().set_model(A, B, f, [0.0, 0.3], [-0.6], ends, braking)
     np.testing.assert_array_equal(law.B_lo, B)
     np.testing.assert_allclose(law.B_hi, ((ends[1] - f) / 1.6).reshape(2, 1))
 
@@ -235,7 +246,7 @@ def test_a_secant_against_the_thrust_is_not_planned_by():
 # --- 4. failures: reused plan, then the safe command ------------------------------------------------
 
 def test_a_failed_solve_reuses_the_plan_then_gives_the_safe_command():
-    tr = MPCTracker(safe_command=-0.1)
+    tr = sim_tracker(safe_command=-0.1)
     tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
     tr.command([0.5, 0.0])
     plan = tr.plan.copy()
@@ -251,7 +262,7 @@ def test_a_failed_solve_reuses_the_plan_then_gives_the_safe_command():
 
 
 def test_a_non_finite_state_reuses_the_plan_and_a_non_finite_model_is_rejected():
-    tr = MPCTracker()
+    tr = sim_tracker()
     tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
     a0, _ = tr.command([0.5, 0.0])
     a1, _ = tr.command([np.nan, 0.0])
@@ -266,7 +277,7 @@ def test_a_non_finite_state_reuses_the_plan_and_a_non_finite_model_is_rejected()
 
 
 def test_solve_times_and_iterations_are_recorded():
-    tr = MPCTracker()
+    tr = sim_tracker()
     tr.set_model(A0, B0, np.zeros(2), np.zeros(2), [0.0])
     for h in (-0.5, -0.25, 0.25, 0.5, 0.75):
         tr.command([h, 0.0])
@@ -276,7 +287,7 @@ def test_solve_times_and_iterations_are_recorded():
 
 
 def test_it_drops_in_where_the_supervisor_uses_an_lqr_tracker():
-    sup = Supervisor(MPCTracker(), (-1.0, -0.6, -1.0), (1.0, 0.6, 1.0), safe_command=0.0, model_timeout=10.0)
+    sup = Supervisor(sim_tracker(), (-1.0, -0.6, -1.0), (1.0, 0.6, 1.0), safe_command=0.0, model_timeout=10.0)
     sup.on_target(1.0, 7, np.array([0.3, 0.0]), np.array([0.0]))
     sup.on_jacobians(1.0, 7, A0, B0, A0 @ [0.3, 0.0])
     a = sup.command(1.5, np.array([0.0, 0.0]))
