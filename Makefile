@@ -21,8 +21,11 @@ $(STAMP): requirements.txt requirements-ros.txt requirements-foxglove.txt requir
 demo: $(STAMP)
 	$(BIN)/blimp demo
 
+# Two workers on the 2-core machine (pytest-xdist); each test holds its own DDS domain (test/conftest.py).
+# TEST_WORKERS=0 runs the suite in one process.
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest test
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) test
 
 bench: $(STAMP)
 	@set -e; for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b; done
