@@ -239,12 +239,17 @@ def test_fuzz_controller(graph, capfd):
     # Logged once per kind, and the counts reached /diagnostics.
     for kind in ('state', 'target', 'jacobians', 'model', 'unpaired_jacobians'):
         assert ctrl.log.logged[kind] == 1, kind
-    assert graph.spin_until(lambda: fz.diagnostics.get('blimp_learning/controller', {}).get('commands')
-                            == str(ctrl.counts['commands']), 5)
-    diag = fz.diagnostics['blimp_learning/controller']
-    for key in ('rejected_state', 'rejected_target', 'rejected_jacobians', 'rejected_model',
-                'unpaired_jacobians'):
-        assert diag[key] == str(ctrl.counts[key]), key
+    # Wait for a status that carries every final count: one that matches 'commands' alone may predate
+    # the last messages (a model pair after the last state), on a loaded machine.
+    keys = ('commands', 'rejected_state', 'rejected_target', 'rejected_jacobians', 'rejected_model',
+            'unpaired_jacobians')
+
+    def reported():
+        diag = fz.diagnostics.get('blimp_learning/controller', {})
+        return {key: diag.get(key) for key in keys}
+
+    final = {key: str(ctrl.counts[key]) for key in keys}
+    assert graph.spin_until(lambda: reported() == final, 30), (reported(), final)
     err = capfd.readouterr().err
     assert err.count(']: jacobians: ') == 1 and err.count(']: target: ') == 1
     # Still tracking after all that.
@@ -312,9 +317,13 @@ def test_fuzz_learner_and_sim(second_graph, capfd, tmp_path):
     assert learner.log.logged['bad_state'] == 1 and learner.log.logged['bad_command'] == 1
     assert sim.warned == {'rejected': 1}
     assert learner.cycles >= 1 and learner.learner.counts.get('cycle_failed', 0) == 0
-    assert graph.spin_until(lambda: fz.diagnostics.get('blimp_learning/learner', {})
-                            .get('rejected_bad_command') == str(n_bad_cmd), 5)
-    assert fz.diagnostics['blimp_learning/learner']['rejected_non_finite'] == str(n_bad_state)
+    # A status with both final counts (one with the last bad command's may predate the last bad state).
+    final = {'rejected_bad_command': str(n_bad_cmd), 'rejected_non_finite': str(n_bad_state)}
+
+    def reported():
+        diag = fz.diagnostics.get('blimp_learning/learner', {})
+        return {key: diag.get(key) for key in final}
+    assert graph.spin_until(lambda: reported() == final, 30), (reported(), final)
     # The sim still steps with the last accepted command (saturated to [-1, 1]).
     s = sim.step_once()
     assert np.all(np.isfinite(s)) and abs(sim.sim.last_action[0]) <= 1.0
