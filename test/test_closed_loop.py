@@ -11,8 +11,8 @@ from blimp_learning.ros.graph import build_graph
 from blimp_learning.ros.parameters import STATE_QOS
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config'
-DURATION = 90.0
-REPLAY = 45.0     # the second flight of the reproducibility check: the first's first 45 s
+DURATION = 75.0   # 64 active, 3 and 2 targets reached (the asserts below held at 60 s, 1 reached)
+REPLAY = 35.0     # the second flight of the reproducibility check: the first's first 35 s
 
 
 def run_loop(graph, seed, bag_dir=None, duration=DURATION, snapshot=None):
@@ -43,7 +43,7 @@ def test_closed_loop_learns_reaches_targets_and_is_reproducible(graph, tmp_path)
     assert len(commands) > 0.9 * DURATION / 0.25
     assert np.all(np.isfinite(commands)) and np.all(np.abs(commands) <= 1.0)
     err = rmse(learner.learner.model, *held_out_set(sim.sim.model, 300, seed=99))
-    assert err[0] < 0.02 and err[1] < 0.05, err       # thresholds: measured 0.004 / 0.013
+    assert err[0] < 0.02 and err[1] < 0.05, err       # thresholds: measured 0.0014 / 0.011
     assert (tmp_path / 'bag' / 'metadata.yaml').is_file()
     # The normal loop has one source per topic: no node held, the recorder saw one of each.
     assert all(n.sources.guard.counts['intrusions'] == 0 for n in (sim, learner, controller))
