@@ -117,14 +117,17 @@ def test_cli_replay_reaches_another_process(tmp_path, ros_domain, graph):
     node.create_subscription(Odometry, STATE, lambda m: got.append(
         (m.pose.pose.position.z, node.get_clock().now().nanoseconds)), 100)
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    # --settle 0.05, not the default 5 ms: across processes the replay paces by a wall-clock pause
+    # after each publish, and on a loaded machine (two test workers, load 5) this listener once took
+    # a state after the next /clock had arrived.
     proc = subprocess.Popen([sys.executable, '-m', 'blimp_learning.apps.cli', 'replay', str(tmp_path / 'run'),
-                             '--topics', STATE, '--wait-subscribers', '20'],
+                             '--topics', STATE, '--wait-subscribers', '20', '--settle', '0.05'],
                             env=env, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 60
         while proc.poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
-        end = time.monotonic() + 2.0
+        end = time.monotonic() + 10.0
         while len(got) < 30 and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.01)
         err = proc.stderr.read()
