@@ -114,16 +114,22 @@ def test_cli_replay_reaches_another_process(tmp_path, ros_domain, graph):
     executor.add_node(node)
     from nav_msgs.msg import Odometry
     got = []
-    node.create_subscription(Odometry, STATE, lambda m: got.append(
-        (m.pose.pose.position.z, node.get_clock().now().nanoseconds)), 100)
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros_domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     # --settle 0.05, not the default 5 ms: across processes the replay paces by a wall-clock pause
     # after each publish, and on a loaded machine (two test workers, load 5) this listener once took
     # a state after the next /clock had arrived.
     proc = subprocess.Popen([sys.executable, '-m', 'blimp_learning.apps.cli', 'replay', str(tmp_path / 'run'),
-                             '--topics', STATE, '--wait-subscribers', '20', '--settle', '0.05'],
+                             '--topics', STATE, '--wait-subscribers', '60', '--settle', '0.05'],
                             env=env, stderr=subprocess.PIPE, text=True)
     try:
+        # The replay waits for a subscriber on the bag's topics, not on /clock: subscribe to the state
+        # only once this node's /clock subscription sees the replay's publisher, or the first state
+        # can arrive before any /clock (once under load: the first state at time 0).
+        deadline = time.monotonic() + 60
+        while node.count_publishers(CLOCK) == 0 and proc.poll() is None and time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.01)
+        node.create_subscription(Odometry, STATE, lambda m: got.append(
+            (m.pose.pose.position.z, node.get_clock().now().nanoseconds)), 100)
         deadline = time.monotonic() + 60
         while proc.poll() is None and time.monotonic() < deadline:
             executor.spin_once(timeout_sec=0.01)
