@@ -284,7 +284,7 @@ def test_the_numpy_loop_refuses_a_controller_dt_other_than_the_learners():
 
 
 def test_the_default_mpc_plans_by_the_action_ends_and_the_braking_it_receives(graph):
-    ctrl, peer = start(graph, controller='mpc')
+    ctrl, peer = start(graph, {'mpc.time_limit': SIM_TIME_LIMIT}, controller='mpc')   # not the load's
     s_star, a_star = np.array([0.6, 0.25]), np.array([0.9])
     f = A @ s_star + B @ a_star
     ends = np.array([f + B[:, 0] * (-1.0 - 0.9) * 0.6, f + B[:, 0] * 0.1])   # the weaker reverse thrust

@@ -8,6 +8,7 @@ from std_msgs.msg import Float64MultiArray
 
 from blimp_learning.control.config import ControllerConfig
 from blimp_learning.control.lqr import LQRTracker
+from blimp_learning.control.mpc_params import SIM_TIME_LIMIT
 from blimp_learning.control.supervisor import STORE_SIZE, Supervisor
 from blimp_learning.evaluation.loop import ClosedLoop
 from blimp_learning.online.config import LearnerConfig
@@ -143,7 +144,7 @@ def test_the_controller_node_and_the_numpy_loop_give_the_same_commands(graph):
 
     ctrl = graph.add(ControllerNode(context=graph.context, parameter_overrides=[
         Parameter('use_sim_time', value=True), Parameter('model_timeout', value=timeout),
-        Parameter('source_check_period', value=0.0)]))
+        Parameter('source_check_period', value=0.0), Parameter('mpc.time_limit', value=SIM_TIME_LIMIT)]))
     peer = Peer(graph)
     assert graph.spin_until(lambda: peer.state.get_subscription_count() > 0
                             and peer.jac.get_subscription_count() > 0
