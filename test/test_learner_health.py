@@ -138,6 +138,10 @@ def test_the_first_fit_waits_until_every_input_varies_and_is_no_failure():
     assert not learner.fitted and report.model_ok and 'constant' in report.reason
     assert learner.counts['waiting_varied_inputs'] == 1 and learner.counts['fit_failed'] == 0
     assert learner.health.problem() == ''
+    for t in (2.75, 3.0):                    # a wait that lasts: the learner says it cannot learn
+        learner.observe(flown(t, 0.0))
+        learner.cycle(t)
+    assert 'constant in the active set' in learner.health.problem()
     for k in range(6):
         learner.observe(flown(2.5 + 0.25 * k, 0.3 * (k - 2)))
     _, report = learner.cycle(5.0)

@@ -159,13 +159,15 @@ class OnlineLearner(ModelUpdate):
         """Whether every input varies over the active set, which a first fit needs (else: why not, counted).
 
         A flight's first transitions may all have one command (the safe command before any model,
-        or a saturated run-up): the GP cannot scale a constant input, so the first fit waits.
+        or a saturated run-up): the GP cannot scale a constant input, so the first fit waits. A
+        wait is no failed fit, but the learner's health counts it: one that lasts says it cannot learn.
         """
         S, A, _ = self.rows(self.active)
         const = np.flatnonzero(np.ptp(np.hstack([S, A]), axis=0) == 0)
         if const.size:
             self.counts['waiting_varied_inputs'] += 1
             report.reason = f'first fit waits: input column(s) {const.tolist()} constant in the active set'
+            self.health.record('fit', True, report.reason)
         return not const.size
 
     def _explore(self, t: float, report: CycleReport) -> Optional[Publication]:

@@ -26,6 +26,8 @@
       recover_inset: 0.2         # m, the recovery hold lies this far inside the box
       hold_limit: 0.3            # |feed-forward| cap at the run-up and recovery holds (near hover)
       nominal_authority: 2.0     # hdot change per period at a = 1 (dt*k_T/m_eff = 0.2*10/1)
+    mpc:                      # the MPC's other settings: config/controller.yaml's defaults
+      motor_lag: 0.0             # s: the paper's simulated blimp has no motor lag (paper preset: tau_m 0)
     integral:                 # integral action on the height error at targets at rest (blimp_learning/control/integral.py)
       gain: 0.0                  # action per m of height error per s; 0: off (the default: the learned model's trim holds the goal)
       limit: 0.5                 # |integral| at most, action units
