@@ -31,6 +31,7 @@ DELIBERATE = {
        for name in ('x_lo', 'x_hi', 'dt', 'runup.nominal_authority')},
     ('paper/controller.yaml', 'R'): 'R 1 left the box with 383 of 600 transitions in 120 s, R 10 with 205',
     ('paper/controller.yaml', 'tolerance'): "the paper box's scale: 5x the realistic h tolerance",
+    ('paper/controller.yaml', 'mpc.motor_lag'): "the paper's simulated blimp has no motor lag (tau_m 0)",
     **{('paper/sim.yaml', name): 'a simulation experiment: lockstep as fast as the loop answers, on /clock'
        for name in ('publish_clock', 'real_time_factor', 'lockstep', 'wait_for_subscribers')},
 }
