@@ -22,10 +22,12 @@ demo: $(STAMP)
 	$(BIN)/blimp demo
 
 # Two workers on the 2-core machine (pytest-xdist); each test holds its own DDS domain (test/conftest.py).
-# TEST_WORKERS=0 runs the suite in one process.
+# Then the `solo` tests (processes, signals, timing) alone: beside the other worker two of them lost
+# messages (the recorder's signal test, the cross-process replay). TEST_WORKERS=0: one process.
 TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(BIN)/python -m pytest -n $(TEST_WORKERS) test
+	$(BIN)/python -m pytest -n $(TEST_WORKERS) -m "not solo" test
+	$(BIN)/python -m pytest -m solo test
 
 bench: $(STAMP)
 	@set -e; for b in bench/bench_*.py; do echo "== $$b"; $(BIN)/python $$b; done

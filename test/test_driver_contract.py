@@ -23,6 +23,9 @@ import time
 import numpy as np
 import pytest
 
+#: Processes over DDS, signals and timing: run after the parallel tests, alone (Makefile `test`).
+pytestmark = pytest.mark.solo
+
 EXTERNAL = os.environ.get('BLIMP_CONTRACT_EXTERNAL', '') == '1'
 if EXTERNAL:   # conftest confines discovery to this process; a driver lives elsewhere
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = os.environ.get('BLIMP_CONTRACT_DISCOVERY_RANGE', 'SUBNET')

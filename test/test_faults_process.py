@@ -25,6 +25,9 @@ from blimp_learning.ros.controller_node import ControllerNode
 from blimp_learning.ros.parameters import STATE_QOS
 from blimp_learning.ros.sim_node import BlimpSimNode, parameter_overrides_from_yaml
 
+#: Processes over DDS, signals and timing: run after the parallel tests, alone (Makefile `test`).
+pytestmark = pytest.mark.solo
+
 ROOT = Path(__file__).resolve().parents[1]
 LEARNER = executable('blimp_learner_node')
 SAFE = 0.07

@@ -11,6 +11,7 @@ State values carry their index (h = −0.9 + 0.01·i), so a transition's ends te
 states it joined.
 """
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -23,6 +24,9 @@ from blimp_learning.ros.controller_node import ControllerNode
 from blimp_learning.ros.learner_node import LearnerNode
 from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS
 from blimp_learning.ros.sim_node import BlimpSimNode
+
+#: Processes over DDS, signals and timing: run after the parallel tests, alone (Makefile `test`).
+pytestmark = pytest.mark.solo
 
 DT = 0.25
 A = np.array([[1.0, DT], [0.0, 1.0]])

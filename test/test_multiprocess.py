@@ -4,12 +4,16 @@ import signal
 import subprocess
 from pathlib import Path
 
+import pytest
 from entry_points import executable
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray
 
 from blimp_learning.bag.reader import read_run
 from blimp_learning.ros.parameters import LATCHED_QOS, STATE_QOS
+
+#: Processes over DDS, signals and timing: run after the parallel tests, alone (Makefile `test`).
+pytestmark = pytest.mark.solo
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -26,6 +26,9 @@ from blimp_learning.contract import (
 )
 from blimp_learning.ros import msgs
 
+#: Processes over DDS, signals and timing: run after the parallel tests, alone (Makefile `test`).
+pytestmark = pytest.mark.solo
+
 ROOT = Path(__file__).resolve().parents[1]
 RECORDER = executable('blimp_recorder_node')
 N_STATES = 300

@@ -10,6 +10,9 @@ from test_recorder import DT_NS, TARGET_MSG, record_run
 from blimp_learning.bag.reader import BagError, open_bag
 from blimp_learning.contract import CLOCK, COMMAND, CONTACT, DIAGNOSTICS, JACOBIANS, STATE, TARGET
 
+#: Processes over DDS, signals and timing: run after the parallel tests, alone (Makefile `test`).
+pytestmark = pytest.mark.solo
+
 TOPICS = (STATE, COMMAND, TARGET, JACOBIANS, CONTACT, DIAGNOSTICS)
 
 
