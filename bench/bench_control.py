@@ -88,7 +88,8 @@ def main():
           f'   CPU mean  p99 | LQR CPU mean  p99 | MPC/LQR CPU mean  p99')
     for name, params in (('MPC arrival', MPCParams()),
                          ('MPC every_step', MPCParams(reference='every_step')),
-                         ('MPC arrival, no warm start', MPCParams(warm_start=False))):
+                         ('MPC arrival, no warm start', MPCParams(warm_start=False)),
+                         ('MPC arrival, no motor lag', MPCParams(motor_lag=0.0))):
         tr = MPCTracker(params)
         r = fly(tr, shadow=LQRTracker(np.diag([10.0, 1.0]), np.eye(1), (0.05, 0.05)))
         mean, p99, worst = ms(r['times'])
