@@ -31,13 +31,18 @@ def check_outputs(Y, N: int, m: int, name: str = 'Y') -> np.ndarray:
     return Y
 
 
+def constant_columns(X: np.ndarray) -> np.ndarray:
+    """Indices of the columns of X (N, D) that do not vary: a GP can neither scale nor learn their length."""
+    return np.flatnonzero(np.ptp(X, axis=0) == 0)
+
+
 def check_training_data(X, Y, m: int, min_rows: int = 2):
     """Validated (X (N, D), Y (N, m)) for fitting: enough rows, varying inputs, observed outputs."""
     X = check_inputs(X)
     Y = check_outputs(Y, X.shape[0], m)
     if X.shape[0] < min_rows:
         raise ValueError(f'X has {X.shape[0]} row(s); at least {min_rows} are needed to fit')
-    const = np.flatnonzero(np.ptp(X, axis=0) == 0)
+    const = constant_columns(X)
     if const.size:
         raise ValueError(f'X has constant input column(s) {const.tolist()}: their length scales '
                          'cannot be learned and standardisation would divide by zero')

@@ -22,6 +22,7 @@ from typing import List, Optional
 import numpy as np
 
 from blimp_learning.gp import DynamicsModel
+from blimp_learning.gp.validation import constant_columns
 from blimp_learning.online import active_set, persist
 from blimp_learning.online.change import ChangeDetector
 from blimp_learning.online.config import RECONFIGURABLE, LearnerConfig
@@ -163,7 +164,7 @@ class OnlineLearner(ModelUpdate):
         wait is no failed fit, but the learner's health counts it: one that lasts says it cannot learn.
         """
         S, A, _ = self.rows(self.active)
-        const = np.flatnonzero(np.ptp(np.hstack([S, A]), axis=0) == 0)
+        const = constant_columns(np.hstack([S, A]))
         if const.size:
             self.counts['waiting_varied_inputs'] += 1
             report.reason = f'first fit waits: input column(s) {const.tolist()} constant in the active set'
