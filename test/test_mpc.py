@@ -232,9 +232,10 @@ def test_a_plan_that_allows_for_the_motor_lag_stops_inside_the_box_where_a_lag_f
         s_star, a_star, s0):
     # Approached at full thrust (u = 1): braking comes late by the lag (τ 0.2 s, the held-out blimp's).
     step, tops = lagged(0.2), {}
+    A, B, f, ends, braking = published(s_star, a_star)
     for motor_lag in (0.0, 0.2):
         tr = MPCTracker(replace(UNTIMED, motor_lag=motor_lag))
-        tr.set_model(*published(s_star, a_star)[:3], s_star, [a_star], *published(s_star, a_star)[3:])
+        tr.set_model(A, B, f, s_star, [a_star], ends, braking)
         x, tops[motor_lag] = np.array([*s0, 1.0]), -np.inf
         for _ in range(120):
             x = step(x, tr.command(x[:2])[0][0])
